@@ -1,0 +1,15 @@
+"""jaxcontinuum: a differentiable JAX engine for the mechanics of continuum robots."""
+
+from . import presets as presets, rod as rod
+from ._equilibrium import (
+    AbstractEquilibriumModel as AbstractEquilibriumModel,
+    default_tol as default_tol,
+    RESULTS as RESULTS,
+    residual_jacobians as residual_jacobians,
+    solve as solve,
+    Solution as Solution,
+)
+from ._jacobian import actuation_jacobian as actuation_jacobian
+from .rod import RodLoads as RodLoads, TendonRobot as TendonRobot
+
+__version__ = "0.1.0"

@@ -1,0 +1,247 @@
+"""The generic equilibrium layer: every model is a root-finding problem `w(v, phi; theta) = 0`.
+
+A model is an `eqx.Module` whose array fields are its physical parameters `theta`. It
+supplies a *dimensionless* residual (forces divided by a force scale, moments by a moment
+scale, chosen by the model from its loads and stiffness), the initial guess for the zero
+load, and its outputs. This module gives every model:
+
+- `solve`: Newton (or any optimistix root finder / least-squares solver) from a warm start,
+  falling back to adaptive load continuation when the direct solve fails; gradients with
+  respect to the actuation and every parameter by the implicit function theorem (the solver
+  iterations are never differentiated);
+- honest result codes: a solution is `successful` only when the model's dimensionless
+  residual is below `tol` at the returned point, whatever the solver said.
+"""
+
+import abc
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.flatten_util
+import jax.lax as lax
+import jax.numpy as jnp
+import jax.tree_util as jtu
+import lineax as lx
+import optimistix as optx
+from jaxtyping import Array, Bool, Float, Int, PyTree
+
+
+class RESULTS(optx.RESULTS):  # pyright: ignore
+    """Result codes of `jaxcontinuum.solve`; `RESULTS[code]` gives the message."""
+
+    continuation_failed = (
+        "The equilibrium solve did not converge, neither directly nor by load "
+        "continuation. Try a closer `guess` (e.g. the solution of a nearby actuation), "
+        "more `max_steps` or `max_continuation_steps`, or check that the loads are "
+        "physically attainable (e.g. a tendon robot bent past a full circle)."
+    )
+
+
+class AbstractEquilibriumModel(eqx.Module):
+    """A model of the form `w(v, phi; theta) = 0` with outputs `p(v, phi; theta)`.
+
+    Subclasses hold their parameters `theta` as array fields and implement:
+
+    - `residual(v, phi)`: the dimensionless equilibrium residual, same size as `v`;
+    - `initial_guess(phi)`: the unknowns of the unloaded robot (the start of continuation);
+    - `outputs(v, phi)`: any pytree of outputs (tip pose, node frames, ...);
+    - optionally `homotopy(phi, lam)`: the load at continuation parameter `lam` in [0, 1]
+      (default: every array leaf of `phi` times `lam`);
+    - optionally `check_actuation(phi)`: validation of the actuation, returning `phi`.
+    """
+
+    @abc.abstractmethod
+    def residual(self, v: Float[Array, " n"], phi: PyTree) -> Float[Array, " n"]:
+        raise NotImplementedError
+
+    @abc.abstractmethod
+    def initial_guess(self, phi: PyTree) -> Float[Array, " n"]:
+        raise NotImplementedError
+
+    @abc.abstractmethod
+    def outputs(self, v: Float[Array, " n"], phi: PyTree) -> PyTree:
+        raise NotImplementedError
+
+    def homotopy(self, phi: PyTree, lam: Float[Array, ""]) -> PyTree:
+        return jtu.tree_map(lambda x: lam * x, phi)
+
+    def check_actuation(self, phi: PyTree) -> PyTree:
+        return phi
+
+
+class Solution(eqx.Module):
+    """An equilibrium.
+
+    **Attributes:**
+
+    - `value`: the unknowns `v` at equilibrium (model specific; for the rod, the
+      dimensionless base wrench).
+    - `outputs`: the model's outputs at `value`, or `None` if not requested.
+    - `result`: a `RESULTS` code; `RESULTS[sol.result]` is its message.
+    - `residual`: the infinity norm of the dimensionless residual at `value`.
+    - `num_steps`: solver iterations spent, over all attempts.
+    - `num_continuation_steps`: accepted load-continuation steps (0 if the direct solve
+      converged).
+    """
+
+    value: Float[Array, "*batch n"]
+    outputs: PyTree
+    result: RESULTS
+    residual: Float[Array, "*batch"]
+    num_steps: Int[Array, "*batch"]
+    num_continuation_steps: Int[Array, "*batch"]
+
+    @property
+    def converged(self) -> Bool[Array, "*batch"]:
+        return self.result == RESULTS.successful
+
+
+def default_tol(dtype) -> float:
+    """Residual tolerance used when none is given: 1e-9 in float64, 1e-4 in float32."""
+    return 1e-9 if jnp.dtype(dtype) == jnp.float64 else 1e-4
+
+
+def _residual_fn(v, args):
+    model, phi = args
+    return model.residual(v, phi)
+
+
+def _residual_norm(model, v, phi):
+    w = model.residual(v, phi)
+    return jnp.where(jnp.all(jnp.isfinite(w)), jnp.max(jnp.abs(w)), jnp.inf)
+
+
+def _attempt(model, phi, guess, solver, max_steps, tol):
+    """One root find from `guess`; returns (value, ok, steps) with an honest `ok`."""
+    sol = optx.root_find(
+        _residual_fn,
+        solver,
+        guess,
+        args=(model, phi),
+        max_steps=max_steps,
+        throw=False,
+        # The primal is never differentiated (gradients come from `_rewrite`), so the
+        # adjoint here is irrelevant; the default one is cheapest to trace.
+    )
+    value = sol.value
+    norm = _residual_norm(model, value, phi)
+    ok = norm <= tol
+    value = jnp.where(jnp.all(jnp.isfinite(value)), value, guess)
+    return value, ok, sol.stats["num_steps"]
+
+
+def _primal(inputs):
+    model, phi, guess, static, _ = inputs
+    solver, max_steps, max_continuation, tol = static.value
+    value, ok, steps = _attempt(model, phi, guess, solver, max_steps, tol)
+
+    # Adaptive load continuation from the unloaded state. Each element of a vmapped
+    # batch runs it only if its own direct solve failed (the while loop masks the rest).
+    lam0 = jnp.zeros((), value.dtype)
+    start = model.initial_guess(model.homotopy(phi, lam0))
+    init = (lam0, jnp.asarray(0.25, value.dtype), start, ok, steps, jnp.array(0), jnp.array(0))
+
+    def cond(carry):
+        lam, step, _, done, _, tries, _ = carry
+        return (~done) & (tries < max_continuation) & (step > 1e-4)
+
+    def body(carry):
+        lam, step, y, _, nsteps, tries, accepted = carry
+        lam_try = jnp.minimum(lam + step, 1.0)
+        y_new, good, k = _attempt(
+            model, model.homotopy(phi, lam_try), y, solver, max_steps, tol
+        )
+        lam = jnp.where(good, lam_try, lam)
+        y = jnp.where(good, y_new, y)
+        step = jnp.where(good, 2.0 * step, 0.5 * step)
+        done = good & (lam_try >= 1.0)
+        return lam, step, y, done, nsteps + k, tries + 1, accepted + good.astype(int)
+
+    _, _, y_c, ok_c, steps, _, accepted = lax.while_loop(cond, body, init)
+    value = jnp.where(ok, value, y_c)
+    converged = ok | ok_c
+    used = jnp.where(ok, 0, accepted)
+    return value, (converged, ok, steps, used)
+
+
+def _rewrite(value, _, inputs):
+    model, phi, _, _, _ = inputs
+    return model.residual(value, phi)
+
+
+class _Static(eqx.Module):
+    value: Any = eqx.field(static=True)
+
+
+@eqx.filter_jit
+def solve(
+    model: AbstractEquilibriumModel,
+    phi: PyTree,
+    *,
+    guess: Float[Array, " n"] | None = None,
+    solver: optx.AbstractRootFinder | optx.AbstractLeastSquaresSolver | None = None,
+    tol: float | None = None,
+    max_steps: int = 32,
+    max_continuation_steps: int = 24,
+    outputs: bool = True,
+    throw: bool = False,
+) -> Solution:
+    """Solve a model's equilibrium `w(v, phi; theta) = 0`.
+
+    **Arguments:**
+
+    - `model`: an `AbstractEquilibriumModel` (its array fields are the parameters).
+    - `phi`: the actuation and loads, in the model's own pytree form.
+    - `guess`: a warm start for `v` (e.g. `previous_solution.value`); default: the
+      model's unloaded state.
+    - `solver`: an optimistix root finder or least-squares solver; default Newton with
+      tolerances a tenth of `tol`.
+    - `tol`: the convergence tolerance on the infinity norm of the dimensionless residual;
+      default `default_tol` of the working precision (1e-9 in float64).
+    - `max_steps`: iterations per solver attempt.
+    - `max_continuation_steps`: load-continuation attempts if the direct solve fails.
+    - `outputs`: whether to evaluate `model.outputs` at the solution.
+    - `throw`: raise if the solve failed. Leave `False` under `vmap`, where one failure
+      would fail the whole batch; each element then carries its own `result`.
+
+    **Returns:**
+
+    A `Solution`. Gradients of `value` and `outputs` with respect to `phi` and to the
+    model's parameters come from the implicit function theorem,
+    `dv/dx = -(dw/dv)^-1 dw/dx`, evaluated at the solution.
+    """
+    phi = model.check_actuation(phi)
+    if guess is None:
+        guess = model.initial_guess(phi)
+    guess = jnp.asarray(guess)
+    dtype = guess.dtype
+    if tol is None:
+        tol = default_tol(dtype)
+    if solver is None:
+        solver = optx.Newton(rtol=0.1 * tol, atol=0.1 * tol)
+    static = _Static((solver, max_steps, max_continuation_steps, tol))
+    value, (converged, _, steps, used) = optx.ImplicitAdjoint(
+        linear_solver=lx.LU()
+    ).apply(_primal, _rewrite, (model, phi, guess, static), frozenset())
+    norm = _residual_norm(model, lax.stop_gradient(value), phi)
+    result = RESULTS.where(converged, RESULTS.successful, RESULTS.continuation_failed)
+    if throw:
+        value = result.error_if(value, result != RESULTS.successful)
+    out = model.outputs(value, phi) if outputs else None
+    return Solution(
+        value=value,
+        outputs=out,
+        result=result,
+        residual=norm,
+        num_steps=steps,
+        num_continuation_steps=used,
+    )
+
+
+def residual_jacobians(model: AbstractEquilibriumModel, v, phi):
+    """`(dw/dv, dw/dphi)` at `(v, phi)`, with `phi` flattened to a vector."""
+    flat, unravel = jax.flatten_util.ravel_pytree(phi)
+    dw_dv = jax.jacfwd(model.residual, argnums=0)(v, phi)
+    dw_dphi = jax.jacfwd(lambda f: model.residual(v, unravel(f)))(flat)
+    return dw_dv, dw_dphi

@@ -1,0 +1,536 @@
+"""A tendon-driven Cosserat rod robot as an equilibrium model, solved by shooting.
+
+Unknowns `v`: the internal force and moment at the base, made dimensionless,
+`(n(0) L^2 / EI, m(0) L / EI)` (EI and L of the first segment and the whole robot), so that
+the unloaded robot is `v = 0` and every unknown is of order one.
+
+The robot is integrated from the base, segment by segment (and, with discrete disk
+gravity, disk by disk). At every *interface* (a disk, the end of a segment, a chain of
+rigid segments, the tip) point loads change the internal wrench:
+
+- each tendon that passes turns from its incoming tangent `t-` to its outgoing one `t+`
+  and pushes on the structure with `tau (t+ - t-)` at its hole; a tendon that ends there
+  pulls with `-tau t-` (its termination load, Rucker & Webster 2011);
+- weights of disks, rigid segments and the tip body act at their centres of mass;
+
+so that, going distally, `n+ = n- - sum F` and `m+ = m- - (p+ - p-) x n+ - sum x_k x F_k`.
+The outgoing tangents depend on the strains after the interface, so the interface is a
+small nonlinear problem in the outgoing wrench, solved by `interface_iterations` Newton
+steps (two reach rounding: the tangents depend only weakly on the wrench).
+
+The residual is the tip balance `n(L+) = F_tip`, `m(L+) = M_tip` after the tip interface,
+divided by the force scale `sum tau + |F_tip| + weight + EI / L^2` and by that times `L`.
+"""
+
+import equinox as eqx
+import jax
+import jax.lax as lax
+import jax.numpy as jnp
+import diffrax as dfx
+import numpy as np
+from jaxtyping import Array, Float
+
+from .._equilibrium import AbstractEquilibriumModel
+from .._lie import identity_quat, quat_to_rot, transform
+from ._segment import FlexibleSegment, RigidSegment
+from ._vector_field import rod_derivatives, tendon_tangents
+
+_E3 = jnp.array([0.0, 0.0, 1.0])
+
+
+class RK4(eqx.Module):
+    """The classical fourth-order Runge-Kutta method, as a diffrax Butcher tableau."""
+
+    tableau = dfx.ButcherTableau(
+        c=np.array([0.5, 0.5, 1.0]),
+        b_sol=np.array([1 / 6, 1 / 3, 1 / 3, 1 / 6]),
+        b_error=np.zeros(4),
+        a_lower=(np.array([0.5]), np.array([0.0, 0.5]), np.array([0.0, 0.0, 1.0])),
+    )
+
+
+class RodLoads(eqx.Module):
+    """Actuation and external loads of a rod robot.
+
+    **Arguments:**
+
+    - `tensions`: `(tendons,)` tendon tensions [N], positive pulling, >= 0.
+    - `tip_force`: `(3,)` force at the tip [N], base frame, fixed direction.
+    - `tip_moment`: `(3,)` moment at the tip [N m], base frame.
+    """
+
+    tensions: Float[Array, " tendons"] = eqx.field(converter=jnp.asarray)
+    tip_force: Float[Array, "3"] = eqx.field(
+        default_factory=lambda: jnp.zeros(3), converter=jnp.asarray
+    )
+    tip_moment: Float[Array, "3"] = eqx.field(
+        default_factory=lambda: jnp.zeros(3), converter=jnp.asarray
+    )
+
+
+class RodOutputs(eqx.Module):
+    """The shape of a rod robot at equilibrium (SI units, base frame).
+
+    - `tip_position` (3,), `tip_rotation` (3, 3): the tip frame (after rigid segments).
+    - `node_arclength` (nodes,): reference arc length of each backbone node [m].
+    - `node_positions` (nodes, 3), `node_rotations` (nodes, 3, 3): the backbone at the
+      integration grid (base first; every fixed step of every segment, and the ends of
+      rigid segments).
+    - `disk_frames` (disks, 4, 4): homogeneous frames of the base disk and of every disk.
+    - `tendon_lengths` (tendons,): deformed path length of each tendon from the base to
+      its termination [m]; `tendon_displacements`: reference minus deformed length
+      (positive = pulled in).
+    - `base_force`, `base_moment` (3,): internal force and moment of the backbone at the
+      base [N, N m].
+    - `base_tendon_tangents` (tendons, 3): unit tangents of the tendons leaving the base.
+    """
+
+    tip_position: Float[Array, "3"]
+    tip_rotation: Float[Array, "3 3"]
+    node_arclength: Float[Array, " nodes"]
+    node_positions: Float[Array, "nodes 3"]
+    node_rotations: Float[Array, "nodes 3 3"]
+    disk_frames: Float[Array, "disks 4 4"]
+    tendon_lengths: Float[Array, " tendons"]
+    tendon_displacements: Float[Array, " tendons"]
+    base_force: Float[Array, "3"]
+    base_moment: Float[Array, "3"]
+    base_tendon_tangents: Float[Array, "tendons 3"]
+
+
+def _unit(x, eps=1e-300):
+    n = jnp.linalg.norm(x, axis=-1, keepdims=True)
+    return x / jnp.maximum(n, eps), n[..., 0]
+
+
+class TendonRobot(AbstractEquilibriumModel):
+    """A tendon-driven continuum robot modelled as a Cosserat rod (Rucker & Webster 2011).
+
+    **Arguments:**
+
+    - `segments`: a tuple of `FlexibleSegment` and `RigidSegment`, base first; the first
+      is flexible.
+    - `termination`: for each tendon, the index in `segments` of the flexible segment at
+      whose end it is fixed (static).
+    - `gravity`: `(3,)` gravitational acceleration in the base frame [m/s^2].
+    - `tip_mass` [kg], `tip_center_of_mass` (3,) [m, in the tip frame]: a rigid body at
+      the tip (seed 001 eq. 24).
+    - `disk_gravity`: `"discrete"` (disk weights as point loads, integrated piecewise) or
+      `"averaged"` (smeared into the backbone's weight per length, seed 001 eq. 23).
+    - `interface_iterations`: Newton steps on the balance at each interface (static).
+    - `solver`: any explicit Runge-Kutta method with a diffrax `tableau` (e.g.
+      `diffrax.Tsit5()`) taking the fixed steps (static; default classical `RK4()`,
+      which is about twice as fast per step as Tsit5 under Newton's forward mode here).
+    - `max_tension`: `(tendons,)` upper end of each tendon's tension range [N], used by
+      workspace sampling; not a constraint of the equilibrium.
+    """
+
+    segments: tuple
+    termination: tuple[int, ...] = eqx.field(static=True)
+    gravity: Float[Array, "3"] = eqx.field(
+        default_factory=lambda: jnp.zeros(3), converter=jnp.asarray
+    )
+    tip_mass: Float[Array, ""] = eqx.field(default=0.0, converter=jnp.asarray)
+    tip_center_of_mass: Float[Array, "3"] = eqx.field(
+        default_factory=lambda: jnp.zeros(3), converter=jnp.asarray
+    )
+    max_tension: Float[Array, " tendons"] | None = eqx.field(default=None)
+    disk_gravity: str = eqx.field(default="discrete", static=True)
+    solver: eqx.Module = eqx.field(default_factory=RK4, static=True)
+    interface_iterations: int = eqx.field(default=2, static=True)
+
+    def __check_init__(self):
+        segs = self.segments
+        if not isinstance(segs, tuple) or len(segs) == 0:
+            raise ValueError("TendonRobot.segments must be a non-empty tuple of segments.")
+        if not isinstance(segs[0], FlexibleSegment):
+            raise ValueError("TendonRobot.segments[0] must be a FlexibleSegment.")
+        for j, seg in enumerate(segs):
+            if not isinstance(seg, (FlexibleSegment, RigidSegment)):
+                raise ValueError(
+                    f"TendonRobot.segments[{j}] is a {type(seg).__name__}; expected "
+                    "FlexibleSegment or RigidSegment."
+                )
+        flex = [s for s in segs if isinstance(s, FlexibleSegment)]
+        counts = {s.routing.num_tendons for s in flex}
+        if len(counts) != 1:
+            raise ValueError(
+                "Every FlexibleSegment.routing must give offsets for all tendons of the "
+                f"robot; got tendon counts {sorted(counts)}."
+            )
+        (num,) = counts
+        if len(self.termination) != num:
+            raise ValueError(
+                f"TendonRobot.termination has {len(self.termination)} entries for {num} tendons."
+            )
+        for i, j in enumerate(self.termination):
+            if not (0 <= j < len(segs)) or not isinstance(segs[j], FlexibleSegment):
+                raise ValueError(
+                    f"TendonRobot.termination[{i}] = {j} is not the index of a FlexibleSegment."
+                )
+        if self.disk_gravity not in ("discrete", "averaged"):
+            raise ValueError(
+                f"TendonRobot.disk_gravity must be 'discrete' or 'averaged', got {self.disk_gravity!r}."
+            )
+        if self.gravity.shape != (3,):
+            raise ValueError(f"TendonRobot.gravity must have shape (3,), got {self.gravity.shape}.")
+        if self.tip_center_of_mass.shape != (3,):
+            raise ValueError("TendonRobot.tip_center_of_mass must have shape (3,).")
+
+    # ---- structure -------------------------------------------------------------------
+
+    @property
+    def num_tendons(self) -> int:
+        return self.segments[0].routing.num_tendons
+
+    @property
+    def num_disks(self) -> int:
+        """Disks including the base disk."""
+        return 1 + sum(s.num_disks for s in self.segments if isinstance(s, FlexibleSegment))
+
+    @property
+    def length(self):
+        return sum(s.length for s in self.segments)
+
+    def _active(self, j):
+        """Mask of tendons present in segment `j` (static)."""
+        return jnp.array([float(j <= t) for t in self.termination])
+
+    def _scales(self, loads):
+        first = self.segments[0]
+        length = self.length
+        ei = first.k_bt[0]
+        f_unknown = ei / length**2
+        weight = jnp.abs(self.tip_mass)
+        for seg in self.segments:
+            if isinstance(seg, FlexibleSegment):
+                weight = weight + seg.density * seg.area * seg.length + seg.num_disks * seg.disk_mass
+            else:
+                weight = weight + seg.mass
+        weight = weight * jnp.linalg.norm(self.gravity)
+        f_res = (
+            f_unknown
+            + jnp.sum(jnp.abs(loads.tensions))
+            + jnp.linalg.norm(loads.tip_force)
+            + jnp.linalg.norm(loads.tip_moment) / length
+            + weight
+        )
+        return f_unknown, length, f_res
+
+    # ---- the equilibrium-model interface -----------------------------------------------
+
+    def initial_guess(self, phi):
+        return jnp.zeros(6, dtype=jnp.result_type(float))
+
+    def check_actuation(self, phi: RodLoads) -> RodLoads:
+        num = self.num_tendons
+        if phi.tensions.shape != (num,):
+            raise ValueError(
+                f"RodLoads.tensions must have shape ({num},) for this robot, got "
+                f"{phi.tensions.shape}."
+            )
+        for name in ("tip_force", "tip_moment"):
+            if getattr(phi, name).shape != (3,):
+                raise ValueError(f"RodLoads.{name} must have shape (3,), got {getattr(phi, name).shape}.")
+        tensions = eqx.error_if(
+            phi.tensions, ~jnp.all(jnp.isfinite(phi.tensions)), "RodLoads.tensions must be finite."
+        )
+        tensions = eqx.error_if(
+            tensions,
+            jnp.any(tensions < 0),
+            "RodLoads.tensions must be >= 0: a tendon can pull, not push.",
+        )
+        tip_force = eqx.error_if(
+            phi.tip_force, ~jnp.all(jnp.isfinite(phi.tip_force)), "RodLoads.tip_force must be finite."
+        )
+        tip_moment = eqx.error_if(
+            phi.tip_moment,
+            ~jnp.all(jnp.isfinite(phi.tip_moment)),
+            "RodLoads.tip_moment must be finite.",
+        )
+        return RodLoads(tensions, tip_force, tip_moment)
+
+    def residual(self, v, phi):
+        tip, _ = self._shoot(v, phi, record=False)
+        return tip
+
+    def outputs(self, v, phi):
+        _, out = self._shoot(v, phi, record=True)
+        return out
+
+    # ---- shooting ----------------------------------------------------------------------
+
+    def _integrate(self, seg, s0, y, tensions, present, f_dist, length, num_steps, record):
+        """Integrate `seg` over local arc length `[s0, s0 + length]` in `num_steps` fixed
+        Tsit5 steps. Also integrates the deformed and reference path lengths of the
+        tendons `present` in the segment."""
+
+        def field(sigma, state, args):
+            p, h, v, u, _, _ = state
+            s = s0 + sigma * length
+            dp, dh, dv, du, q = rod_derivatives(seg, s, p, h, v, u, tensions, f_dist)
+            if not record:
+                # Path lengths are outputs only; the residual needs none of them.
+                zero = jnp.zeros_like(state[4])
+                return tuple(length * x for x in (dp, dh, dv, du)) + (zero, zero)
+            r, dr, _ = seg.routing.derivatives(s)
+            q0 = tendon_tangents(_E3.astype(v.dtype), seg.precurvature, r, dr)
+            dl = present * jnp.linalg.norm(q, axis=-1)
+            dl0 = present * jnp.linalg.norm(q0, axis=-1)
+            return tuple(length * x for x in (dp, dh, dv, du, dl, dl0))
+
+        # Fixed steps of the Butcher tableau of a diffrax explicit Runge-Kutta method
+        # (Tsit5 by default), with the stages unrolled inside our own `lax.scan`. Newton
+        # differentiates this integration in forward mode and the implicit function
+        # theorem transposes that JVP (reverse mode); a scan supports both natively.
+        # Measured on rao2021 (2 cores, float64): `diffeqsolve` with DirectAdjoint took
+        # 126 ms per solve and 53 s to compile; diffrax's own `step` in a scan (its stage
+        # loop must be `scan_kind="bounded"` to transpose) 78 ms and 18 s; this, below.
+        tableau = self.solver.tableau
+        c = [0.0] + [float(x) for x in tableau.c]
+        a = [[float(x) for x in row] for row in tableau.a_lower]
+        b = [float(x) for x in tableau.b_sol]
+        # Stages that feed neither the solution nor a later stage (the error-estimate
+        # stage of FSAL methods) are skipped.
+        num_stages = max(i for i, bi in enumerate(b) if bi != 0.0) + 1
+        dt = 1.0 / num_steps
+
+        def step(y, k):
+            t0 = k * dt
+            ks = []
+            for i in range(num_stages):
+                if i == 0:
+                    yi = y
+                else:
+                    yi = jax.tree_util.tree_map(
+                        lambda y0, *kk: y0 + dt * sum(aij * kj for aij, kj in zip(a[i - 1], kk) if aij != 0.0),
+                        y,
+                        *ks,
+                    )
+                ks.append(field(t0 + c[i] * dt, yi, None))
+            y = jax.tree_util.tree_map(
+                lambda y0, *kk: y0 + dt * sum(bi * ki for bi, ki in zip(b, kk) if bi != 0.0), y, *ks
+            )
+            return y, (y if record else None)
+
+        last, ys = lax.scan(step, y, jnp.arange(num_steps, dtype=y[0].dtype))
+        p, h, v, u, lt, l0 = last
+        # Re-normalise the quaternion at every piece end.
+        last = (p, h / jnp.linalg.norm(h), v, u, lt, l0)
+        return last, (ys if record else None)
+
+    def _interface(
+        self, y, seg_a, s_a, tensions, before, after, rigid, seg_b, s_b, tip_loads, weight
+    ):
+        """Apply the point loads at an interface after segment `seg_a` (at its local arc
+        length `s_a`), through the rigid segments `rigid` (possibly none), into `seg_b`
+        at its local arc length `s_b` (or the tip if `seg_b is None`). Returns the new state, or the tip residual
+        wrench `(n+ - F_tip, m+ - M_tip)` in world coordinates if at the tip.
+
+        `before`/`after`: masks of tendons present before and after the interface;
+        `weight`: a point force at the backbone (a disk's weight) [N].
+        """
+        p, h, v, u, lt, l0 = y
+        dtype = v.dtype
+        e3 = _E3.astype(dtype)
+        R = quat_to_rot(h)
+        n_minus = R @ (seg_a.k_se * (v - e3))
+        m_minus = R @ (seg_a.k_bt * (u - seg_a.precurvature))
+        r_a, dr_a, _ = seg_a.routing.derivatives(s_a)
+        t_minus, _ = _unit((R @ tendon_tangents(v, u, r_a, dr_a).T).T)
+        x_a = (R @ r_a.T).T
+
+        # Rigid chain: straight along the local z axis, frames unrotated.
+        length = jnp.zeros((), dtype)
+        force = weight  # sum of point forces
+        moment = jnp.zeros(3, dtype)  # sum of their moments about p
+        g = self.gravity.astype(dtype)
+        for rs in rigid:
+            w = rs.mass * g
+            c = R @ (rs.center_of_mass + length * e3)
+            force = force + w
+            moment = moment + jnp.cross(c, w)
+            length = length + rs.length
+        dp = R @ (length * e3)
+        if seg_b is None:
+            w = self.tip_mass * g
+            c = dp + R @ self.tip_center_of_mass
+            force = force + w + tip_loads[0]
+            moment = moment + jnp.cross(c, w) + tip_loads[1] + jnp.cross(dp, tip_loads[0])
+            r_b = r_a
+            dr_b = jnp.zeros_like(r_a)
+        else:
+            r_b, dr_b, _ = seg_b.routing.derivatives(jnp.asarray(s_b, dtype))
+        x_b = dp + (R @ r_b.T).T
+        # Direction of each tendon through the rigid chain (zero if the chain has no
+        # length and the holes coincide, where its terms cancel).
+        e, chain = _unit(x_b - x_a, eps=1e-30)
+        e = jnp.where((chain > 0)[:, None], e, 0.0)
+        chain_length = jnp.where(after > 0, chain, 0.0)
+        pass_through = after * tensions
+        f_a = pass_through[:, None] * e - (before * tensions)[:, None] * t_minus
+        force = force + jnp.sum(f_a, axis=0)
+        moment = moment + jnp.sum(jnp.cross(x_a, f_a), axis=0)
+
+        def wrench_after(t_plus):
+            f_b = pass_through[:, None] * (t_plus - e)
+            n_plus = n_minus - force - jnp.sum(f_b, axis=0)
+            m_plus = (
+                m_minus
+                - moment
+                - jnp.sum(jnp.cross(x_b, f_b), axis=0)
+                - jnp.cross(dp, n_plus)
+            )
+            return n_plus, m_plus
+
+        if seg_b is None:
+            n_plus, m_plus = wrench_after(jnp.zeros_like(t_minus))
+            return n_plus, m_plus
+
+        def strains(z):
+            v_b = e3 + R.T @ z[:3] / seg_b.k_se
+            u_b = seg_b.precurvature + R.T @ z[3:] / seg_b.k_bt
+            return v_b, u_b
+
+        def wrench_map(z):
+            v_b, u_b = strains(z)
+            t_plus, _ = _unit((R @ tendon_tangents(v_b, u_b, r_b, dr_b).T).T)
+            return jnp.concatenate(wrench_after(t_plus))
+
+        # z = wrench_map(z) is the interface balance. One fixed-point sweep from the
+        # incoming tangents, then Newton steps (the map is nearly constant, so two steps
+        # reach rounding; plain sweeps contract only by about 0.1 each).
+        z = wrench_map(jnp.concatenate(wrench_after(t_minus)))
+        eye = jnp.eye(6, dtype=dtype)
+        for _ in range(self.interface_iterations):
+            g = z - wrench_map(z)
+            z = z - jnp.linalg.solve(eye - jax.jacfwd(wrench_map)(z), g)
+        v_b, u_b = strains(z)
+        y_new = (p + dp, h, v_b, u_b, lt + chain_length, l0 + chain_length)
+        return y_new
+
+    def _shoot(self, v0, phi, record):
+        dtype = jnp.result_type(v0.dtype, float)
+        f_unknown, length_total, f_res = self._scales(phi)
+        first = self.segments[0]
+        n0 = v0[:3] * f_unknown
+        m0 = v0[3:] * f_unknown * length_total
+        e3 = _E3.astype(dtype)
+        num = self.num_tendons
+        zeros_t = jnp.zeros(num, dtype)
+        y = (
+            jnp.zeros(3, dtype),
+            identity_quat(dtype),
+            e3 + n0 / first.k_se,
+            first.precurvature + m0 / first.k_bt,
+            zeros_t,
+            zeros_t,
+        )
+        r0, dr0, _ = first.routing.derivatives(jnp.zeros((), dtype))
+        base_tangents, _ = _unit(tendon_tangents(y[2], y[3], r0, dr0))
+        g = self.gravity.astype(dtype)
+        tensions = phi.tensions
+        tip_loads = (phi.tip_force, phi.tip_moment)
+
+        nodes_s, nodes_p, nodes_h, disks = [jnp.zeros(1, dtype)], [y[0][None]], [y[1][None]], [
+            (y[0], y[1])
+        ]
+        s_offset = jnp.zeros((), dtype)
+        segs = self.segments
+        j = 0
+        tip = None
+        while j < len(segs):
+            seg = segs[j]
+            before = self._active(j)
+            tens = tensions * before
+            # Next flexible segment and the rigid ones in between.
+            k = j + 1
+            rigid = []
+            while k < len(segs) and isinstance(segs[k], RigidSegment):
+                rigid.append(segs[k])
+                k += 1
+            seg_b = segs[k] if k < len(segs) else None
+            after = self._active(k) if seg_b is not None else jnp.zeros(num)
+
+            line_weight = seg.density * seg.area
+            disk_weight = seg.disk_mass
+            if self.disk_gravity == "averaged":
+                line_weight = line_weight + seg.num_disks * seg.disk_mass / seg.length
+                disk_weight = jnp.zeros_like(disk_weight)
+            f_dist = line_weight * g
+            h_len = seg.length / seg.num_disks
+
+            if self.disk_gravity == "averaged":
+                y, ys = self._integrate(
+                    seg, 0.0, y, tens, before, f_dist, seg.length, seg.num_steps, record
+                )
+            else:
+
+                def piece(y, i, seg=seg, tens=tens, before=before, f_dist=f_dist, w=disk_weight):
+                    h_len = seg.length / seg.num_disks
+                    y, ys = self._integrate(
+                        seg, i * h_len, y, tens, before, f_dist, h_len, seg.steps_per_disk, record
+                    )
+                    # The disk at the end of this piece: its weight, tendons pass through.
+                    y = self._interface(
+                        y, seg, (i + 1) * h_len, tens, before, before, (), seg, (i + 1) * h_len, None, w * g
+                    )
+                    return y, ys
+
+                y, ys = lax.scan(piece, y, jnp.arange(seg.num_disks, dtype=dtype))
+                if record:
+                    ys = jax.tree_util.tree_map(lambda x: x.reshape((-1,) + x.shape[2:]), ys)
+
+            if record:
+                steps = jnp.arange(1, seg.num_steps + 1, dtype=dtype)
+                nodes_s.append(s_offset + seg.length * steps / seg.num_steps)
+                nodes_p.append(ys[0])
+                nodes_h.append(ys[1])
+                idx = jnp.arange(1, seg.num_disks + 1) * seg.steps_per_disk - 1
+                disks.append((ys[0][idx], ys[1][idx]))
+            s_offset = s_offset + seg.length
+            res = self._interface(
+                y, seg, seg.length, tens, before, after, rigid, seg_b, 0.0, tip_loads,
+                jnp.zeros(3, dtype),
+            )
+            chain = sum((rs.length for rs in rigid), jnp.zeros((), dtype))
+            if seg_b is None:
+                tip = res
+            else:
+                y = res
+                if record and rigid:
+                    s_offset = s_offset + chain
+                    nodes_s.append(s_offset[None])
+                    nodes_p.append(y[0][None])
+                    nodes_h.append(y[1][None])
+            j = k
+
+        n_tip, m_tip = tip
+        residual = jnp.concatenate([n_tip / f_res, m_tip / (f_res * length_total)])
+        if not record:
+            return residual, None
+        R_tip = quat_to_rot(y[1])
+        p_tip = y[0] + R_tip @ (chain * e3)
+        node_s = jnp.concatenate(nodes_s)
+        node_p = jnp.concatenate(nodes_p)
+        node_R = quat_to_rot(jnp.concatenate(nodes_h))
+        if rigid:
+            node_s = jnp.concatenate([node_s, (s_offset + chain)[None]])
+            node_p = jnp.concatenate([node_p, p_tip[None]])
+            node_R = jnp.concatenate([node_R, R_tip[None]])
+        disk_p = jnp.concatenate([jnp.atleast_2d(d[0]) for d in disks])
+        disk_R = quat_to_rot(jnp.concatenate([jnp.atleast_2d(d[1]) for d in disks]))
+        out = RodOutputs(
+            tip_position=p_tip,
+            tip_rotation=R_tip,
+            node_arclength=node_s,
+            node_positions=node_p,
+            node_rotations=node_R,
+            disk_frames=transform(disk_R, disk_p),
+            tendon_lengths=y[4],
+            tendon_displacements=y[5] - y[4],
+            base_force=n0,
+            base_moment=m0,
+            base_tendon_tangents=base_tangents,
+        )
+        return residual, out

@@ -1,0 +1,112 @@
+"""Segments of a rod robot: flexible Cosserat segments and rigid segments between them."""
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ._routing import AbstractRouting
+
+
+def _scalar(x):
+    return jnp.asarray(x, dtype=float)
+
+
+class FlexibleSegment(eqx.Module):
+    """A Cosserat rod segment: a shearable, extensible backbone with disks (eyelets).
+
+    **Arguments:**
+
+    - `length`: reference arc length [m].
+    - `youngs_modulus`: E [Pa].
+    - `shear_modulus`: G [Pa] (for an isotropic material E / (2 (1 + nu))).
+    - `outer_radius`, `inner_radius`: backbone cross-section radii [m]; `inner_radius = 0`
+      for a solid rod. Stiffnesses: K_se = diag(GA, GA, EA), K_bt = diag(EI, EI, 2GI).
+    - `routing`: offsets of *all* tendons of the robot in this segment's body frame
+      (tendons that ended before this segment are ignored).
+    - `density`: backbone density [kg/m^3] (distributed weight rho A g).
+    - `disk_mass`: mass of each disk [kg]; disks sit at the ends of `num_disks` equal
+      intervals, the last one at the segment end.
+    - `precurvature`: body-frame curvature u* of the unloaded segment [1/m].
+    - `num_disks`: number of disks (static). Also the number of pieces between which
+      discrete disk weights are applied.
+    - `steps_per_disk`: fixed integration steps per disk interval (static); the backbone
+      nodes of the outputs are these steps.
+    """
+
+    length: Float[Array, ""] = eqx.field(converter=_scalar)
+    youngs_modulus: Float[Array, ""] = eqx.field(converter=_scalar)
+    shear_modulus: Float[Array, ""] = eqx.field(converter=_scalar)
+    outer_radius: Float[Array, ""] = eqx.field(converter=_scalar)
+    routing: AbstractRouting
+    inner_radius: Float[Array, ""] = eqx.field(default=0.0, converter=_scalar)
+    density: Float[Array, ""] = eqx.field(default=0.0, converter=_scalar)
+    disk_mass: Float[Array, ""] = eqx.field(default=0.0, converter=_scalar)
+    precurvature: Float[Array, "3"] = eqx.field(
+        default_factory=lambda: jnp.zeros(3), converter=jnp.asarray
+    )
+    num_disks: int = eqx.field(default=1, static=True)
+    steps_per_disk: int = eqx.field(default=5, static=True)
+
+    def __check_init__(self):
+        if self.num_disks < 1:
+            raise ValueError(f"FlexibleSegment.num_disks must be >= 1, got {self.num_disks}.")
+        if self.steps_per_disk < 1:
+            raise ValueError(
+                f"FlexibleSegment.steps_per_disk must be >= 1, got {self.steps_per_disk}."
+            )
+        if self.precurvature.shape != (3,):
+            raise ValueError(
+                f"FlexibleSegment.precurvature must have shape (3,), got {self.precurvature.shape}."
+            )
+
+    @property
+    def area(self):
+        return jnp.pi * (self.outer_radius**2 - self.inner_radius**2)
+
+    @property
+    def second_moment(self):
+        return 0.25 * jnp.pi * (self.outer_radius**4 - self.inner_radius**4)
+
+    @property
+    def k_se(self) -> Float[Array, "3"]:
+        """Diagonal of the shear/extension stiffness [N]."""
+        ga = self.shear_modulus * self.area
+        return jnp.stack([ga, ga, self.youngs_modulus * self.area])
+
+    @property
+    def k_bt(self) -> Float[Array, "3"]:
+        """Diagonal of the bending/torsion stiffness [N m^2]."""
+        ei = self.youngs_modulus * self.second_moment
+        return jnp.stack([ei, ei, 2.0 * self.shear_modulus * self.second_moment])
+
+    @property
+    def num_steps(self) -> int:
+        return self.num_disks * self.steps_per_disk
+
+
+class RigidSegment(eqx.Module):
+    """A rigid, straight piece along the local z axis (seed 001 eq. 4); tendons run
+    straight through it from the exit holes of the previous segment to the entry holes of
+    the next one.
+
+    **Arguments:**
+
+    - `length`: [m].
+    - `mass`: [kg].
+    - `center_of_mass`: in the frame at the segment's start [m]; default its midpoint.
+    """
+
+    length: Float[Array, ""]
+    mass: Float[Array, ""]
+    center_of_mass: Float[Array, "3"]
+
+    def __init__(self, length, mass=0.0, center_of_mass=None):
+        self.length = _scalar(length)
+        self.mass = _scalar(mass)
+        if center_of_mass is None:
+            center_of_mass = jnp.stack([jnp.zeros(()), jnp.zeros(()), 0.5 * self.length])
+        self.center_of_mass = jnp.asarray(center_of_mass, dtype=float)
+        if self.center_of_mass.shape != (3,):
+            raise ValueError(
+                f"RigidSegment.center_of_mass must have shape (3,), got {self.center_of_mass.shape}."
+            )
