@@ -132,37 +132,39 @@ def _attempt(model, phi, guess, solver, max_steps, tol):
 
 
 def _primal(inputs):
+    """Direct solve from the guess, then, if it failed, adaptive load continuation from
+    the unloaded state; one loop, so the root find is traced (and compiled) once."""
     model, phi, guess, static, _ = inputs
     solver, max_steps, max_continuation, tol = static.value
-    value, ok, steps = _attempt(model, phi, guess, solver, max_steps, tol)
-
-    # Adaptive load continuation from the unloaded state. Each element of a vmapped
-    # batch runs it only if its own direct solve failed (the while loop masks the rest).
-    lam0 = jnp.zeros((), value.dtype)
-    start = model.initial_guess(model.homotopy(phi, lam0))
-    init = (lam0, jnp.asarray(0.25, value.dtype), start, ok, steps, jnp.array(0), jnp.array(0))
+    dtype = guess.dtype
+    zero = jnp.zeros((), dtype)
+    start = model.initial_guess(model.homotopy(phi, zero))
+    # State: (lam, step, y, done, steps, tries, accepted, direct). The first pass tries
+    # the full load (lam = 1) from the guess; on failure we restart from lam = 0.
+    init = (zero, jnp.ones((), dtype), guess, jnp.array(False), jnp.array(0), jnp.array(0),
+            jnp.array(0), jnp.array(True))
 
     def cond(carry):
-        lam, step, _, done, _, tries, _ = carry
-        return (~done) & (tries < max_continuation) & (step > 1e-4)
+        _, step, _, done, _, tries, _, _ = carry
+        return (~done) & (tries <= max_continuation) & (step > 1e-4)
 
     def body(carry):
-        lam, step, y, _, nsteps, tries, accepted = carry
+        lam, step, y, _, nsteps, tries, accepted, direct = carry
         lam_try = jnp.minimum(lam + step, 1.0)
         y_new, good, k = _attempt(
             model, model.homotopy(phi, lam_try), y, solver, max_steps, tol
         )
-        lam = jnp.where(good, lam_try, lam)
-        y = jnp.where(good, y_new, y)
-        step = jnp.where(good, 2.0 * step, 0.5 * step)
         done = good & (lam_try >= 1.0)
-        return lam, step, y, done, nsteps + k, tries + 1, accepted + good.astype(int)
+        # After a failed direct attempt: back to the unloaded state with a quarter step.
+        restart = direct & ~good
+        lam = jnp.where(good, lam_try, jnp.where(restart, zero, lam))
+        y = jnp.where(good, y_new, jnp.where(restart, start, y))
+        step = jnp.where(good, 2.0 * step, jnp.where(restart, 0.25, 0.5 * step))
+        accepted = accepted + (good & ~direct).astype(int)
+        return lam, step, y, done, nsteps + k, tries + 1, accepted, jnp.array(False)
 
-    _, _, y_c, ok_c, steps, _, accepted = lax.while_loop(cond, body, init)
-    value = jnp.where(ok, value, y_c)
-    converged = ok | ok_c
-    used = jnp.where(ok, 0, accepted)
-    return value, (converged, ok, steps, used)
+    _, _, value, converged, steps, _, accepted, _ = lax.while_loop(cond, body, init)
+    return value, (converged, steps, accepted)
 
 
 def _rewrite(value, _, inputs):
@@ -221,7 +223,7 @@ def solve(
     if solver is None:
         solver = optx.Newton(rtol=0.1 * tol, atol=0.1 * tol)
     static = _Static((solver, max_steps, max_continuation_steps, tol))
-    value, (converged, _, steps, used) = optx.ImplicitAdjoint(
+    value, (converged, steps, used) = optx.ImplicitAdjoint(
         linear_solver=lx.LU()
     ).apply(_primal, _rewrite, (model, phi, guess, static), frozenset())
     norm = _residual_norm(model, lax.stop_gradient(value), phi)

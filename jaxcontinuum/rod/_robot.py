@@ -118,6 +118,12 @@ class TendonRobot(AbstractEquilibriumModel):
     - `disk_gravity`: `"discrete"` (disk weights as point loads, integrated piecewise) or
       `"averaged"` (smeared into the backbone's weight per length, seed 001 eq. 23).
     - `interface_iterations`: Newton steps on the balance at each interface (static).
+    - `pass_through_loads`: whether tendons passing an interface load it where their
+      tangent turns (static; default True, which makes every solution satisfy global
+      equilibrium). False is the convention of Rucker & Webster (2011) and of
+      tdcr-modeling (only terminating tendons load an interface), whose solutions miss
+      global equilibrium by tau |t+ - t-| per pass (about 1e-4 N at 5 N) and whose tips
+      differ from ours by up to ~0.2 mm on rao2021 when a tip force twists the rod.
     - `solver`: any explicit Runge-Kutta method with a diffrax `tableau` (e.g.
       `diffrax.Tsit5()`) taking the fixed steps (static; default classical `RK4()`,
       which is about twice as fast per step as Tsit5 under Newton's forward mode here).
@@ -138,6 +144,7 @@ class TendonRobot(AbstractEquilibriumModel):
     disk_gravity: str = eqx.field(default="discrete", static=True)
     solver: eqx.Module = eqx.field(default_factory=RK4, static=True)
     interface_iterations: int = eqx.field(default=2, static=True)
+    pass_through_loads: bool = eqx.field(default=True, static=True)
 
     def __check_init__(self):
         segs = self.segments
@@ -240,6 +247,25 @@ class TendonRobot(AbstractEquilibriumModel):
             jnp.any(tensions < 0),
             "RodLoads.tensions must be >= 0: a tendon can pull, not push.",
         )
+        # Parameters may be traced (under grad or vmap over robots): check them here too,
+        # attached to the tensions so that the check is part of the computation.
+        for j, seg in enumerate(self.segments):
+            if isinstance(seg, FlexibleSegment):
+                bad = ~(
+                    (seg.length > 0)
+                    & (seg.youngs_modulus > 0)
+                    & (seg.shear_modulus > 0)
+                    & (seg.outer_radius > seg.inner_radius)
+                    & (seg.inner_radius >= 0)
+                )
+            else:
+                bad = ~(seg.length > 0)
+            tensions = eqx.error_if(
+                tensions,
+                bad,
+                f"TendonRobot.segments[{j}]: length, moduli and radii must be positive "
+                "(and inner_radius < outer_radius).",
+            )
         tip_force = eqx.error_if(
             phi.tip_force, ~jnp.all(jnp.isfinite(phi.tip_force)), "RodLoads.tip_force must be finite."
         )
@@ -367,8 +393,14 @@ class TendonRobot(AbstractEquilibriumModel):
         e, chain = _unit(x_b - x_a, eps=1e-30)
         e = jnp.where((chain > 0)[:, None], e, 0.0)
         chain_length = jnp.where(after > 0, chain, 0.0)
-        pass_through = after * tensions
-        f_a = pass_through[:, None] * e - (before * tensions)[:, None] * t_minus
+        if self.pass_through_loads:
+            pass_through = after * tensions
+            f_a = pass_through[:, None] * e - (before * tensions)[:, None] * t_minus
+        else:
+            # The convention of Rucker & Webster (2011) and tdcr-modeling: only tendons
+            # that end here load the interface.
+            pass_through = jnp.zeros_like(tensions)
+            f_a = -((before - after) * tensions)[:, None] * t_minus
         force = force + jnp.sum(f_a, axis=0)
         moment = moment + jnp.sum(jnp.cross(x_a, f_a), axis=0)
 

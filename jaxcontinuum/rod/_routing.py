@@ -69,8 +69,8 @@ class StraightRouting(AbstractRouting):
 def straight(radius, angles) -> StraightRouting:
     """Straight routing at one pitch radius [m] and the given angles [rad] about z
     (angle 0 on the body x axis, pi/2 on y)."""
-    radius = jnp.broadcast_to(jnp.asarray(radius, dtype=float), jnp.shape(angles))
     angles = jnp.asarray(angles, dtype=float)
+    radius = jnp.broadcast_to(jnp.asarray(radius, dtype=float), angles.shape)
     offsets = jnp.stack(
         [radius * jnp.cos(angles), radius * jnp.sin(angles), jnp.zeros_like(angles)], -1
     )

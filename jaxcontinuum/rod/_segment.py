@@ -1,7 +1,9 @@
 """Segments of a rod robot: flexible Cosserat segments and rigid segments between them."""
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from ._routing import AbstractRouting
@@ -9,6 +11,21 @@ from ._routing import AbstractRouting
 
 def _scalar(x):
     return jnp.asarray(x, dtype=float)
+
+
+def _known(x):
+    """The value of `x` if it is concrete (not traced), else None."""
+    if isinstance(x, jax.core.Tracer):
+        return None
+    return np.asarray(x)
+
+
+def check_positive(owner: str, **fields):
+    """Eager `ValueError` for concrete non-positive or non-finite values."""
+    for name, value in fields.items():
+        v = _known(value)
+        if v is not None and not (np.all(np.isfinite(v)) and np.all(v > 0)):
+            raise ValueError(f"{owner}.{name} must be positive and finite, got {v}.")
 
 
 class FlexibleSegment(eqx.Module):
@@ -31,6 +48,8 @@ class FlexibleSegment(eqx.Module):
       discrete disk weights are applied.
     - `steps_per_disk`: fixed integration steps per disk interval (static); the backbone
       nodes of the outputs are these steps.
+    - `disk_radius`: outer radius of the disks [m], or None; tendon offsets must lie
+      inside it.
     """
 
     length: Float[Array, ""] = eqx.field(converter=_scalar)
@@ -46,8 +65,35 @@ class FlexibleSegment(eqx.Module):
     )
     num_disks: int = eqx.field(default=1, static=True)
     steps_per_disk: int = eqx.field(default=5, static=True)
+    disk_radius: Float[Array, ""] | None = eqx.field(default=None)
 
     def __check_init__(self):
+        check_positive(
+            "FlexibleSegment",
+            length=self.length,
+            youngs_modulus=self.youngs_modulus,
+            shear_modulus=self.shear_modulus,
+            outer_radius=self.outer_radius,
+        )
+        for name in ("inner_radius", "density", "disk_mass"):
+            v = _known(getattr(self, name))
+            if v is not None and not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"FlexibleSegment.{name} must be >= 0 and finite, got {v}.")
+        inner, outer = _known(self.inner_radius), _known(self.outer_radius)
+        if inner is not None and outer is not None and inner >= outer:
+            raise ValueError(
+                f"FlexibleSegment.inner_radius ({inner}) must be below outer_radius ({outer})."
+            )
+        offsets = getattr(self.routing, "offsets_", None)
+        if self.disk_radius is not None and offsets is not None:
+            radius, off = _known(self.disk_radius), _known(offsets)
+            if radius is not None and off is not None:
+                reach = np.linalg.norm(off[:, :2], axis=-1)
+                if np.any(reach > radius):
+                    raise ValueError(
+                        f"FlexibleSegment routing offsets reach {reach.max():.6g} m, beyond "
+                        f"disk_radius = {radius:.6g} m (tendons {np.nonzero(reach > radius)[0].tolist()})."
+                    )
         if self.num_disks < 1:
             raise ValueError(f"FlexibleSegment.num_disks must be >= 1, got {self.num_disks}.")
         if self.steps_per_disk < 1:
@@ -103,6 +149,10 @@ class RigidSegment(eqx.Module):
     def __init__(self, length, mass=0.0, center_of_mass=None):
         self.length = _scalar(length)
         self.mass = _scalar(mass)
+        check_positive("RigidSegment", length=self.length)
+        m = _known(self.mass)
+        if m is not None and not (np.isfinite(m) and m >= 0):
+            raise ValueError(f"RigidSegment.mass must be >= 0 and finite, got {m}.")
         if center_of_mass is None:
             center_of_mass = jnp.stack([jnp.zeros(()), jnp.zeros(()), 0.5 * self.length])
         self.center_of_mass = jnp.asarray(center_of_mass, dtype=float)

@@ -1,0 +1,172 @@
+"""Batched solves of many actuations: chunked, padded, one compilation.
+
+`solve_batch` is model-agnostic: it takes any `AbstractEquilibriumModel` and a pytree of
+actuations whose array leaves share a leading batch axis (for a rod robot, a `RodLoads`
+with `tensions` of shape `(batch, tendons)`), and solves them with `jaxcontinuum.solve`
+under `vmap`, `chunk_size` at a time.
+
+Compilation, not solving, dominates small batches (about a minute for `rao2021` on two
+cores, against some 50 ms per solve), so every chunk is given the *same* shape: the last
+one is padded and the padding dropped afterwards. Batches smaller than a chunk are padded
+up to a power of two (at least 8), so that a session solving batches of varying small
+sizes compiles a handful of shapes, not one per size.
+"""
+
+from collections.abc import Callable, Iterator
+
+import equinox as eqx
+import jax
+import jax.tree_util as jtu
+import numpy as np
+from jaxtyping import PyTree
+
+from ._equilibrium import AbstractEquilibriumModel, solve, Solution
+
+
+# One function object for the whole process: `filter_jit` caches its compilations by the
+# model's static structure and the shapes and dtypes of the arrays, so every call with the
+# same kind of model and the same chunk size reuses one executable, whichever instance of
+# the model (its parameters are traced, not baked in).
+@eqx.filter_jit
+def _solve_chunk(model, phi):
+    return eqx.filter_vmap(lambda p: solve(model, p))(phi)
+
+
+def _batch_size(phi) -> int:
+    leaves = jtu.tree_leaves(phi)
+    if not leaves:
+        raise ValueError("solve_batch: the actuation pytree has no array leaves.")
+    sizes = {np.shape(x)[0] if np.ndim(x) > 0 else None for x in leaves}
+    if None in sizes or len(sizes) != 1:
+        shapes = [np.shape(x) for x in leaves]
+        raise ValueError(
+            "solve_batch: every array leaf of the actuation needs the same leading batch "
+            f"axis; got shapes {shapes}."
+        )
+    (size,) = sizes
+    return size
+
+
+def compiled_chunk_size(num: int, chunk_size: int) -> int:
+    """The batch shape `solve_batch` compiles for `num` actuations and `chunk_size`:
+    `chunk_size` itself for large batches, else the next power of two >= `num` (at least
+    8, at most `chunk_size`)."""
+    if chunk_size < 1:
+        raise ValueError(f"chunk_size must be >= 1, got {chunk_size}.")
+    bucket = max(8, 1 << max(num - 1, 0).bit_length())
+    return min(chunk_size, bucket)
+
+
+def iter_solve(
+    model: AbstractEquilibriumModel, phi: PyTree, chunk_size: int = 1024
+) -> Iterator[tuple[int, int, Solution]]:
+    """Solve a batch of actuations chunk by chunk, yielding as each chunk finishes.
+
+    **Arguments:**
+
+    - `model`: any `AbstractEquilibriumModel` (one model for the whole batch).
+    - `phi`: the model's actuation pytree with a leading batch axis on every array leaf.
+    - `chunk_size`: actuations per compiled call (see `compiled_chunk_size`).
+
+    **Yields:**
+
+    `(start, stop, solution)`: the `Solution` of actuations `start:stop`, as NumPy arrays
+    with the batch axis first and the padding already dropped. Use this rather than
+    `solve_batch` to keep only part of each chunk (the full outputs of a rod are a few
+    kilobytes per solve).
+    """
+    num = _batch_size(phi)
+    size = compiled_chunk_size(num, chunk_size)
+    # Slice and pad on the host: a device array would be copied once per chunk anyway.
+    phi = jtu.tree_map(np.asarray, phi)
+    for start in range(0, num, size):
+        stop = min(start + size, num)
+        pad = size - (stop - start)
+
+        def take(x, start=start, stop=stop, pad=pad):
+            x = x[start:stop]
+            if pad:
+                # Repeat the last real actuation: it is valid for the model (zeros might
+                # not be, e.g. for a model rejecting a zero load) and converges like it.
+                x = np.concatenate([x, np.repeat(x[-1:], pad, axis=0)])
+            return x
+
+        chunk = _solve_chunk(model, jtu.tree_map(take, phi))
+        chunk = jax.device_get(chunk)
+        real = stop - start
+        yield start, stop, jtu.tree_map(lambda x: np.asarray(x)[:real], chunk)
+
+
+def solve_batch(
+    model: AbstractEquilibriumModel,
+    phi: PyTree,
+    chunk_size: int = 1024,
+    progress: Callable[[int, int], None] | None = None,
+) -> Solution:
+    """Solve a batch of actuations of one model with a single compiled, vmapped solve.
+
+    **Arguments:**
+
+    - `model`: any `AbstractEquilibriumModel`.
+    - `phi`: the model's actuation pytree, every array leaf with a leading batch axis
+      (e.g. `RodLoads(tensions=(batch, tendons) [N], tip_force=(batch, 3) [N],
+      tip_moment=(batch, 3) [N m])`).
+    - `chunk_size`: actuations per compiled call. The last chunk is padded to the same
+      shape (so nothing recompiles) and the padding dropped; larger chunks vectorise
+      better, smaller ones report progress more often and bound memory.
+    - `progress`: called as `progress(done, total)` after every chunk, or `None`.
+
+    **Returns:**
+
+    The batched `Solution` (NumPy leaves, batch axis first, in the order of `phi`). Each
+    element carries its own `result`: a failed solve never fails the batch, see
+    `solution.converged`.
+    """
+    total = _batch_size(phi)
+    if total == 0:
+        raise ValueError("solve_batch: the batch is empty.")
+    chunks = []
+    for _, stop, sol in iter_solve(model, phi, chunk_size):
+        chunks.append(sol)
+        if progress is not None:
+            progress(stop, total)
+    if len(chunks) == 1:
+        return chunks[0]
+    return jtu.tree_map(lambda *xs: np.concatenate(xs, axis=0), *chunks)
+
+
+def sample_tensions(robot, n: int, seed: int = 0) -> np.ndarray:
+    """Reproducible random actuations of a tendon robot, for workspace sampling.
+
+    Each tendon is slack (0 N) with probability 1/2, else uniform in
+    `[0, robot.max_tension]`: a tendon robot rarely pulls all its tendons at once, and
+    antagonistic pulls mostly stiffen it, so this gives realistic bent shapes.
+
+    **Arguments:**
+
+    - `robot`: a model with `num_tendons` and `max_tension` `(tendons,)` [N].
+    - `n`: number of samples.
+    - `seed`: seed of `numpy.random.default_rng`; the same seed gives the same samples.
+
+    **Returns:**
+
+    `(n, tendons)` float64 tensions [N].
+    """
+    if robot.max_tension is None:
+        raise ValueError(
+            "The robot has no `max_tension`, the range workspace sampling draws tensions "
+            "from; set TendonRobot(max_tension=...) [N]."
+        )
+    if n < 0:
+        raise ValueError(f"n must be >= 0, got {n}.")
+    max_tension = np.broadcast_to(np.asarray(robot.max_tension, np.float64), (robot.num_tendons,))
+    if not np.all(np.isfinite(max_tension)) or np.any(max_tension < 0):
+        raise ValueError(f"robot.max_tension must be finite and >= 0, got {max_tension}.")
+    rng = np.random.default_rng(seed)
+    # Two whole-array draws in a fixed order: `(robot, n, seed)` pins the samples down.
+    tensions = rng.uniform(0.0, 1.0, (n, robot.num_tendons)) * max_tension
+    slack = rng.random((n, robot.num_tendons)) < 0.5
+    return np.where(slack, 0.0, tensions)
+
+
+__all__ = ["compiled_chunk_size", "iter_solve", "sample_tensions", "solve_batch"]
