@@ -15,6 +15,7 @@ import json
 import os
 import sys
 import tempfile
+import textwrap
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -447,13 +448,22 @@ the preset. Writes, in DIR:
 """ + _UNITS
 
 
+def _fill(text: str) -> str:
+    # The raw formatter keeps the epilogs' layout but does not wrap descriptions.
+    return textwrap.fill(text, width=88)
+
+
 def _parser() -> argparse.ArgumentParser:
     fmt = argparse.RawDescriptionHelpFormatter
     parser = argparse.ArgumentParser(
         prog=_PROG,
         description="Mechanics of continuum robots: equilibrium solves and workspaces.",
-        epilog="Compiling the solver takes a while (about a minute on two cores), once per "
-        "process; set JAX_COMPILATION_CACHE_DIR=DIR to reuse it across runs.\n\n" + _UNITS,
+        epilog=_fill(
+            "Each run compiles the batched solver once before solving (about a minute on "
+            "two CPU cores); inputs and output paths are checked before that."
+        )
+        + "\n\nexit status: 0 on success (cases that did not converge are reported in the "
+        "output),\n2 for invalid arguments, input or output paths.\n\n" + _UNITS,
         formatter_class=fmt,
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
@@ -462,9 +472,11 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "solve",
         help="solve the equilibria of load cases from a JSON file",
-        description="Solve the equilibrium of every load case in CASES.json (tendon "
-        "tensions [N], tip force [N], tip moment [N m]) in one batched, compiled solve, "
-        "and write tip poses and disk positions [m] to RESULTS.json.",
+        description=_fill(
+            "Solve the equilibrium of every load case in CASES.json (tendon "
+            "tensions [N], tip force [N], tip moment [N m]) in one batched, compiled solve, "
+            "and write tip poses and disk positions [m] to RESULTS.json."
+        ),
         epilog=_SOLVE_EPILOG,
         formatter_class=fmt,
     )
@@ -480,8 +492,10 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "workspace",
         help="sample random actuations and map the reachable tip positions",
-        description="Sample N random tendon actuations [N], solve them in batches with "
-        "progress, and write the tip positions [m] and a picture of the workspace [mm].",
+        description=_fill(
+            "Sample N random tendon actuations [N], solve them in batches with "
+            "progress, and write the tip positions [m] and a picture of the workspace [mm]."
+        ),
         epilog=_WORKSPACE_EPILOG,
         formatter_class=fmt,
     )

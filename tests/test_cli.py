@@ -1,0 +1,263 @@
+"""The `jaxcontinuum` command line, called in-process through `main` (so every test
+shares one compilation of the batched solve: all batches here have the compiled shape 8)
+and once through the installed console script."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+
+
+# Before jaxcontinuum makes any array (tests/conftest.py does this too, once it exists).
+jax.config.update("jax_enable_x64", True)
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import jaxcontinuum as jc  # noqa: E402
+from jaxcontinuum import _sweep  # noqa: E402
+from jaxcontinuum.cli import main  # noqa: E402
+
+
+ROBOT = "rao2021"
+
+# Three ordinary cases, then one that cannot converge (a million newtons on one tendon:
+# the solver gives up fast, with non-finite tip numbers that must become JSON nulls).
+GOOD_CASES = [
+    {"tensions": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]},
+    {"tensions": [1.0, 0.0, 0.0, 2.0, 0.0, 0.0], "tip_force": [0.1, 0.0, 0.0]},
+    {"tensions": [0.0, 3.0, 0.0, 0.0, 0.0, 1.5], "tip_moment": [0.0, 0.01, 0.0]},
+]
+FAILING_CASE = {"tensions": [1e6, 0.0, 0.0, 0.0, 0.0, 0.0]}
+
+
+def _write_cases(path: Path, cases) -> Path:
+    path.write_text(json.dumps({"cases": cases}))
+    return path
+
+
+def _loads(case) -> jc.RodLoads:
+    return jc.RodLoads(
+        np.asarray(case["tensions"], float),
+        np.asarray(case.get("tip_force", [0.0, 0.0, 0.0]), float),
+        np.asarray(case.get("tip_moment", [0.0, 0.0, 0.0]), float),
+    )
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return jc.presets.get(ROBOT)
+
+
+@pytest.fixture(scope="module")
+def solved(tmp_path_factory):
+    """One `jaxcontinuum solve` run over GOOD_CASES + FAILING_CASE (padded to 8)."""
+    tmp = tmp_path_factory.mktemp("solve")
+    cases = _write_cases(tmp / "cases.json", GOOD_CASES + [FAILING_CASE])
+    out = tmp / "results.json"
+    rc = main(["solve", ROBOT, "--input", str(cases), "--output", str(out)])
+    return rc, out
+
+
+@pytest.fixture(scope="module")
+def results(solved):
+    rc, out = solved
+    assert rc == 0
+    return json.loads(out.read_text())
+
+
+# ---- solve ---------------------------------------------------------------------------
+
+
+def test_solve_matches_direct_solve(results, robot):
+    assert results["robot"] == ROBOT
+    assert len(results["results"]) == len(GOOD_CASES) + 1
+    for case, res in zip(GOOD_CASES, results["results"]):
+        sol = jc.solve(robot, _loads(case))
+        out = sol.outputs
+        assert res["converged"] is True and bool(sol.converged)
+        np.testing.assert_allclose(res["tip_position"], out.tip_position, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(res["tip_rotation"], out.tip_rotation, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            res["disk_positions"], out.disk_frames[:, :3, 3], rtol=0, atol=1e-12
+        )
+        assert res["residual"] <= jc.default_tol(np.float64)
+
+
+def test_solve_schema(results, robot):
+    assert set(results) == {"robot", "results"}
+    keys = {"tip_position", "tip_rotation", "disk_positions", "converged", "residual", "iterations"}
+    for res in results["results"]:
+        assert set(res) == keys
+        assert isinstance(res["converged"], bool)
+        assert isinstance(res["iterations"], int) and res["iterations"] >= 1
+        assert np.shape(res["tip_position"]) == (3,)
+        assert np.shape(res["tip_rotation"]) == (3, 3)
+        assert np.shape(res["disk_positions"]) == (robot.num_disks, 3)
+    first = results["results"][0]
+    # Unloaded: straight up, base disk first at the origin, tip at the full length.
+    np.testing.assert_allclose(first["disk_positions"][0], [0.0, 0.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(first["tip_position"], [0.0, 0.0, 0.4], atol=1e-9)
+    np.testing.assert_allclose(first["tip_rotation"], np.eye(3), atol=1e-9)
+
+
+def test_solve_reports_non_converged_case(results, solved):
+    # Read the raw text too: strict JSON (no NaN / Infinity tokens).
+    text = solved[1].read_text()
+    assert "NaN" not in text and "Infinity" not in text
+    failed = results["results"][-1]
+    assert failed["converged"] is False
+    assert failed["residual"] is None or failed["residual"] > jc.default_tol(np.float64)
+    # The others are intact.
+    assert all(r["converged"] for r in results["results"][:-1])
+
+
+def test_solve_rejects_negative_tension(tmp_path, capsys):
+    cases = _write_cases(tmp_path / "cases.json", [GOOD_CASES[0], {"tensions": [0, 0, -1.0, 0, 0, 0]}])
+    out = tmp_path / "results.json"
+    rc = main(["solve", ROBOT, "--input", str(cases), "--output", str(out)])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "cases[1].tensions[2]" in err and "negative" in err
+    assert not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cases.json"]  # no temp files
+
+
+def test_solve_wrong_tensions_length(tmp_path, capsys):
+    cases = _write_cases(tmp_path / "cases.json", [GOOD_CASES[0], {"tensions": [1.0, 2.0]}])
+    out = tmp_path / "results.json"
+    rc = main(["solve", ROBOT, "-i", str(cases), "-o", str(out)])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "cases[1].tensions has 2 entries; expected 6" in err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "case, message",
+    [
+        ({"tip_force": [0, 0, 1]}, "cases[0] is missing 'tensions'"),
+        ({"tensions": [0, 0, 0, 0, 0, float("nan")]}, "cases[0].tensions[5] = nan is not finite"),
+        ({"tensions": [0] * 6, "tip_force": [0, 1]}, "cases[0].tip_force has 2 entries; expected 3"),
+        ({"tensions": [0] * 6, "tip_moment": [0, float("inf"), 0]}, "cases[0].tip_moment[1] = inf"),
+        ({"tensions": [0, "1", 0, 0, 0, 0]}, 'cases[0].tensions[1] = "1" is not a number'),
+        ({"tensions": [0] * 6, "tip_forces": [1, 0, 0]}, "unknown key(s) 'tip_forces'"),
+        ([0] * 6, "cases[0] must be an object"),
+    ],
+)
+def test_solve_validation_messages(tmp_path, capsys, case, message):
+    cases = _write_cases(tmp_path / "cases.json", [case])
+    out = tmp_path / "results.json"
+    assert main(["solve", ROBOT, "-i", str(cases), "-o", str(out)]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_solve_unwritable_output(tmp_path, capsys):
+    cases = _write_cases(tmp_path / "cases.json", GOOD_CASES)
+    out = tmp_path / "missing-dir" / "results.json"
+    assert main(["solve", ROBOT, "-i", str(cases), "-o", str(out)]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert main(["solve", ROBOT, "-i", str(cases), "-o", str(tmp_path)]) == 2
+    assert "is a directory" in capsys.readouterr().err
+
+
+def test_unknown_preset_lists_known_names(tmp_path, capsys):
+    cases = _write_cases(tmp_path / "cases.json", GOOD_CASES)
+    rc = main(["solve", "no_such_robot", "-i", str(cases), "-o", str(tmp_path / "r.json")])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "no_such_robot" in err
+    for name in jc.presets.PRESETS:
+        assert name in err
+
+
+# ---- workspace -----------------------------------------------------------------------
+
+
+def test_workspace(tmp_path, robot, capsys):
+    out = tmp_path / "ws"
+    rc = main(["workspace", ROBOT, "--samples", "8", "--seed", "3", "--out", str(out), "--chunk-size", "8"])
+    assert rc == 0
+    stdout = capsys.readouterr().out
+    assert "8/8" in stdout and "ETA" in stdout and "converged" in stdout
+    with np.load(out / "workspace.npz") as data:
+        assert data["tip_positions"].shape == (8, 3)
+        assert data["actuations"].shape == (8, robot.num_tendons)
+        assert data["converged"].shape == (8,) and data["converged"].dtype == bool
+        np.testing.assert_array_equal(data["actuations"], _sweep.sample_tensions(robot, 8, 3))
+        assert data["converged"].all()
+        tips = data["tip_positions"]
+    # Inextensible-ish robot of 0.4 m: every tip within its length of the base.
+    assert np.all(np.linalg.norm(tips, axis=1) <= 0.4 + 1e-6)
+    png = (out / "workspace.png").read_bytes()
+    assert len(png) > 1000 and png.startswith(b"\x89PNG\r\n\x1a\n")
+    assert sorted(p.name for p in out.iterdir()) == ["workspace.npz", "workspace.png"]
+
+
+def test_sample_tensions(robot):
+    a = _sweep.sample_tensions(robot, 4000, seed=1)
+    assert a.shape == (4000, robot.num_tendons)
+    np.testing.assert_array_equal(a, _sweep.sample_tensions(robot, 4000, seed=1))
+    assert not np.array_equal(a, _sweep.sample_tensions(robot, 4000, seed=2))
+    assert np.all(a >= 0) and np.all(a <= np.asarray(robot.max_tension))
+    slack = np.mean(a == 0, axis=0)
+    assert np.all((slack > 0.45) & (slack < 0.55))
+
+
+def test_solve_batch_chunks_pad_and_keep_order(robot):
+    # 11 cases in chunks of 8: a full chunk, then 3 padded to 8 (the compiled shape).
+    order = [0, 1, 2, 2, 1, 0, 0, 1, 2, 1, 0]
+    cases = [GOOD_CASES[k] for k in order]
+    loads = jc.RodLoads(*(np.stack(x) for x in zip(*(_loads(c) for c in cases))))
+    calls = []
+    sol = _sweep.solve_batch(robot, loads, chunk_size=8, progress=lambda d, t: calls.append((d, t)))
+    assert calls == [(8, 11), (11, 11)]
+    tips = sol.outputs.tip_position
+    assert tips.shape == (11, 3) and np.asarray(sol.converged).all()
+    for i, k in enumerate(order):
+        np.testing.assert_array_equal(tips[i], tips[order.index(k)])
+
+
+def test_compiled_chunk_size():
+    assert _sweep.compiled_chunk_size(3, 1024) == 8
+    assert _sweep.compiled_chunk_size(8, 1024) == 8
+    assert _sweep.compiled_chunk_size(9, 1024) == 16
+    assert _sweep.compiled_chunk_size(1000, 1024) == 1024
+    assert _sweep.compiled_chunk_size(5000, 128) == 128
+    assert _sweep.compiled_chunk_size(3, 2) == 2
+
+
+# ---- presets, help, console script ---------------------------------------------------
+
+
+def test_help_lists_units(capsys):
+    assert main(["solve", "--help"]) == 0
+    text = capsys.readouterr().out
+    for unit in ("[N]", "[N m]", "[m]"):
+        assert unit in text
+    assert main(["workspace", "--help"]) == 0
+    text = capsys.readouterr().out
+    assert "[N]" in text and "[m]" in text and "[mm]" in text
+    assert main([]) == 2  # a command is required
+
+
+def test_presets_console_script():
+    script = Path(sys.executable).parent / "jaxcontinuum"
+    if script.exists():
+        cmd = [str(script), "presets"]
+    elif shutil.which("jaxcontinuum"):
+        cmd = [shutil.which("jaxcontinuum"), "presets"]
+    else:  # not installed as a package: the module is the same entry point
+        cmd = [sys.executable, "-m", "jaxcontinuum.cli", "presets"]
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert len(lines) == len(jc.presets.PRESETS)
+    for name, description in jc.presets.PRESETS.items():
+        assert any(line.startswith(name + " ") and description in line for line in lines)
