@@ -10,6 +10,7 @@ from ._equilibrium import (
     Solution as Solution,
 )
 from ._jacobian import actuation_jacobian as actuation_jacobian
+from ._sweep import sample_tensions as sample_tensions, solve_batch as solve_batch
 from .rod import RodLoads as RodLoads, TendonRobot as TendonRobot
 
 __version__ = "0.1.0"

@@ -7,7 +7,8 @@ temporary file in the target directory and renamed into place, so a file at the 
 path is always complete.
 
 Exit status: 0 on success (including solves that did not converge: they are reported per
-case), 2 for invalid arguments, input or output paths, 130 if interrupted.
+case), 2 for invalid arguments, input or output paths (or a failed write), 130 if
+interrupted.
 """
 
 import argparse
@@ -106,19 +107,19 @@ class _AtomicFile:
     def __exit__(self, exc_type, exc, tb):
         try:
             if exc_type is None:
-                self.file.flush()
-                os.fsync(self.file.fileno())
-            self.file.close()
-            if exc_type is None:
-                # mkstemp makes the file 0600; give it the permissions of a plain open().
-                umask = os.umask(0)
-                os.umask(umask)
-                os.chmod(self._tmp, 0o666 & ~umask)
                 try:
+                    self.file.flush()
+                    os.fsync(self.file.fileno())
+                    self.file.close()
+                    # mkstemp makes the file 0600; give it the permissions of a plain open().
+                    umask = os.umask(0)
+                    os.umask(umask)
+                    os.chmod(self._tmp, 0o666 & ~umask)
                     os.replace(self._tmp, self.path)
                 except OSError as e:
                     raise _UsageError(f"cannot write {str(self.path)!r}: {e.strerror}.") from None
         finally:
+            self.file.close()
             if os.path.exists(self._tmp):
                 os.unlink(self._tmp)
         return False
@@ -141,19 +142,19 @@ class _Progress:
         now = time.perf_counter()
         total = self.total if total is None else total
         if self.first is None:
+            # No rate or ETA yet: they would be compilation time, not solving time.
             self.first = (now, done)
-            rate = done / max(now - self.start, 1e-9)
-            note = " (incl. compilation)"
+            rate = "compiled + solved"
+            eta = 0.0 if done >= total else float("nan")
         else:
             t1, d1 = self.first
-            rate = (done - d1) / max(now - t1, 1e-9)
-            note = ""
-        eta = (total - done) / rate if done < total else 0.0
+            speed = (done - d1) / max(now - t1, 1e-9)
+            rate = f"{speed:8.1f} solves/s"
+            eta = (total - done) / speed
         width = len(str(total))
         print(
-            f"  {done:>{width}}/{total} ({100.0 * done / total:5.1f}%)  "
-            f"{rate:8.1f} solves/s{note}  elapsed {_format_seconds(now - self.start)}  "
-            f"ETA {_format_seconds(eta)}",
+            f"  {done:>{width}}/{total} ({100.0 * done / total:5.1f}%)  {rate}  "
+            f"elapsed {_format_seconds(now - self.start)}  ETA {_format_seconds(eta)}",
             file=self.stream,
             flush=True,
         )
@@ -326,9 +327,10 @@ def _cmd_workspace(args) -> int:
 
     size = compiled_chunk_size(n, args.chunk_size)
     max_t = np.asarray(robot.max_tension)
+    upper = f"{max_t.max():g}" if np.all(max_t == max_t.max()) else f"max_tension (<= {max_t.max():g})"
     print(
         f"Sampling {n} actuations of {args.robot} (seed {args.seed}; tensions in "
-        f"[0, {max_t.max():g}] N, each tendon slack with probability 1/2), batches of {size}; "
+        f"[0, {upper}] N, each tendon slack with probability 1/2), batches of {size}; "
         "the first batch compiles, which takes a while.",
         flush=True,
     )
@@ -364,7 +366,7 @@ def _cmd_workspace(args) -> int:
             tips[converged],
             drawn,
             png,
-            title=f"{args.robot}: {count} of {n} sampled tip positions (seed {args.seed})",
+            title=f"{args.robot}: {count} converged tips of {n} samples (seed {args.seed})",
         )
 
     print(
@@ -532,6 +534,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return args.run(args)
     except _UsageError as e:
+        print(f"{_PROG} {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:  # e.g. a full disk while writing; the temporary file is gone
         print(f"{_PROG} {args.command}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -12,7 +12,8 @@ from pathlib import Path
 import jax
 
 
-# Before jaxcontinuum makes any array (tests/conftest.py does this too, once it exists).
+# Before jaxcontinuum makes any array (tests/conftest.py does too; twice is harmless,
+# and the module stays correct on its own).
 jax.config.update("jax_enable_x64", True)
 
 import numpy as np  # noqa: E402
@@ -213,7 +214,7 @@ def test_solve_batch_chunks_pad_and_keep_order(robot):
     # 11 cases in chunks of 8: a full chunk, then 3 padded to 8 (the compiled shape).
     order = [0, 1, 2, 2, 1, 0, 0, 1, 2, 1, 0]
     cases = [GOOD_CASES[k] for k in order]
-    loads = jc.RodLoads(*(np.stack(x) for x in zip(*(_loads(c) for c in cases))))
+    loads = jax.tree_util.tree_map(lambda *x: np.stack(x), *(_loads(c) for c in cases))
     calls = []
     sol = _sweep.solve_batch(robot, loads, chunk_size=8, progress=lambda d, t: calls.append((d, t)))
     assert calls == [(8, 11), (11, 11)]

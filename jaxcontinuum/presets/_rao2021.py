@@ -3,12 +3,14 @@
 Front. Robot. AI 7:630245, as its public code `SvenLilge/tdcr-modeling` defines it."""
 
 import jax.numpy as jnp
+import numpy as np
 
 from ..rod import FlexibleSegment, straight, TendonRobot
 
 # Tendon angles about the backbone: tendons 1/4 at +y (90 deg), 2/5 at -30 deg, 3/6 at
 # 210 deg (c++/main.cpp: pradius*cos(-pi/6), pradius*sin(-pi/6); cos(7pi/6), sin(7pi/6)).
-_ANGLES = jnp.array([jnp.pi / 2, -jnp.pi / 6, 7 * jnp.pi / 6])
+# NumPy (float64) at import: a jnp array made before x64 is enabled would be float32.
+_ANGLES = np.array([np.pi / 2, -np.pi / 6, 7 * np.pi / 6])
 
 
 def _robot(lengths, youngs_modulus, pitch_radii, backbone_radius, disks, max_tension, steps):

@@ -19,7 +19,8 @@ small nonlinear problem in the outgoing wrench, solved by `interface_iterations`
 steps (two reach rounding: the tangents depend only weakly on the wrench).
 
 The residual is the tip balance `n(L+) = F_tip`, `m(L+) = M_tip` after the tip interface,
-divided by the force scale `sum tau + |F_tip| + weight + EI / L^2` and by that times `L`.
+divided by the force scale `sum tau + |F_tip| + |M_tip| / L + weight + EI / L^2` (L1 norms)
+and by that times `L`.
 """
 
 import equinox as eqx
@@ -35,7 +36,7 @@ from .._lie import identity_quat, quat_to_rot, transform
 from ._segment import FlexibleSegment, RigidSegment
 from ._vector_field import rod_derivatives, tendon_tangents
 
-_E3 = jnp.array([0.0, 0.0, 1.0])
+_E3 = np.array([0.0, 0.0, 1.0])
 
 
 class RK4(eqx.Module):
@@ -214,12 +215,13 @@ class TendonRobot(AbstractEquilibriumModel):
                 weight = weight + seg.density * seg.area * seg.length + seg.num_disks * seg.disk_mass
             else:
                 weight = weight + seg.mass
-        weight = weight * jnp.linalg.norm(self.gravity)
+        # L1 norms here: smooth enough for a scale, and differentiable at zero load.
+        weight = weight * jnp.sum(jnp.abs(self.gravity))
         f_res = (
             f_unknown
             + jnp.sum(jnp.abs(loads.tensions))
-            + jnp.linalg.norm(loads.tip_force)
-            + jnp.linalg.norm(loads.tip_moment) / length
+            + jnp.sum(jnp.abs(loads.tip_force))
+            + jnp.sum(jnp.abs(loads.tip_moment)) / length
             + weight
         )
         return f_unknown, length, f_res
@@ -389,9 +391,14 @@ class TendonRobot(AbstractEquilibriumModel):
             r_b, dr_b, _ = seg_b.routing.derivatives(jnp.asarray(s_b, dtype))
         x_b = dp + (R @ r_b.T).T
         # Direction of each tendon through the rigid chain (zero if the chain has no
-        # length and the holes coincide, where its terms cancel).
-        e, chain = _unit(x_b - x_a, eps=1e-30)
-        e = jnp.where((chain > 0)[:, None], e, 0.0)
+        # length and the holes coincide, where its terms cancel). The double `where`
+        # keeps the derivative of the norm finite at zero.
+        d = x_b - x_a
+        sq = jnp.sum(d * d, axis=-1)
+        nonzero = sq > 0
+        root = jnp.sqrt(jnp.where(nonzero, sq, 1.0))
+        chain = jnp.where(nonzero, root, 0.0)
+        e = jnp.where(nonzero[:, None], d / root[:, None], 0.0)
         chain_length = jnp.where(after > 0, chain, 0.0)
         if self.pass_through_loads:
             pass_through = after * tensions

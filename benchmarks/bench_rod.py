@@ -1,0 +1,785 @@
+"""Forward-solve benchmark of `jaxcontinuum` on the rao2021 tendon robot.
+
+Measures, in one process and on the default JAX device (float64):
+
+1. a reproducible set of "typical" cases (seed 0): tensions uniform in [0, 5] N, each
+   tendon slack with probability 1/2; a third of the cases also carry a tip force of up to
+   0.3 N in a uniformly random direction. Plus the hard case (4, 0, 0, 0, 2, 0) N;
+2. compile time (first call minus steady-state call) of the single and batched solves;
+3. single-solve latency from the straight guess (median / p90 over the cases), fraction
+   converged, mean Newton iterations and load-continuation steps;
+4. warm-started latency (guess = the solution of the same case with 0.98 x the tensions);
+5. batched throughput (`eqx.filter_vmap`) for several batch sizes;
+6. the gradient of sum(tip position) with respect to every parameter of the robot
+   (`eqx.filter_grad` on the `TendonRobot`, implicit function theorem through the solve);
+7. the NumPy/SciPy shooting baseline (`benchmarks/scipy_baseline.py`) on the same cases,
+   a central-difference "gradient" of it, and the tip agreement with its reference mode;
+8. the published C++ reference (SvenLilge/tdcr-modeling, quoted, not run) and targets.
+
+Usage::
+
+    python benchmarks/bench_rod.py            # full run (several minutes on 2 CPU cores)
+    python benchmarks/bench_rod.py --quick    # smoke run
+    python benchmarks/bench_rod.py --out results.json
+
+Every timing blocks on the result (`jax.block_until_ready`). The single solve is always
+called with an explicit `guess` (the straight rod, `robot.initial_guess`, unless warm
+started), so cold and warm solves share one compiled function.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.metadata
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+DEFAULT_OUT = HERE / "results" / "bench_rod.json"
+
+NUM_TENDONS = 6
+MAX_TENSION = 5.0  # N
+MAX_TIP_FORCE = 0.3  # N
+HARD_TENSIONS = (4.0, 0.0, 0.0, 0.0, 2.0, 0.0)
+WARM_FACTOR = 0.98
+
+# SvenLilge/tdcr-modeling's C++ Cosserat-rod model on the issue's 40 cases (quoted from
+# the issue, not run here).
+PUBLISHED = {
+    "source": "SvenLilge/tdcr-modeling, C++ Cosserat rod model (quoted from the issue; not run here)",
+    "median_solve_ms": 47.0,
+    "converged_directly": 31,
+    "num_cases": 40,
+}
+TARGETS = {
+    "every_case_converges": True,
+    "single_solve_ms_max": 2.0,
+    "batched_solves_per_s_min": 2000.0,
+    "gradient_over_solve_max": 3.0,
+}
+
+# Parameters of the baseline's central-difference gradient: (name, relative step).
+FD_PARAMS = ("youngs_modulus", "poisson", "radius", "length_0", "length_1") + tuple(
+    f"offset_{i}_{'xy'[k]}" for i in range(NUM_TENDONS) for k in range(2)
+)
+FD_REL_STEP = 1e-3
+
+
+# ---- cases ---------------------------------------------------------------------------
+
+
+def make_cases(n: int, seed: int) -> list[dict]:
+    """`n` typical rao2021 cases; reproducible for a given `seed`."""
+    rng = np.random.default_rng(seed)
+    tensions = rng.uniform(0.0, MAX_TENSION, size=(n, NUM_TENDONS))
+    slack = rng.random((n, NUM_TENDONS)) < 0.5
+    tensions = np.where(slack, 0.0, tensions)
+    forces = np.zeros((n, 3))
+    with_force = rng.permutation(n)[: int(round(n / 3))]
+    direction = rng.normal(size=(len(with_force), 3))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    magnitude = rng.uniform(0.0, MAX_TIP_FORCE, size=len(with_force))
+    forces[with_force] = magnitude[:, None] * direction
+    return [
+        {"tensions": tensions[i], "tip_force": forces[i], "tip_moment": np.zeros(3)}
+        for i in range(n)
+    ]
+
+
+def hard_case() -> dict:
+    return {
+        "tensions": np.array(HARD_TENSIONS),
+        "tip_force": np.zeros(3),
+        "tip_moment": np.zeros(3),
+    }
+
+
+# ---- helpers -------------------------------------------------------------------------
+
+
+def _versions() -> dict:
+    out = {}
+    for name in ("jax", "jaxlib", "equinox", "diffrax", "optimistix", "lineax", "numpy", "scipy"):
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def machine_info() -> dict:
+    import jax
+
+    try:
+        load = list(os.getloadavg())
+    except OSError:
+        load = None
+    dev = jax.devices()[0]
+    return {
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "python": sys.version.split()[0],
+        "cpu_count": os.cpu_count(),
+        "load_average_at_start": load,
+        "versions": _versions(),
+        "jax_backend": jax.default_backend(),
+        "jax_device": str(dev),
+        "jax_device_kind": getattr(dev, "device_kind", None),
+        "x64": bool(jax.config.jax_enable_x64),
+    }
+
+
+def _stats_ms(times_s) -> dict:
+    t = np.asarray(times_s, float) * 1e3
+    if t.size == 0:
+        return {"median_ms": None, "p90_ms": None, "min_ms": None, "max_ms": None}
+    return {
+        "median_ms": float(np.median(t)),
+        "p90_ms": float(np.percentile(t, 90)),
+        "min_ms": float(t.min()),
+        "max_ms": float(t.max()),
+    }
+
+
+def _timed(fn, *args):
+    import jax
+
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(fn(*args))
+    return out, time.perf_counter() - t0
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        x = float(x)
+        return x if np.isfinite(x) else None
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.bool_,)):
+        return bool(x)
+    return x
+
+
+def _log(msg, quiet=False):
+    if not quiet:
+        print(msg, flush=True)
+
+
+# ---- JAX measurements ----------------------------------------------------------------
+
+
+def _loads(case):
+    import jaxcontinuum as jc
+    import jax.numpy as jnp
+
+    return jc.RodLoads(
+        jnp.asarray(case["tensions"]), jnp.asarray(case["tip_force"]), jnp.asarray(case["tip_moment"])
+    )
+
+
+def _stack_loads(cases):
+    import jaxcontinuum as jc
+    import jax.numpy as jnp
+
+    return jc.RodLoads(
+        jnp.asarray(np.stack([c["tensions"] for c in cases])),
+        jnp.asarray(np.stack([c["tip_force"] for c in cases])),
+        jnp.asarray(np.stack([c["tip_moment"] for c in cases])),
+    )
+
+
+def bench_single(robot, cases, reps, log):
+    """Cold single solves (straight guess): compile time, latency, convergence."""
+    import jaxcontinuum as jc
+
+    solve = lambda loads, guess: jc.solve(robot, loads, guess=guess)  # noqa: E731
+    all_loads = [_loads(c) for c in cases]
+    straight = robot.initial_guess(all_loads[0])
+
+    _, first = _timed(solve, all_loads[0], straight)
+    log(f"  single solve, first call (trace + compile + run): {first:.1f} s")
+    per_case = []
+    for i, loads in enumerate(all_loads):
+        times = []
+        for _ in range(reps):
+            sol, dt = _timed(solve, loads, straight)
+            times.append(dt)
+        per_case.append(
+            {
+                "time_ms": float(np.median(times) * 1e3),
+                "converged": bool(sol.converged),
+                "num_steps": int(sol.num_steps),
+                "num_continuation_steps": int(sol.num_continuation_steps),
+                "residual": float(sol.residual),
+                "tip_position": np.asarray(sol.outputs.tip_position),
+                "value": np.asarray(sol.value),
+            }
+        )
+    # Case 0's steady calls, for "first call minus steady-state call".
+    steady0 = [_timed(solve, all_loads[0], straight)[1] for _ in range(max(reps, 3))]
+    compile_s = first - float(np.median(steady0))
+    return {"compile_s": compile_s, "first_call_s": first, "per_case": per_case}
+
+
+def summarize_solves(per_case) -> dict:
+    times = [c["time_ms"] / 1e3 for c in per_case]
+    out = _stats_ms(times)
+    out.update(
+        {
+            "num_cases": len(per_case),
+            "num_converged": int(sum(c["converged"] for c in per_case)),
+            "fraction_converged": float(np.mean([c["converged"] for c in per_case])),
+            "mean_newton_iterations": float(np.mean([c["num_steps"] for c in per_case])),
+            "mean_continuation_steps": float(
+                np.mean([c["num_continuation_steps"] for c in per_case])
+            ),
+            "max_newton_iterations": int(max(c["num_steps"] for c in per_case)),
+            "cases_needing_continuation": int(
+                sum(c["num_continuation_steps"] > 0 for c in per_case)
+            ),
+        }
+    )
+    return out
+
+
+def bench_warm(robot, cases, reps):
+    """Single solves warm-started from the solution of the same case at 0.98 x tensions."""
+    import jaxcontinuum as jc
+
+    per_case = []
+    for case in cases:
+        near = dict(case, tensions=WARM_FACTOR * case["tensions"])
+        near_loads = _loads(near)
+        prev = jax_block(jc.solve(robot, near_loads, guess=robot.initial_guess(near_loads)))
+        loads = _loads(case)
+        times = []
+        for _ in range(reps):
+            sol, dt = _timed(lambda: jc.solve(robot, loads, guess=prev.value))
+            times.append(dt)
+        per_case.append(
+            {
+                "time_ms": float(np.median(times) * 1e3),
+                "converged": bool(sol.converged),
+                "num_steps": int(sol.num_steps),
+                "num_continuation_steps": int(sol.num_continuation_steps),
+                "guess_converged": bool(prev.converged),
+            }
+        )
+    return per_case
+
+
+def jax_block(x):
+    import jax
+
+    return jax.block_until_ready(x)
+
+
+def _calls_for(size: int, quick: bool) -> int:
+    if quick:
+        return 1
+    if size <= 100:
+        return 5
+    if size <= 1000:
+        return 2
+    return 1
+
+
+def bench_batched(robot, pool, sizes, log, quick):
+    """Throughput of `filter_jit(filter_vmap(solve))`; compiled ahead of time per size so
+    that the compile time (lower + compile + first run - steady run) needs no extra run."""
+    import equinox as eqx
+    import jaxcontinuum as jc
+
+    batched = eqx.filter_jit(eqx.filter_vmap(lambda loads: jc.solve(robot, loads)))
+    rows = []
+    for size in sizes:
+        loads = _stack_loads(pool[:size])
+        t0 = time.perf_counter()
+        compiled = batched.lower(loads).compile()
+        lower_compile = time.perf_counter() - t0
+        sol, first_exec = _timed(compiled, loads)
+        calls = _calls_for(size, quick)
+        times = [first_exec] if calls == 1 else [_timed(compiled, loads)[1] for _ in range(calls)]
+        steady = float(np.median(times))
+        conv = np.asarray(sol.converged)
+        row = {
+            "batch_size": size,
+            "calls_timed": len(times),
+            "time_per_call_s": steady,
+            "solves_per_s": size / steady,
+            "time_per_solve_ms": 1e3 * steady / size,
+            "compile_s": lower_compile + first_exec - steady,
+            "lower_and_compile_s": lower_compile,
+            "fraction_converged": float(conv.mean()),
+            "max_newton_iterations": int(np.max(np.asarray(sol.num_steps))),
+            "max_continuation_steps": int(np.max(np.asarray(sol.num_continuation_steps))),
+        }
+        log(
+            f"  batch {size:>6}: {row['solves_per_s']:9.1f} solves/s "
+            f"({row['time_per_call_s']:.3f} s per call, {len(times)} call(s)), compile "
+            f"{row['compile_s']:.1f} s, converged {conv.mean():.3f}"
+        )
+        rows.append(row)
+    return rows
+
+
+def _param_count(tree) -> int:
+    import equinox as eqx
+    import jax
+
+    return int(sum(x.size for x in jax.tree_util.tree_leaves(eqx.filter(tree, eqx.is_inexact_array))))
+
+
+def bench_gradient(robot, cases, reps, log):
+    """d sum(tip) / d(every inexact array of the robot), via `eqx.filter_grad`."""
+    import equinox as eqx
+    import jax
+    import jax.numpy as jnp
+    import jaxcontinuum as jc
+
+    @eqx.filter_jit
+    @eqx.filter_grad
+    def grad_fn(r, loads, guess):
+        return jnp.sum(jc.solve(r, loads, guess=guess).outputs.tip_position)
+
+    all_loads = [_loads(c) for c in cases]
+    straight = robot.initial_guess(all_loads[0])
+    info = {"num_parameters": _param_count(robot)}
+    try:
+        _, first = _timed(grad_fn, robot, all_loads[0], straight)
+    except Exception as e:  # noqa: BLE001 - reported, not hidden
+        msg = f"{type(e).__name__}: {str(e).strip().splitlines()[0] if str(e).strip() else ''}"
+        log(f"  gradient FAILED: {msg}")
+        info.update({"ok": False, "error": msg})
+        return info, None
+    log(f"  gradient, first call (trace + compile + run): {first:.1f} s")
+    times, grads, finite = [], [], True
+    for loads in all_loads:
+        ts = []
+        for _ in range(reps):
+            g, dt = _timed(grad_fn, robot, loads, straight)
+            ts.append(dt)
+        times.append(float(np.median(ts)))
+        leaves = [np.asarray(x) for x in jax.tree_util.tree_leaves(eqx.filter(g, eqx.is_inexact_array))]
+        finite = finite and all(np.all(np.isfinite(x)) for x in leaves)
+        grads.append(g)
+    steady0 = [_timed(grad_fn, robot, all_loads[0], straight)[1] for _ in range(max(reps, 3))]
+    info.update(
+        {
+            "ok": bool(finite),
+            "all_finite": bool(finite),
+            "compile_s": first - float(np.median(steady0)),
+            "first_call_s": first,
+            "num_cases": len(cases),
+            **_stats_ms(times),
+            "per_case_ms": [1e3 * t for t in times],
+        }
+    )
+    return info, grads
+
+
+def jax_grad_in_baseline_params(g, robot) -> np.ndarray:
+    """Map the JAX gradient (per segment E, G, radius, length, offsets) onto the baseline's
+    parameters `FD_PARAMS` (one E with G = E / (2 (1 + nu)), one nu, one radius, the two
+    lengths, the tendons' xy offsets shared by both segments), by the chain rule."""
+    segs, gsegs = robot.segments, g.segments
+    E = float(segs[0].youngs_modulus)
+    nu = E / (2.0 * float(segs[0].shear_modulus)) - 1.0
+    dE = sum(float(gs.youngs_modulus) + float(gs.shear_modulus) / (2.0 * (1.0 + nu)) for gs in gsegs)
+    dnu = sum(float(gs.shear_modulus) * (-E / (2.0 * (1.0 + nu) ** 2)) for gs in gsegs)
+    dr = sum(float(gs.outer_radius) for gs in gsegs)
+    dlen = [float(gs.length) for gs in gsegs]
+    doff = sum(np.asarray(gs.routing.offsets_)[:, :2] for gs in gsegs)
+    return np.concatenate([[dE, dnu, dr], dlen, doff.ravel()])
+
+
+# ---- baseline ------------------------------------------------------------------------
+
+
+def _baseline_module():
+    sys.path.insert(0, str(HERE))
+    try:
+        import scipy_baseline
+    finally:
+        sys.path.pop(0)
+    return scipy_baseline
+
+
+def bench_baseline(cases, log):
+    sb = _baseline_module()
+    spec = sb.rao2021_spec()
+    sb.solve(spec, np.array(HARD_TENSIONS) * 0.5)  # warm-up (imports, caches)
+    per_case = []
+    for case in cases:
+        t0 = time.perf_counter()
+        out = sb.solve(spec, case["tensions"], tip_force=case["tip_force"], tip_moment=case["tip_moment"])
+        dt = time.perf_counter() - t0
+        per_case.append(
+            {
+                "time_ms": 1e3 * dt,
+                "success": bool(out["success"]),
+                "nfev": int(out["nfev"]),
+                "tip_position": np.asarray(out["tip_position"]),
+                "base_strains": np.asarray(out["base_strains"]),
+            }
+        )
+    return per_case
+
+
+def _fd_spec(sb, theta):
+    spec = sb.rao2021_spec()
+    spec.youngs_modulus = theta[0]
+    spec.poisson = theta[1]
+    spec.radius = theta[2]
+    spec.lengths = [theta[3], theta[4]]
+    off = np.zeros((NUM_TENDONS, 3))
+    off[:, :2] = np.asarray(theta[5:]).reshape(NUM_TENDONS, 2)
+    spec.offsets = off
+    return spec
+
+
+def bench_fd_gradient(cases):
+    """Central differences of sum(tip) over `FD_PARAMS`, each perturbed solve warm-started
+    from the unperturbed one; step `FD_REL_STEP` x the parameter (x the pitch radius for
+    offsets)."""
+    sb = _baseline_module()
+    spec = sb.rao2021_spec()
+    theta0 = np.concatenate(
+        [
+            [spec.youngs_modulus, spec.poisson, spec.radius],
+            spec.lengths,
+            np.asarray(spec.offsets)[:, :2].ravel(),
+        ]
+    )
+    pitch = float(np.max(np.linalg.norm(spec.offsets, axis=1)))
+    steps = np.where(np.arange(theta0.size) >= 5, FD_REL_STEP * pitch, FD_REL_STEP * np.abs(theta0))
+    rows = []
+    for case in cases:
+        kw = dict(tip_force=case["tip_force"], tip_moment=case["tip_moment"])
+        t0 = time.perf_counter()
+        base = sb.solve(_fd_spec(sb, theta0), case["tensions"], **kw)
+        grad = np.zeros(theta0.size)
+        ok = base["success"]
+        for k in range(theta0.size):
+            vals = []
+            for sign in (1.0, -1.0):
+                th = theta0.copy()
+                th[k] += sign * steps[k]
+                out = sb.solve(_fd_spec(sb, th), case["tensions"], guess=base["base_strains"], **kw)
+                ok = ok and out["success"]
+                vals.append(float(np.sum(out["tip_position"])))
+            grad[k] = (vals[0] - vals[1]) / (2.0 * steps[k])
+        rows.append({"time_ms": 1e3 * (time.perf_counter() - t0), "gradient": grad, "success": bool(ok)})
+    return rows
+
+
+def tip_agreement(cases, jax_tips, log):
+    """Baseline in reference mode (DOP853, tight tolerances) against the JAX tips."""
+    sb = _baseline_module()
+    spec = sb.rao2021_spec()
+    dists = []
+    for case, tip in zip(cases, jax_tips):
+        out = sb.solve(
+            spec, case["tensions"], tip_force=case["tip_force"], tip_moment=case["tip_moment"],
+            reference=True,
+        )
+        if out["success"]:
+            dists.append(1e6 * float(np.linalg.norm(out["tip_position"] - tip)))
+    return dists
+
+
+# ---- report --------------------------------------------------------------------------
+
+
+def _fmt(x, spec=".2f"):
+    return "n/a" if x is None else format(x, spec)
+
+
+def print_report(r):
+    s, w, b, g = r["single"], r["warm"], r["baseline"], r["gradient"]
+    h = r["hard_case"]
+    rows = [
+        ("device", r["machine"]["jax_device"] + f" ({r['machine']['cpu_count']} CPUs)"),
+        ("cases", f"{s['num_cases']} typical (seed {r['config']['seed']}) + hard {HARD_TENSIONS}"),
+        ("compile: single solve", f"{_fmt(r['compile']['single_s'], '.1f')} s"),
+        ("compile: batched solve (batch %s)" % r["compile"]["batched_reference_size"],
+         f"{_fmt(r['compile']['batched_s'], '.1f')} s"),
+        ("compile: gradient", f"{_fmt(r['compile']['gradient_s'], '.1f')} s"),
+        ("single solve median / p90", f"{_fmt(s['median_ms'])} / {_fmt(s['p90_ms'])} ms"),
+        ("single solve converged", f"{s['num_converged']}/{s['num_cases']}"),
+        ("mean Newton its / continuation steps",
+         f"{s['mean_newton_iterations']:.2f} / {s['mean_continuation_steps']:.2f}"),
+        ("warm start median / p90", f"{_fmt(w['median_ms'])} / {_fmt(w['p90_ms'])} ms"),
+        ("warm start converged, mean Newton its",
+         f"{w['num_converged']}/{w['num_cases']}, {w['mean_newton_iterations']:.2f}"),
+        ("hard case: time, converged, its, cont.",
+         f"{h['jax']['time_ms']:.2f} ms, {h['jax']['converged']}, {h['jax']['num_steps']}, "
+         f"{h['jax']['num_continuation_steps']}"),
+    ]
+    for row in r["batched"]:
+        rows.append(
+            (f"batched {row['batch_size']:>5}",
+             f"{row['solves_per_s']:.1f} solves/s, {row['time_per_solve_ms']:.3f} ms/solve, "
+             f"conv {row['fraction_converged']:.3f}")
+        )
+    if g.get("ok"):
+        rows.append(("gradient median (%d params)" % g["num_parameters"],
+                     f"{_fmt(g['median_ms'])} ms = {g['ratio_to_single_solve']:.2f} x solve"))
+    else:
+        rows.append(("gradient", f"FAILED: {g.get('error', 'non-finite')}"))
+    rows += [
+        ("baseline (scipy) median", f"{_fmt(b['median_ms'], '.1f')} ms, "
+         f"converged {b['num_success']}/{b['num_cases']}"),
+        ("baseline / jax single solve", f"{_fmt(b['ratio_to_jax_single'], '.1f')} x"),
+        ("baseline hard case", f"{h['baseline']['time_ms']:.1f} ms, success {h['baseline']['success']}"),
+    ]
+    fd = b.get("fd_gradient")
+    if fd:
+        rows.append(("baseline FD gradient (%d params)" % len(FD_PARAMS),
+                     f"{fd['median_ms']:.0f} ms = {_fmt(fd['ratio_to_jax_gradient'], '.1f')} x jax gradient, "
+                     f"rel. diff {_fmt(fd['max_relative_difference_to_jax'], '.1e')}"))
+    a = r["agreement"]
+    rows += [
+        ("tip agreement vs reference (%d cases)" % a["num_reference_cases"],
+         f"max {_fmt(a['reference_max_um'], '.3f')} um"),
+        ("tip agreement vs baseline (%d cases)" % a["num_baseline_cases"],
+         f"max {_fmt(a['baseline_max_um'], '.3f')} um"),
+        ("published C++ (tdcr-modeling)",
+         f"{PUBLISHED['median_solve_ms']:.0f} ms median, {PUBLISHED['converged_directly']}/"
+         f"{PUBLISHED['num_cases']} converged directly (quoted, not run)"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    print("\n" + "=" * (width + 50))
+    for k, v in rows:
+        print(f"{k:<{width}}  {v}")
+    print("-" * (width + 50))
+    for name, t in r["targets"].items():
+        print(f"target {name:<{width - 7}}  {'met' if t['met'] else 'NOT met'}  ({t['detail']})")
+    print("=" * (width + 50))
+
+
+# ---- main ----------------------------------------------------------------------------
+
+
+def parse_args(argv):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="smoke run: fewer cases, reps, sizes")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="JSON output path")
+    p.add_argument("--seed", type=int, default=0, help="seed of the typical cases")
+    p.add_argument("--cases", type=int, default=None, help="number of typical cases (40; quick 8)")
+    p.add_argument("--reps", type=int, default=None, help="timed repeats per single case (3; quick 1)")
+    p.add_argument("--batch-sizes", type=int, nargs="+", default=None,
+                   help="batch sizes (1 10 100 1000 10000; quick 1 10 100)")
+    p.add_argument("--no-baseline", action="store_true", help="skip the SciPy baseline")
+    p.add_argument("--quiet", action="store_true", help="print only the final table")
+    return p.parse_args(argv)
+
+
+def main(argv=None) -> dict:
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import jaxcontinuum as jc
+
+    quick = args.quick
+    n_cases = args.cases or (8 if quick else 40)
+    reps = args.reps or (1 if quick else 3)
+    sizes = args.batch_sizes or ([1, 10, 100] if quick else [1, 10, 100, 1000, 10000])
+    n_grad = 2 if quick else n_cases
+    n_fd = 0 if quick else 3
+    n_ref = 2 if quick else 8
+    log = lambda m: _log(m, args.quiet)  # noqa: E731
+    wall0 = time.perf_counter()
+
+    # The issue's cases are the first 40 of seed 0; quick mode uses the first few of them.
+    cases = make_cases(40 if n_cases <= 40 else n_cases, args.seed)[:n_cases]
+    hard = hard_case()
+    robot = jc.presets.rao2021()
+    result = {
+        "benchmark": "bench_rod",
+        "machine": machine_info(),
+        "config": {
+            "quick": quick,
+            "robot": "jaxcontinuum.presets.rao2021()",
+            "seed": args.seed,
+            "num_cases": n_cases,
+            "reps_per_case": reps,
+            "batch_sizes": sizes,
+            "batch_pool_seed": args.seed + 1,
+            "case_distribution": (
+                f"tensions uniform in [0, {MAX_TENSION}] N, each tendon slack with probability "
+                f"1/2; round(n/3) cases with a tip force uniform in [0, {MAX_TIP_FORCE}] N in magnitude, "
+                "uniform direction"
+            ),
+            "hard_case_tensions": list(HARD_TENSIONS),
+            "warm_start": f"guess = solution of the same case with {WARM_FACTOR} x tensions",
+            "gradient": "eqx.filter_grad of sum(tip_position) w.r.t. the TendonRobot (all inexact arrays)",
+            "single_solve_call": "jc.solve(robot, loads, guess=robot.initial_guess(loads)) (straight guess)",
+        },
+        "cases": cases,
+    }
+    log(f"bench_rod: {n_cases} cases, device {result['machine']['jax_device']}, "
+        f"load average {result['machine']['load_average_at_start']}")
+
+    # 2-3. Single solves.
+    log("single solves (cold, straight guess)...")
+    single = bench_single(robot, cases + [hard], reps, log)
+    per_case, hard_jax = single["per_case"][:-1], single["per_case"][-1]
+    result["single"] = {**summarize_solves(per_case), "per_case": per_case}
+    log(f"  median {result['single']['median_ms']:.2f} ms, converged "
+        f"{result['single']['num_converged']}/{n_cases}")
+
+    # 4. Warm start.
+    log("warm-started single solves...")
+    warm = bench_warm(robot, cases, reps)
+    result["warm"] = {**summarize_solves(warm), "per_case": warm}
+    log(f"  median {result['warm']['median_ms']:.2f} ms")
+
+    # 5. Batched.
+    log("batched solves...")
+    pool = make_cases(max(sizes), args.seed + 1)
+    result["batched"] = bench_batched(robot, pool, sizes, log, quick)
+
+    # 6. Gradient.
+    log("gradient w.r.t. all robot parameters...")
+    grad_info, grads = bench_gradient(robot, cases[:n_grad], reps, log)
+    if grad_info.get("ok"):
+        grad_info["ratio_to_single_solve"] = grad_info["median_ms"] / float(
+            np.median([c["time_ms"] for c in per_case[:n_grad]])
+        )
+    result["gradient"] = grad_info
+
+    # 7. Baseline.
+    base = {"num_cases": 0, "num_success": 0, "median_ms": None, "ratio_to_jax_single": None}
+    agreement = {"num_reference_cases": 0, "reference_max_um": None, "reference_um": [],
+                 "num_baseline_cases": 0, "baseline_max_um": None}
+    hard_base = {"time_ms": float("nan"), "success": None}
+    if not args.no_baseline:
+        log("SciPy baseline...")
+        bl = bench_baseline(cases + [hard], log)
+        bl_cases, hard_base = bl[:-1], bl[-1]
+        base = {
+            "mode": "scipy_baseline.solve(spec, tensions, tip_force, tip_moment) (RK45 rtol 1e-6, "
+                    "LM with FD Jacobian), straight guess",
+            "num_cases": len(bl_cases),
+            "num_success": int(sum(c["success"] for c in bl_cases)),
+            "fraction_success": float(np.mean([c["success"] for c in bl_cases])),
+            **_stats_ms([c["time_ms"] / 1e3 for c in bl_cases]),
+            "mean_nfev": float(np.mean([c["nfev"] for c in bl_cases])),
+            "per_case": bl_cases,
+        }
+        base["ratio_to_jax_single"] = base["median_ms"] / result["single"]["median_ms"]
+        both = [i for i, c in enumerate(bl_cases) if c["success"] and per_case[i]["converged"]]
+        d_bl = [1e6 * float(np.linalg.norm(bl_cases[i]["tip_position"] - per_case[i]["tip_position"]))
+                for i in both]
+        agreement.update({"num_baseline_cases": len(both),
+                          "baseline_max_um": max(d_bl) if d_bl else None,
+                          "baseline_median_um": float(np.median(d_bl)) if d_bl else None})
+        if n_fd and grads is not None:
+            log("baseline central-difference gradient...")
+            fd = bench_fd_gradient(cases[:n_fd])
+            jax_g = [jax_grad_in_baseline_params(g, robot) for g in grads[:n_fd]]
+            rel = [float(np.linalg.norm(f["gradient"] - j) / np.linalg.norm(j)) for f, j in zip(fd, jax_g)]
+            base["fd_gradient"] = {
+                "parameters": list(FD_PARAMS),
+                "relative_step": FD_REL_STEP,
+                "note": "central differences of sum(tip) over E, nu (G = E / (2 (1 + nu))), backbone "
+                        "radius, the two segment lengths and the 12 xy tendon offsets; perturbed solves "
+                        "warm-started from the unperturbed one; compared with the JAX gradient mapped "
+                        "onto these parameters by the chain rule",
+                "num_cases": len(fd),
+                "median_ms": float(np.median([f["time_ms"] for f in fd])),
+                "all_success": bool(all(f["success"] for f in fd)),
+                "ratio_to_jax_gradient": float(np.median([f["time_ms"] for f in fd]))
+                / float(np.median(grad_info["per_case_ms"][:n_fd])),
+                "relative_difference_to_jax": rel,
+                "max_relative_difference_to_jax": max(rel),
+                "gradients": [f["gradient"] for f in fd],
+                "jax_gradients": jax_g,
+            }
+        log("tip agreement with the reference baseline...")
+        ref_idx = [i for i, c in enumerate(per_case) if c["converged"]][: n_ref - 1]
+        ref_cases = [cases[i] for i in ref_idx] + ([hard] if hard_jax["converged"] else [])
+        ref_tips = [per_case[i]["tip_position"] for i in ref_idx] + (
+            [hard_jax["tip_position"]] if hard_jax["converged"] else [])
+        d_ref = tip_agreement(ref_cases, ref_tips, log)
+        agreement.update({"num_reference_cases": len(d_ref), "reference_um": d_ref,
+                          "reference_max_um": max(d_ref) if d_ref else None,
+                          "reference_case_indices": ref_idx + (["hard"] if hard_jax["converged"] else [])})
+    result["baseline"] = base
+    result["agreement"] = agreement
+    result["hard_case"] = {"tensions": list(HARD_TENSIONS), "jax": hard_jax, "baseline": hard_base}
+
+    ref_b = next((row for row in result["batched"] if row["batch_size"] == 100), result["batched"][-1])
+    result["compile"] = {
+        "single_s": single["compile_s"],
+        "batched_s": ref_b["compile_s"],
+        "batched_reference_size": ref_b["batch_size"],
+        "batched_per_size_s": {row["batch_size"]: row["compile_s"] for row in result["batched"]},
+        "gradient_s": grad_info.get("compile_s"),
+    }
+
+    # 8. Published reference and targets.
+    s = result["single"]
+    all_conv = s["num_converged"] == s["num_cases"] and bool(hard_jax["converged"])
+    best = max(result["batched"], key=lambda row: row["solves_per_s"])
+    ratio = grad_info.get("ratio_to_single_solve")
+    result["published_reference"] = {
+        **PUBLISHED,
+        "jax_median_over_published": s["median_ms"] / PUBLISHED["median_solve_ms"],
+        "jax_converged": s["num_converged"],
+    }
+    result["targets"] = {
+        "every_case_converges": {
+            "met": all_conv,
+            "detail": f"{s['num_converged']}/{s['num_cases']} typical + hard case "
+                      f"{'converged' if hard_jax['converged'] else 'FAILED'}",
+        },
+        "single_solve_le_2ms": {
+            "met": s["median_ms"] <= TARGETS["single_solve_ms_max"],
+            "detail": f"median {s['median_ms']:.2f} ms vs {TARGETS['single_solve_ms_max']} ms",
+        },
+        "batched_ge_2000_per_s": {
+            "met": best["solves_per_s"] >= TARGETS["batched_solves_per_s_min"],
+            "detail": f"best {best['solves_per_s']:.1f} solves/s at batch {best['batch_size']} vs "
+                      f"{TARGETS['batched_solves_per_s_min']:.0f}",
+        },
+        "gradient_le_3x_solve": {
+            "met": ratio is not None and ratio <= TARGETS["gradient_over_solve_max"],
+            "detail": ("gradient failed" if ratio is None else f"{ratio:.2f} x vs "
+                       f"{TARGETS['gradient_over_solve_max']} x"),
+        },
+    }
+    result["total_wall_s"] = time.perf_counter() - wall0
+
+    # Drop the bulky solution vectors from the JSON, keep the tips.
+    for c in result["single"]["per_case"] + [hard_jax]:
+        c.pop("value", None)
+    for c in result["baseline"].get("per_case", []):
+        c.pop("base_strains", None)
+    if isinstance(hard_base, dict):
+        hard_base.pop("base_strains", None)
+
+    print_report(result)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(_jsonable(result), indent=1))
+    print(f"wrote {out} ({result['total_wall_s']:.0f} s)")
+    return result
+
+
+if __name__ == "__main__":
+    main()

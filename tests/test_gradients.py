@@ -1,0 +1,87 @@
+"""Implicit-function-theorem derivatives against central differences; transformations."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jaxcontinuum as jc
+from helpers import central_difference, loads, rao
+
+T0 = np.array([2.0, 0.1, 0.5, 0.2, 1.0, 0.3])  # all > 0: central differences stay feasible
+F0 = np.array([0.02, -0.01, 0.0])
+
+
+def _tip(tensions, robot=None):
+    robot = rao() if robot is None else robot
+    return jc.solve(robot, jc.RodLoads(jnp.asarray(tensions), jnp.asarray(F0))).outputs.tip_position
+
+
+def test_actuation_jacobian_matches_finite_differences_and_autodiff():
+    robot = rao()
+    ld = loads(T0, F0)
+    sol = jc.solve(robot, ld)
+    J = jc.actuation_jacobian(robot, sol, ld, lambda o: o.tip_position)
+    assert J.shape == (3, 12)  # tensions (6), tip force (3), tip moment (3)
+    J_t = np.asarray(J[:, :6])
+    # Central differences of the forward solve; h = 1e-4 N gives O(h^2) ~ 1e-9 error.
+    J_fd = central_difference(lambda t: _tip(t), T0, 1e-4)
+    np.testing.assert_allclose(J_t, J_fd, rtol=1e-5, atol=1e-8)
+    # The same matrix by forward-mode autodiff through `solve` (implicit JVP).
+    J_ad = jax.jacfwd(lambda t: _tip(t))(jnp.asarray(T0))
+    np.testing.assert_allclose(J_t, J_ad, rtol=1e-9, atol=1e-12)
+
+
+def test_reverse_mode_gradient_wrt_parameters():
+    ld = loads(T0, F0)
+
+    def objective(robot):
+        return jnp.sum(jc.solve(robot, ld).outputs.tip_position ** 2)
+
+    grads = eqx.filter_grad(objective)(rao())
+    g_E = float(grads.segments[0].youngs_modulus)
+    g_L = float(grads.segments[1].length)
+
+    def with_E(E):
+        return float(objective(eqx.tree_at(lambda r: r.segments[0].youngs_modulus, rao(), jnp.asarray(E))))
+
+    def with_L(L):
+        return float(objective(eqx.tree_at(lambda r: r.segments[1].length, rao(), jnp.asarray(L))))
+
+    fd_E = (with_E(54e9 * (1 + 1e-5)) - with_E(54e9 * (1 - 1e-5))) / (2 * 54e9 * 1e-5)
+    fd_L = (with_L(0.2 + 1e-6) - with_L(0.2 - 1e-6)) / 2e-6
+    np.testing.assert_allclose(g_E, fd_E, rtol=1e-5)
+    np.testing.assert_allclose(g_L, fd_L, rtol=1e-5)
+
+
+def test_vmap_matches_loop_and_grad_of_vmap():
+    cases = np.stack([T0, 0.5 * T0, np.array([0.0, 1.0, 0.0, 0.0, 0.0, 2.0])])
+    batched = jc.RodLoads(jnp.asarray(cases), jnp.tile(jnp.asarray(F0), (3, 1)), jnp.zeros((3, 3)))
+    sols = eqx.filter_vmap(lambda l: jc.solve(rao(), l))(batched)
+    assert sols.converged.shape == (3,) and bool(jnp.all(sols.converged))
+    for i, t in enumerate(cases):
+        np.testing.assert_allclose(sols.outputs.tip_position[i], _tip(t), rtol=1e-10, atol=1e-13)
+
+    # grad of a vmapped objective equals the sum of per-case grads.
+    def total(t):
+        ld = jc.RodLoads(t, jnp.tile(jnp.asarray(F0), (3, 1)), jnp.zeros((3, 3)))
+        return jnp.sum(eqx.filter_vmap(lambda l: jc.solve(rao(), l))(ld).outputs.tip_position[:, 0])
+
+    g_batched = jax.grad(total)(jnp.asarray(cases))
+    for i, t in enumerate(cases):
+        g_i = jax.grad(lambda t: _tip(t)[0])(jnp.asarray(t))
+        np.testing.assert_allclose(g_batched[i], g_i, rtol=1e-9, atol=1e-12)
+
+
+def test_one_compilation_across_parameter_values():
+    ld = loads(T0, F0)
+
+    @eqx.debug.assert_max_traces(max_traces=1)
+    def tip(robot):
+        return jc.solve(robot, ld).outputs.tip_position
+
+    f = eqx.filter_jit(tip)
+    a = f(rao())
+    # Same dtype and weak type as the original field: only the value changes.
+    b = f(eqx.tree_at(lambda r: r.segments[0].youngs_modulus, rao(), rao().segments[0].youngs_modulus * (60 / 54)))
+    assert not np.allclose(a, b)  # a stiffer first segment bends less
