@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxcontinuum as jc
-from helpers import central_difference, loads, rao
+from helpers import central_difference, loads, rao, single_rod
 
 T0 = np.array([2.0, 0.1, 0.5, 0.2, 1.0, 0.3])  # all > 0: central differences stay feasible
 F0 = np.array([0.02, -0.01, 0.0])
@@ -55,21 +55,31 @@ def test_reverse_mode_gradient_wrt_parameters():
 
 
 def test_vmap_matches_loop_and_grad_of_vmap():
-    cases = np.stack([T0, 0.5 * T0, np.array([0.0, 1.0, 0.0, 0.0, 0.0, 2.0])])
-    batched = jc.RodLoads(jnp.asarray(cases), jnp.tile(jnp.asarray(F0), (3, 1)), jnp.zeros((3, 3)))
-    sols = eqx.filter_vmap(lambda l: jc.solve(rao(), l))(batched)
+    # On the one-segment rod: each new transformation of `solve` compiles anew, and the
+    # property under test does not depend on the robot.
+    robot = single_rod()
+    cases = np.array([[0.5], [1.0], [2.0]])
+    forces = np.array([[0.01, 0.0, 0.0], [0.0, 0.02, 0.0], [0.005, 0.0, -0.01]])
+
+    def batch(t):
+        ld = jc.RodLoads(t, jnp.asarray(forces), jnp.zeros((3, 3)))
+        return eqx.filter_vmap(lambda l: jc.solve(robot, l))(ld)
+
+    sols = batch(jnp.asarray(cases))
     assert sols.converged.shape == (3,) and bool(jnp.all(sols.converged))
-    for i, t in enumerate(cases):
-        np.testing.assert_allclose(sols.outputs.tip_position[i], _tip(t), rtol=1e-10, atol=1e-13)
 
-    # grad of a vmapped objective equals the sum of per-case grads.
-    def total(t):
-        ld = jc.RodLoads(t, jnp.tile(jnp.asarray(F0), (3, 1)), jnp.zeros((3, 3)))
-        return jnp.sum(eqx.filter_vmap(lambda l: jc.solve(rao(), l))(ld).outputs.tip_position[:, 0])
+    def one(t, f):
+        return jc.solve(robot, jc.RodLoads(t, f)).outputs.tip_position
 
-    g_batched = jax.grad(total)(jnp.asarray(cases))
-    for i, t in enumerate(cases):
-        g_i = jax.grad(lambda t: _tip(t)[0])(jnp.asarray(t))
+    for i in range(3):
+        np.testing.assert_allclose(
+            sols.outputs.tip_position[i], one(jnp.asarray(cases[i]), jnp.asarray(forces[i])),
+            rtol=1e-10, atol=1e-13,
+        )
+    # grad of a vmapped objective equals the per-case grads.
+    g_batched = jax.grad(lambda t: jnp.sum(batch(t).outputs.tip_position[:, 1]))(jnp.asarray(cases))
+    for i in range(3):
+        g_i = jax.grad(lambda t: one(t, jnp.asarray(forces[i]))[1])(jnp.asarray(cases[i]))
         np.testing.assert_allclose(g_batched[i], g_i, rtol=1e-9, atol=1e-12)
 
 
