@@ -32,6 +32,12 @@ def test_single_tendon_constant_curvature(tau):
     R_nodes = np.asarray(o.node_rotations)
     angles = np.arctan2(R_nodes[:, 1, 2], R_nodes[:, 2, 2])
     np.testing.assert_allclose(angles, np.asarray(o.node_arclength) * tau * 10e-3 / EI, rtol=1e-9, atol=1e-13)
+    # Tendon path: |q| = v_z + u_x r_y = 1 - tau/EA - tau r^2/EI along the segment, so it is
+    # pulled in by L (tau/EA + tau r^2/EI) (compression plus the offset from the neutral axis).
+    EA = E * np.pi * R**2
+    pulled = L * (tau / EA + tau * 10e-3**2 / EI)
+    np.testing.assert_allclose(o.tendon_displacements, [pulled], rtol=1e-9)
+    np.testing.assert_allclose(o.tendon_lengths, [L - pulled], rtol=1e-12)
 
 
 def test_small_tip_force_euler_bernoulli():

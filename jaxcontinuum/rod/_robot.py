@@ -497,7 +497,6 @@ class TendonRobot(AbstractEquilibriumModel):
                 line_weight = line_weight + seg.num_disks * seg.disk_mass / seg.length
                 disk_weight = jnp.zeros_like(disk_weight)
             f_dist = line_weight * g
-            h_len = seg.length / seg.num_disks
 
             if self.disk_gravity == "averaged":
                 y, ys = self._integrate(
