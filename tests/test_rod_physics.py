@@ -105,9 +105,9 @@ def test_hard_cases_converge_from_straight():
 
 
 def test_nonconvergence_is_a_result_code():
-    # Nothing can satisfy a 1-iteration budget with no continuation: an honest failure
-    # code and a finite residual, no exception.
-    sol = jc.solve(rao(), loads([4, 0, 0, 0, 2, 0]), max_steps=1, max_continuation_steps=0)
+    # A hard case (tendons and a 0.3 N tip force) within one Newton iteration and no
+    # continuation: an honest failure code and a finite residual, no exception.
+    sol = jc.solve(rao(), loads([0, 5, 0, 5, 0, 0], [0.3, 0, 0]), max_steps=1, max_continuation_steps=0)
     assert not sol.converged
     assert sol.result == jc.RESULTS.continuation_failed
     assert "continuation" in jc.RESULTS[sol.result]

@@ -48,12 +48,12 @@ def _robot(lengths, youngs_modulus, pitch_radii, backbone_radius, disks, max_ten
     )
 
 
-def rao2021(steps_per_disk: int = 3) -> TendonRobot:
+def rao2021(steps_per_disk: int = 2) -> TendonRobot:
     """The reference robot of c++/main.cpp: two segments of 0.2 m with 10 disks each,
     NiTi backbone E = 54 GPa, Poisson 0.3, radius 0.7 mm, tendons at 10 mm. Tensions in N,
     in the order of the C++ code; workspace sampling up to 5 N per tendon (the largest
     tension of the issue's test cases). `steps_per_disk` fixed RK4 steps per disk interval
-    (2 cm): 3 keeps tips within about a micrometre of an adaptive-step reference."""
+    (2 cm): 2 keeps tips within 0.02 um of an adaptive-step reference (1: 0.3 um)."""
     return _robot(
         lengths=(0.2, 0.2),  # length[0] = length[1] = 0.2 (main.cpp)
         youngs_modulus=54e9,  # youngs_modulus = 54*1e9 (main.cpp)
@@ -65,7 +65,7 @@ def rao2021(steps_per_disk: int = 3) -> TendonRobot:
     )
 
 
-def rao2021_small(steps_per_disk: int = 3) -> TendonRobot:
+def rao2021_small(steps_per_disk: int = 2) -> TendonRobot:
     """The defaults of the CosseratRodModel constructor: 2 x 0.1 m, E = 60 GPa, pitch
     radius 8 mm (tendons 1-3) and 6 mm (tendons 4-6), backbone radius 0.5 mm, 10 disks per
     segment; workspace sampling up to 3 N per tendon (our choice)."""

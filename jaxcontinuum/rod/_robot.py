@@ -229,7 +229,22 @@ class TendonRobot(AbstractEquilibriumModel):
     # ---- the equilibrium-model interface -----------------------------------------------
 
     def initial_guess(self, phi):
-        return jnp.zeros(6, dtype=jnp.result_type(float))
+        """The base wrench that balances the loads on the *undeformed* robot: tendons
+        along the backbone (n = F_tip - sum tau e3, m = M_tip + L e3 x F_tip -
+        sum tau r_i x e3). Exact for one straight tendon without shear; the unloaded
+        robot gives 0."""
+        dtype = jnp.result_type(float)
+        f_unknown, length, _ = self._scales(phi)
+        e3 = _E3.astype(dtype)
+        r0 = self.segments[0].routing.offsets(jnp.zeros((), dtype))
+        tau = phi.tensions
+        n0 = phi.tip_force - jnp.sum(tau) * e3
+        m0 = (
+            phi.tip_moment
+            + jnp.cross(length * e3, phi.tip_force)
+            - jnp.sum(tau[:, None] * jnp.cross(r0, e3), axis=0)
+        )
+        return jnp.concatenate([n0 / f_unknown, m0 / (f_unknown * length)])
 
     def check_actuation(self, phi: RodLoads) -> RodLoads:
         num = self.num_tendons
