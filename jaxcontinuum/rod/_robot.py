@@ -305,25 +305,25 @@ class TendonRobot(AbstractEquilibriumModel):
 
     def _integrate(self, seg, s0, y, tensions, present, f_dist, length, num_steps, record):
         """Integrate `seg` over local arc length `[s0, s0 + length]` in `num_steps` fixed
-        Tsit5 steps. Also integrates the deformed and reference path lengths of the
+        Runge-Kutta steps. Also integrates the deformed and reference path lengths of the
         tendons `present` in the segment."""
 
         def field(sigma, state, args):
-            p, h, v, u, _, _ = state
+            p, h, strain, u, _, _ = state
             s = s0 + sigma * length
-            dp, dh, dv, du, q = rod_derivatives(seg, s, p, h, v, u, tensions, f_dist)
+            dp, dh, dv, du, q = rod_derivatives(seg, s, p, h, strain, u, tensions, f_dist)
             if not record:
                 # Path lengths are outputs only; the residual needs none of them.
                 zero = jnp.zeros_like(state[4])
                 return tuple(length * x for x in (dp, dh, dv, du)) + (zero, zero)
             r, dr, _ = seg.routing.derivatives(s)
-            q0 = tendon_tangents(_E3.astype(v.dtype), seg.precurvature, r, dr)
+            q0 = tendon_tangents(_E3.astype(strain.dtype), seg.precurvature, r, dr)
             dl = present * jnp.linalg.norm(q, axis=-1)
             dl0 = present * jnp.linalg.norm(q0, axis=-1)
             return tuple(length * x for x in (dp, dh, dv, du, dl, dl0))
 
         # Fixed steps of the Butcher tableau of a diffrax explicit Runge-Kutta method
-        # (Tsit5 by default), with the stages unrolled inside our own `lax.scan`. Newton
+        # (classical RK4 by default), with the stages unrolled inside our own `lax.scan`. Newton
         # differentiates this integration in forward mode and the implicit function
         # theorem transposes that JVP (reverse mode); a scan supports both natively.
         # Measured on rao2021 (2 cores, float64): `diffeqsolve` with DirectAdjoint took
@@ -357,9 +357,9 @@ class TendonRobot(AbstractEquilibriumModel):
             return y, (y if record else None)
 
         last, ys = lax.scan(step, y, jnp.arange(num_steps, dtype=y[0].dtype))
-        p, h, v, u, lt, l0 = last
+        p, h, strain, u, lt, l0 = last
         # Re-normalise the quaternion at every piece end.
-        last = (p, h / jnp.linalg.norm(h), v, u, lt, l0)
+        last = (p, h / jnp.linalg.norm(h), strain, u, lt, l0)
         return last, (ys if record else None)
 
     def _interface(
@@ -373,14 +373,14 @@ class TendonRobot(AbstractEquilibriumModel):
         `before`/`after`: masks of tendons present before and after the interface;
         `weight`: a point force at the backbone (a disk's weight) [N].
         """
-        p, h, v, u, lt, l0 = y
-        dtype = v.dtype
+        p, h, strain, u, lt, l0 = y  # strain = v - e3
+        dtype = strain.dtype
         e3 = _E3.astype(dtype)
         R = quat_to_rot(h)
-        n_minus = R @ (seg_a.k_se * (v - e3))
+        n_minus = R @ (seg_a.k_se * strain)
         m_minus = R @ (seg_a.k_bt * (u - seg_a.precurvature))
         r_a, dr_a, _ = seg_a.routing.derivatives(s_a)
-        t_minus, _ = _unit((R @ tendon_tangents(v, u, r_a, dr_a).T).T)
+        t_minus, _ = _unit((R @ tendon_tangents(e3 + strain, u, r_a, dr_a).T).T)
         x_a = (R @ r_a.T).T
 
         # Rigid chain: straight along the local z axis, frames unrotated.
@@ -442,13 +442,13 @@ class TendonRobot(AbstractEquilibriumModel):
             return n_plus, m_plus
 
         def strains(z):
-            v_b = e3 + R.T @ z[:3] / seg_b.k_se
+            v_b = R.T @ z[:3] / seg_b.k_se
             u_b = seg_b.precurvature + R.T @ z[3:] / seg_b.k_bt
             return v_b, u_b
 
         def wrench_map(z):
             v_b, u_b = strains(z)
-            t_plus, _ = _unit((R @ tendon_tangents(v_b, u_b, r_b, dr_b).T).T)
+            t_plus, _ = _unit((R @ tendon_tangents(e3 + v_b, u_b, r_b, dr_b).T).T)
             return jnp.concatenate(wrench_after(t_plus))
 
         # z = wrench_map(z) is the interface balance. One fixed-point sweep from the
@@ -475,13 +475,13 @@ class TendonRobot(AbstractEquilibriumModel):
         y = (
             jnp.zeros(3, dtype),
             identity_quat(dtype),
-            e3 + n0 / first.k_se,
+            n0 / first.k_se,
             first.precurvature + m0 / first.k_bt,
             zeros_t,
             zeros_t,
         )
         r0, dr0, _ = first.routing.derivatives(jnp.zeros((), dtype))
-        base_tangents, _ = _unit(tendon_tangents(y[2], y[3], r0, dr0))
+        base_tangents, _ = _unit(tendon_tangents(e3 + y[2], y[3], r0, dr0))
         g = self.gravity.astype(dtype)
         tensions = phi.tensions
         tip_loads = (phi.tip_force, phi.tip_moment)

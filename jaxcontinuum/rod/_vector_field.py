@@ -1,7 +1,7 @@
 """The Rucker-Webster (2011) vector field of a tendon-loaded Cosserat rod.
 
-State, in the body frame of the backbone: position `p`, orientation quaternion `h`, the
-shear/extension strain `v` and the curvature/twist `u`. With `n = R K_se (v - e3)` and
+State: position `p`, orientation quaternion `h`, and in the body frame the
+shear/extension strain `v` (stored as `v - e3`) and the curvature/twist `u`. With `n = R K_se (v - e3)` and
 `m = R K_bt (u - u*)` the rod's internal force and moment (what the distal part exerts on
 the proximal part), equilibrium of an element is `n' + f = 0`, `m' + p' x n + l = 0`.
 
@@ -32,13 +32,18 @@ def tendon_tangents(v, u, r, dr):
     return v + jnp.cross(u, r) + dr
 
 
-def rod_derivatives(seg, s, p, h, v, u, tensions, f_dist):
+def rod_derivatives(seg, s, p, h, strain, u, tensions, f_dist):
     """`(p', h', v', u', q)` at local arc length `s` of segment `seg`.
+
+    The state holds `strain = v - e3` rather than `v`: the axial force `EA (v_z - 1)`
+    would otherwise cancel catastrophically (in float32, v_z = 0.9999 resolves `n` only
+    to ~EA 6e-8, 5 mN on rao2021).
 
     `tensions` are zero for tendons not active in `seg`; `f_dist` is the distributed force
     per unit reference length in the world frame (weight); no distributed moment.
     """
     del p
+    v = strain + jnp.array([0.0, 0.0, 1.0], dtype=strain.dtype)
     R = quat_to_rot(h)
     r, dr, ddr = seg.routing.derivatives(s)
     k_se, k_bt = seg.k_se, seg.k_bt
@@ -60,7 +65,7 @@ def rod_derivatives(seg, s, p, h, v, u, tensions, f_dist):
     a_i = jnp.einsum("tij,tj->ti", A_i, w)
     a = jnp.sum(a_i, axis=0)
     b = jnp.sum(jnp.cross(r, a_i), axis=0)
-    n_b = k_se * (v - jnp.array([0.0, 0.0, 1.0], dtype=v.dtype))
+    n_b = k_se * strain
     m_b = k_bt * (u - seg.precurvature)
     d = -jnp.cross(u, n_b) - R.T @ f_dist - a
     c = -jnp.cross(u, m_b) - jnp.cross(v, n_b) - b

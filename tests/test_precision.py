@@ -1,0 +1,39 @@
+"""float32 (JAX's default precision) against the float64 reference."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import jaxcontinuum as jc
+from helpers import loads, rao
+
+CASES = [[4.0, 0, 0, 0, 2, 0], [0.0, 3.0, 0.0, 0.0, 1.0, 4.0], [5.0, 5.0, 0.0, 5.0, 0.0, 0.0]]
+
+# Runs in a fresh interpreter: x64 is a process-wide switch, and the suite runs in x64.
+_SCRIPT = """
+import json, sys, jax.numpy as jnp, numpy as np
+import jaxcontinuum as jc
+robot = jc.presets.rao2021()
+out = []
+for t in json.loads(sys.argv[1]):
+    s = jc.solve(robot, jc.RodLoads(jnp.asarray(t, jnp.float32)))
+    out.append([bool(s.converged), float(s.residual), str(s.value.dtype),
+                np.asarray(s.outputs.tip_position, np.float64).tolist()])
+print(json.dumps(out))
+"""
+
+
+@pytest.mark.slow
+def test_float32_converges_and_agrees_with_float64():
+    proc = subprocess.run([sys.executable, "-c", _SCRIPT, json.dumps(CASES)],
+                          capture_output=True, text=True, check=True)
+    results = json.loads(proc.stdout.strip().splitlines()[-1])
+    for t, (converged, residual, dtype, tip) in zip(CASES, results):
+        assert dtype == "float32"
+        assert converged and residual <= 1e-4
+        ref = np.asarray(jc.solve(rao(), loads(t)).outputs.tip_position)
+        # Measured: at most 0.8 um over 10 random cases; 5 um leaves margin for rounding.
+        assert np.linalg.norm(np.asarray(tip) - ref) < 5e-6
