@@ -24,12 +24,25 @@ from ._equilibrium import AbstractEquilibriumModel, solve, Solution
 
 
 # One function object for the whole process: `filter_jit` caches its compilations by the
-# model's static structure and the shapes and dtypes of the arrays, so every call with the
-# same kind of model and the same chunk size reuses one executable, whichever instance of
-# the model (its parameters are traced, not baked in).
+# model's static structure, the shapes and dtypes of the arrays and the (static) integer
+# budgets, so every call with the same kind of model and the same chunk size reuses one
+# executable, whichever instance of the model (its parameters are traced, not baked in).
 @eqx.filter_jit
-def _solve_chunk(model, phi):
-    return eqx.filter_vmap(lambda p: solve(model, p))(phi)
+def _solve_chunk(model, phi, max_steps, max_continuation_steps):
+    return eqx.filter_vmap(
+        lambda p: solve(
+            model, p, max_steps=max_steps, max_continuation_steps=max_continuation_steps
+        )
+    )(phi)
+
+
+# Under `vmap` the solver's loops run until the *slowest* element of the chunk is done,
+# for every element: one case needing continuation made a chunk of 1000 cost 215 Newton
+# iterations instead of ~4 (measured on rao2021). So a chunk is first solved directly
+# with a short budget, and only its failures are re-solved, with continuation, in small
+# chunks of their own.
+DIRECT_STEPS = 12
+FALLBACK_CHUNK = 8
 
 
 def _batch_size(phi) -> int:
@@ -91,10 +104,25 @@ def iter_solve(
                 x = np.concatenate([x, np.repeat(x[-1:], pad, axis=0)])
             return x
 
-        chunk = _solve_chunk(model, jtu.tree_map(take, phi))
-        chunk = jax.device_get(chunk)
         real = stop - start
-        yield start, stop, jtu.tree_map(lambda x: np.asarray(x)[:real], chunk)
+        chunk = jax.device_get(_solve_chunk(model, jtu.tree_map(take, phi), DIRECT_STEPS, 0))
+        chunk = jtu.tree_map(lambda x: np.array(x)[:real], chunk)
+        failed = np.nonzero(~np.asarray(chunk.converged))[0]
+        for k in range(0, failed.size, FALLBACK_CHUNK):
+            idx = failed[k : k + FALLBACK_CHUNK]
+            fill = np.concatenate([idx, np.repeat(idx[-1:], FALLBACK_CHUNK - idx.size)])
+            sub = jtu.tree_map(lambda x, fill=fill: x[start + fill], phi)
+            again = jax.device_get(_solve_chunk(model, sub, 32, 24))
+            spent = np.asarray(chunk.num_steps)[idx]
+
+            def merge(x, y, idx=idx):
+                x[idx] = np.asarray(y)[: idx.size]
+                return x
+
+            chunk = jtu.tree_map(merge, chunk, again)
+            # Iterations count both passes.
+            chunk.num_steps[idx] += spent
+        yield start, stop, chunk
 
 
 def solve_batch(
