@@ -7,7 +7,9 @@ Measures, in one process and on the default JAX device (float64):
    0.3 N in a uniformly random direction. Plus the hard case (4, 0, 0, 0, 2, 0) N;
 2. compile time (first call minus steady-state call) of the single and batched solves;
 3. single-solve latency from the straight guess (median / p90 over the cases), fraction
-   converged, mean Newton iterations and load-continuation steps;
+   converged, mean Newton iterations and load-continuation steps. "Straight guess": the
+   library's default start, `robot.initial_guess(loads)`, the base wrench that balances
+   the loads on the straight, undeformed robot; also from the zero wrench;
 4. warm-started latency (guess = the solution of the same case with 0.98 x the tensions);
 5. batched throughput (`eqx.filter_vmap`) for several batch sizes;
 6. the gradient of sum(tip position) with respect to every parameter of the robot
@@ -23,8 +25,8 @@ Usage::
     python benchmarks/bench_rod.py --out results.json
 
 Every timing blocks on the result (`jax.block_until_ready`). The single solve is always
-called with an explicit `guess` (the straight rod, `robot.initial_guess`, unless warm
-started), so cold and warm solves share one compiled function.
+called with an explicit `guess` (`robot.initial_guess(loads)`, computed outside the timed
+call, unless warm started or zero), so cold and warm solves share one compiled function.
 """
 
 from __future__ import annotations
@@ -70,6 +72,15 @@ FD_PARAMS = ("youngs_modulus", "poisson", "radius", "length_0", "length_1") + tu
 )
 FD_REL_STEP = 1e-3
 
+# Largest single vmapped call. With jax/jaxlib 0.10.2 on this 2-core CPU, one vmapped call
+# of 1000 rao2021 solves deadlocked (twice, at 0% CPU): both threads of XLA's intra-op
+# pool sat in jaxlib's `ParallelBatchMap` (batched LAPACK getrf / trsm), each waiting for
+# sub-tasks queued on that same, fully blocked pool. jaxlib runs a batched LAPACK call in
+# parallel once batch * n^3 >= 200000 flops (about 926 6x6 matrices), so calls of <= 512
+# stay serial. (`--xla_cpu_multi_thread_eigen=false`, set in os.environ after importing
+# jax, did not prevent it; whether XLA read it then is unverified.)
+MAX_VMAP = 512
+
 
 # ---- cases ---------------------------------------------------------------------------
 
@@ -92,6 +103,15 @@ def make_cases(n: int, seed: int) -> list[dict]:
     ]
 
 
+def batch_pool(n: int, seed: int, block: int = 100) -> list[dict]:
+    """Cases for the batched solves: blocks of `block` typical cases, block k drawn with
+    seed `[seed, k]`, so that the first B cases do not depend on `n`."""
+    pool = []
+    for k in range(-(-n // block)):
+        pool += make_cases(block, [seed, k])
+    return pool[:n]
+
+
 def hard_case() -> dict:
     return {
         "tensions": np.array(HARD_TENSIONS),
@@ -101,7 +121,6 @@ def hard_case() -> dict:
 
 
 # ---- helpers -------------------------------------------------------------------------
-
 
 def _versions() -> dict:
     out = {}
@@ -132,6 +151,7 @@ def machine_info() -> dict:
         "jax_device": str(dev),
         "jax_device_kind": getattr(dev, "device_kind", None),
         "x64": bool(jax.config.jax_enable_x64),
+        "xla_flags": os.environ.get("XLA_FLAGS"),
     }
 
 
@@ -200,22 +220,47 @@ def _stack_loads(cases):
     )
 
 
-def bench_single(robot, cases, reps, log):
-    """Cold single solves (straight guess): compile time, latency, convergence."""
+def default_guesses(robot, cases):
+    """The library's default start for each case, `robot.initial_guess(loads)` (what
+    `jc.solve` uses when no `guess` is given), computed outside the timed calls."""
+    import jax
+
+    return [jax.block_until_ready(robot.initial_guess(_loads(c))) for c in cases]
+
+
+def zero_guesses(robot, cases):
+    """The zero base wrench: the straight, unloaded rod's internal force and moment."""
+    import jax.numpy as jnp
+
+    return [jnp.zeros_like(robot.initial_guess(_loads(c))) for c in cases]
+
+
+def base_balance_error(case, base_force, tangents) -> float:
+    """|n(0) - (F_tip - sum_i tau_i t_i(0))| [N]: the force balance of the whole robot
+    (backbone + tendons), which every exact equilibrium satisfies: the tendons pull on the
+    robot with -tau_i t_i(0) in total and the tip carries F_tip."""
+    tau = np.asarray(case["tensions"])
+    expected = np.asarray(case["tip_force"]) - (tau[:, None] * tangents).sum(0)
+    return float(np.linalg.norm(base_force - expected))
+
+
+def bench_single(robot, cases, guesses, reps, log, label):
+    """Single solves from the given guesses: compile time (first call minus steady state,
+    meaningful only for the first use of the compiled function), latency, convergence."""
     import jaxcontinuum as jc
 
     solve = lambda loads, guess: jc.solve(robot, loads, guess=guess)  # noqa: E731
     all_loads = [_loads(c) for c in cases]
-    straight = robot.initial_guess(all_loads[0])
 
-    _, first = _timed(solve, all_loads[0], straight)
-    log(f"  single solve, first call (trace + compile + run): {first:.1f} s")
+    _, first = _timed(solve, all_loads[0], guesses[0])
+    log(f"  {label}: first call: {first:.2f} s")
     per_case = []
-    for i, loads in enumerate(all_loads):
+    for case, loads, guess in zip(cases, all_loads, guesses):
         times = []
         for _ in range(reps):
-            sol, dt = _timed(solve, loads, straight)
+            sol, dt = _timed(solve, loads, guess)
             times.append(dt)
+        out = sol.outputs
         per_case.append(
             {
                 "time_ms": float(np.median(times) * 1e3),
@@ -223,12 +268,13 @@ def bench_single(robot, cases, reps, log):
                 "num_steps": int(sol.num_steps),
                 "num_continuation_steps": int(sol.num_continuation_steps),
                 "residual": float(sol.residual),
-                "tip_position": np.asarray(sol.outputs.tip_position),
-                "value": np.asarray(sol.value),
+                "tip_position": np.asarray(out.tip_position),
+                "base_balance_N": base_balance_error(
+                    case, np.asarray(out.base_force), np.asarray(out.base_tendon_tangents)),
             }
         )
     # Case 0's steady calls, for "first call minus steady-state call".
-    steady0 = [_timed(solve, all_loads[0], straight)[1] for _ in range(max(reps, 3))]
+    steady0 = [_timed(solve, all_loads[0], guesses[0])[1] for _ in range(max(reps, 3))]
     compile_s = first - float(np.median(steady0))
     return {"compile_s": compile_s, "first_call_s": first, "per_case": per_case}
 
@@ -286,50 +332,100 @@ def jax_block(x):
     return jax.block_until_ready(x)
 
 
-def _calls_for(size: int, quick: bool) -> int:
-    if quick:
-        return 1
-    if size <= 100:
-        return 5
-    if size <= 1000:
-        return 2
-    return 1
+def _calls_for(first_exec_s: float, quick: bool) -> int:
+    """Timed calls after the first execution: a few for small batches, none (the first
+    execution is then the one timed call) for slow ones or in quick mode."""
+    if quick or first_exec_s >= 20.0:
+        return 0
+    return 5 if first_exec_s < 2.0 else 3
 
 
-def bench_batched(robot, pool, sizes, log, quick):
-    """Throughput of `filter_jit(filter_vmap(solve))`; compiled ahead of time per size so
-    that the compile time (lower + compile + first run - steady run) needs no extra run."""
+def _batch_row(size, times, sols, compile_s, lower_compile_s, chunk):
+    steady = float(np.median(times))
+    conv = np.concatenate([np.atleast_1d(np.asarray(s.converged)) for s in sols])[:size]
+    steps = np.concatenate([np.atleast_1d(np.asarray(s.num_steps)) for s in sols])[:size]
+    cont = np.concatenate([np.atleast_1d(np.asarray(s.num_continuation_steps)) for s in sols])[:size]
+    return {
+        "batch_size": size,
+        "skipped": False,
+        "vmap_size": chunk,
+        "num_calls_per_batch": -(-size // chunk),
+        "calls_timed": len(times),
+        "time_per_call_s": steady,
+        "solves_per_s": size / steady,
+        "time_per_solve_ms": 1e3 * steady / size,
+        "compile_s": compile_s,
+        "lower_and_compile_s": lower_compile_s,
+        "fraction_converged": float(conv.mean()),
+        # Under vmap the while loops run until the slowest element of the call is done:
+        # every element pays for the call's max_newton_iterations, not its own.
+        "mean_newton_iterations": float(steps.mean()),
+        "max_newton_iterations": int(steps.max()),
+        "max_continuation_steps": int(cont.max()),
+        "cases_needing_continuation": int(np.sum(cont > 0)),
+    }
+
+
+def bench_batched(robot, pool, sizes, log, quick, max_call_s, max_vmap):
+    """Throughput of `filter_jit(filter_vmap(solve))`, compiled ahead of time per size, so
+    that the compile time (lower + compile + first run - steady run) needs no extra run.
+
+    Batches larger than `max_vmap` run as consecutive calls of the largest compiled size
+    <= `max_vmap` (the last call padded by repeating its last case): a single vmapped call
+    of 1000 deadlocked on this machine (see `MAX_VMAP`)."""
     import equinox as eqx
     import jaxcontinuum as jc
 
     batched = eqx.filter_jit(eqx.filter_vmap(lambda loads: jc.solve(robot, loads)))
+    compiled_by_size = {}
     rows = []
     for size in sizes:
-        loads = _stack_loads(pool[:size])
-        t0 = time.perf_counter()
-        compiled = batched.lower(loads).compile()
-        lower_compile = time.perf_counter() - t0
-        sol, first_exec = _timed(compiled, loads)
-        calls = _calls_for(size, quick)
-        times = [first_exec] if calls == 1 else [_timed(compiled, loads)[1] for _ in range(calls)]
-        steady = float(np.median(times))
-        conv = np.asarray(sol.converged)
-        row = {
-            "batch_size": size,
-            "calls_timed": len(times),
-            "time_per_call_s": steady,
-            "solves_per_s": size / steady,
-            "time_per_solve_ms": 1e3 * steady / size,
-            "compile_s": lower_compile + first_exec - steady,
-            "lower_and_compile_s": lower_compile,
-            "fraction_converged": float(conv.mean()),
-            "max_newton_iterations": int(np.max(np.asarray(sol.num_steps))),
-            "max_continuation_steps": int(np.max(np.asarray(sol.num_continuation_steps))),
-        }
+        done = [r for r in rows if not r["skipped"]]
+        if done:
+            # Lower bound: under vmap every element pays for the slowest one, so the cost
+            # per solve only grows with the batch.
+            projected = size * max(r["time_per_solve_ms"] for r in done) / 1e3
+            if projected > max_call_s:
+                log(f"  batch {size:>6}: skipped, projected >= {projected:.0f} s per batch "
+                    f"(--max-call-s {max_call_s:.0f})")
+                rows.append({"batch_size": size, "skipped": True,
+                             "projected_call_s_lower_bound": projected})
+                continue
+        cases = pool[:size]
+        if size <= max_vmap:
+            loads = _stack_loads(cases)
+            t0 = time.perf_counter()
+            compiled = batched.lower(loads).compile()
+            lower_compile = time.perf_counter() - t0
+            compiled_by_size[size] = compiled
+            sol, first_exec = _timed(compiled, loads)
+            calls = _calls_for(first_exec, quick)
+            times = [first_exec] if calls == 0 else [_timed(compiled, loads)[1] for _ in range(calls)]
+            compile_s = lower_compile + first_exec - float(np.median(times))
+            row = _batch_row(size, times, [sol], compile_s, lower_compile, size)
+        else:
+            usable = [k for k in compiled_by_size if k <= max_vmap]
+            chunk = max(usable) if usable else max_vmap
+            lower_compile = 0.0
+            if chunk not in compiled_by_size:
+                t0 = time.perf_counter()
+                compiled_by_size[chunk] = batched.lower(_stack_loads(pool[:chunk])).compile()
+                lower_compile = time.perf_counter() - t0
+            compiled = compiled_by_size[chunk]
+            chunks = []
+            for i in range(0, size, chunk):
+                part = cases[i:i + chunk]
+                chunks.append(_stack_loads(part + [part[-1]] * (chunk - len(part))))
+            t0 = time.perf_counter()
+            sols = [_timed(compiled, c)[0] for c in chunks]
+            total = time.perf_counter() - t0
+            row = _batch_row(size, [total], sols, lower_compile, lower_compile, chunk)
         log(
             f"  batch {size:>6}: {row['solves_per_s']:9.1f} solves/s "
-            f"({row['time_per_call_s']:.3f} s per call, {len(times)} call(s)), compile "
-            f"{row['compile_s']:.1f} s, converged {conv.mean():.3f}"
+            f"({row['time_per_call_s']:.3f} s per batch, {row['num_calls_per_batch']} call(s) of "
+            f"{row['vmap_size']}, {row['calls_timed']} timed), compile {row['compile_s']:.1f} s, "
+            f"converged {row['fraction_converged']:.3f}, Newton its mean "
+            f"{row['mean_newton_iterations']:.1f} / max {row['max_newton_iterations']}"
         )
         rows.append(row)
     return rows
@@ -355,10 +451,10 @@ def bench_gradient(robot, cases, reps, log):
         return jnp.sum(jc.solve(r, loads, guess=guess).outputs.tip_position)
 
     all_loads = [_loads(c) for c in cases]
-    straight = robot.initial_guess(all_loads[0])
+    guesses = default_guesses(robot, cases)
     info = {"num_parameters": _param_count(robot)}
     try:
-        _, first = _timed(grad_fn, robot, all_loads[0], straight)
+        _, first = _timed(grad_fn, robot, all_loads[0], guesses[0])
     except Exception as e:  # noqa: BLE001 - reported, not hidden
         msg = f"{type(e).__name__}: {str(e).strip().splitlines()[0] if str(e).strip() else ''}"
         log(f"  gradient FAILED: {msg}")
@@ -366,16 +462,16 @@ def bench_gradient(robot, cases, reps, log):
         return info, None
     log(f"  gradient, first call (trace + compile + run): {first:.1f} s")
     times, grads, finite = [], [], True
-    for loads in all_loads:
+    for loads, guess in zip(all_loads, guesses):
         ts = []
         for _ in range(reps):
-            g, dt = _timed(grad_fn, robot, loads, straight)
+            g, dt = _timed(grad_fn, robot, loads, guess)
             ts.append(dt)
         times.append(float(np.median(ts)))
         leaves = [np.asarray(x) for x in jax.tree_util.tree_leaves(eqx.filter(g, eqx.is_inexact_array))]
         finite = finite and all(np.all(np.isfinite(x)) for x in leaves)
         grads.append(g)
-    steady0 = [_timed(grad_fn, robot, all_loads[0], straight)[1] for _ in range(max(reps, 3))]
+    steady0 = [_timed(grad_fn, robot, all_loads[0], guesses[0])[1] for _ in range(max(reps, 3))]
     info.update(
         {
             "ok": bool(finite),
@@ -471,33 +567,50 @@ def bench_fd_gradient(cases):
         t0 = time.perf_counter()
         base = sb.solve(_fd_spec(sb, theta0), case["tensions"], **kw)
         grad = np.zeros(theta0.size)
-        ok = base["success"]
+        ok = [base["success"]]
         for k in range(theta0.size):
             vals = []
             for sign in (1.0, -1.0):
                 th = theta0.copy()
                 th[k] += sign * steps[k]
                 out = sb.solve(_fd_spec(sb, th), case["tensions"], guess=base["base_strains"], **kw)
-                ok = ok and out["success"]
+                ok.append(out["success"])
                 vals.append(float(np.sum(out["tip_position"])))
             grad[k] = (vals[0] - vals[1]) / (2.0 * steps[k])
-        rows.append({"time_ms": 1e3 * (time.perf_counter() - t0), "gradient": grad, "success": bool(ok)})
+        rows.append({"time_ms": 1e3 * (time.perf_counter() - t0), "gradient": grad,
+                     "num_solves": len(ok), "num_success": int(sum(ok))})
     return rows
 
 
-def tip_agreement(cases, jax_tips, log):
-    """Baseline in reference mode (DOP853, tight tolerances) against the JAX tips."""
+def tip_agreement(cases, labels, jax_tips):
+    """Baseline in reference mode (DOP853, tight tolerances) against the JAX tips, with the
+    reference's own whole-robot force balance error (it omits, by design, the kink force of
+    tendons passing a segment boundary; see scipy_baseline's docstring)."""
     sb = _baseline_module()
     spec = sb.rao2021_spec()
-    dists = []
-    for case, tip in zip(cases, jax_tips):
+    offsets = np.asarray(spec.offsets, float)
+    rows = []
+    for case, label, tip in zip(cases, labels, jax_tips):
         out = sb.solve(
             spec, case["tensions"], tip_force=case["tip_force"], tip_moment=case["tip_moment"],
             reference=True,
         )
-        if out["success"]:
-            dists.append(1e6 * float(np.linalg.norm(out["tip_position"] - tip)))
-    return dists
+        x = out["base_strains"]
+        t = x[:3] + np.cross(x[3:], offsets)
+        t /= np.linalg.norm(t, axis=1, keepdims=True)
+        rows.append({
+            "case": label,
+            "has_tip_force": bool(np.any(np.asarray(case["tip_force"]) != 0)),
+            "reference_success": bool(out["success"]),
+            "distance_um": 1e6 * float(np.linalg.norm(out["tip_position"] - tip)),
+            "reference_base_balance_N": base_balance_error(case, np.asarray(out["base_force"]), t),
+        })
+    return rows
+
+
+def _max_or_none(xs):
+    xs = [x for x in xs if x is not None and np.isfinite(x)]
+    return max(xs) if xs else None
 
 
 # ---- report --------------------------------------------------------------------------
@@ -511,7 +624,9 @@ def print_report(r):
     s, w, b, g = r["single"], r["warm"], r["baseline"], r["gradient"]
     h = r["hard_case"]
     rows = [
-        ("device", r["machine"]["jax_device"] + f" ({r['machine']['cpu_count']} CPUs)"),
+        ("device", r["machine"]["jax_device"] + f" ({r['machine']['cpu_count']} CPUs), load avg "
+         f"{_fmt((r['machine']['load_average_at_start'] or [None])[0])} at start, "
+         f"{_fmt((r['machine'].get('load_average_at_end') or [None])[0])} at end"),
         ("cases", f"{s['num_cases']} typical (seed {r['config']['seed']}) + hard {HARD_TENSIONS}"),
         ("compile: single solve", f"{_fmt(r['compile']['single_s'], '.1f')} s"),
         ("compile: batched solve (batch %s)" % r["compile"]["batched_reference_size"],
@@ -521,6 +636,9 @@ def print_report(r):
         ("single solve converged", f"{s['num_converged']}/{s['num_cases']}"),
         ("mean Newton its / continuation steps",
          f"{s['mean_newton_iterations']:.2f} / {s['mean_continuation_steps']:.2f}"),
+        ("zero-guess solve median, converged, its",
+         f"{_fmt(r['single_zero_guess']['median_ms'])} ms, {r['single_zero_guess']['num_converged']}/"
+         f"{r['single_zero_guess']['num_cases']}, {r['single_zero_guess']['mean_newton_iterations']:.2f}"),
         ("warm start median / p90", f"{_fmt(w['median_ms'])} / {_fmt(w['p90_ms'])} ms"),
         ("warm start converged, mean Newton its",
          f"{w['num_converged']}/{w['num_cases']}, {w['mean_newton_iterations']:.2f}"),
@@ -529,10 +647,17 @@ def print_report(r):
          f"{h['jax']['num_continuation_steps']}"),
     ]
     for row in r["batched"]:
+        if row["skipped"]:
+            rows.append((f"batched {row['batch_size']:>5}",
+                         f"skipped (projected >= {row['projected_call_s_lower_bound']:.0f} s per batch)"))
+            continue
+        how = "" if row["num_calls_per_batch"] == 1 else (
+            f" ({row['num_calls_per_batch']} calls of {row['vmap_size']})")
         rows.append(
-            (f"batched {row['batch_size']:>5}",
-             f"{row['solves_per_s']:.1f} solves/s, {row['time_per_solve_ms']:.3f} ms/solve, "
-             f"conv {row['fraction_converged']:.3f}")
+            (f"batched {row['batch_size']:>5}{how}",
+             f"{row['solves_per_s']:.1f} solves/s, {row['time_per_solve_ms']:.2f} ms/solve, "
+             f"conv {row['fraction_converged']:.3f}, Newton its mean {row['mean_newton_iterations']:.1f}"
+             f" / max {row['max_newton_iterations']}, {row['cases_needing_continuation']} continued")
         )
     if g.get("ok"):
         rows.append(("gradient median (%d params)" % g["num_parameters"],
@@ -549,13 +674,20 @@ def print_report(r):
     if fd:
         rows.append(("baseline FD gradient (%d params)" % len(FD_PARAMS),
                      f"{fd['median_ms']:.0f} ms = {_fmt(fd['ratio_to_jax_gradient'], '.1f')} x jax gradient, "
-                     f"rel. diff {_fmt(fd['max_relative_difference_to_jax'], '.1e')}"))
+                     f"rel. diff {_fmt(fd['max_relative_difference_to_jax'], '.1e')}, "
+                     f"{fd['num_success']}/{fd['num_solves']} solves success"))
+        rows.append(("  FD parameters", "E, nu, backbone radius, 2 segment lengths, 12 xy tendon offsets"))
     a = r["agreement"]
     rows += [
         ("tip agreement vs reference (%d cases)" % a["num_reference_cases"],
-         f"max {_fmt(a['reference_max_um'], '.3f')} um"),
+         f"max {_fmt(a['reference_max_um_no_tip_force'], '.3f')} um without tip force, "
+         f"{_fmt(a['reference_max_um_tip_force'], '.1f')} um with ({a.get('num_reference_cases_tip_force', 0)} cases)"),
+        ("  whole-robot force balance error",
+         f"jax max {_fmt(a.get('jax_max_base_balance_N'), '.1e')} N, reference max "
+         f"{_fmt(a.get('reference_max_base_balance_N'), '.1e')} N (omits boundary kink forces)"),
         ("tip agreement vs baseline (%d cases)" % a["num_baseline_cases"],
-         f"max {_fmt(a['baseline_max_um'], '.3f')} um"),
+         f"max {_fmt(a.get('baseline_max_um_no_tip_force'), '.3f')} um without tip force, "
+         f"{_fmt(a['baseline_max_um'], '.1f')} um overall"),
         ("published C++ (tdcr-modeling)",
          f"{PUBLISHED['median_solve_ms']:.0f} ms median, {PUBLISHED['converged_directly']}/"
          f"{PUBLISHED['num_cases']} converged directly (quoted, not run)"),
@@ -582,6 +714,10 @@ def parse_args(argv):
     p.add_argument("--reps", type=int, default=None, help="timed repeats per single case (3; quick 1)")
     p.add_argument("--batch-sizes", type=int, nargs="+", default=None,
                    help="batch sizes (1 10 100 1000 10000; quick 1 10 100)")
+    p.add_argument("--max-call-s", type=float, default=None,
+                   help="skip batch sizes projected to take longer per call (400; quick 60)")
+    p.add_argument("--max-vmap", type=int, default=MAX_VMAP,
+                   help=f"largest single vmapped call; larger batches are chunked ({MAX_VMAP})")
     p.add_argument("--no-baseline", action="store_true", help="skip the SciPy baseline")
     p.add_argument("--quiet", action="store_true", help="print only the final table")
     return p.parse_args(argv)
@@ -600,7 +736,7 @@ def main(argv=None) -> dict:
     sizes = args.batch_sizes or ([1, 10, 100] if quick else [1, 10, 100, 1000, 10000])
     n_grad = 2 if quick else n_cases
     n_fd = 0 if quick else 3
-    n_ref = 2 if quick else 8
+    n_ref = 2 if quick else None  # None: every converged case
     log = lambda m: _log(m, args.quiet)  # noqa: E731
     wall0 = time.perf_counter()
 
@@ -618,7 +754,7 @@ def main(argv=None) -> dict:
             "num_cases": n_cases,
             "reps_per_case": reps,
             "batch_sizes": sizes,
-            "batch_pool_seed": args.seed + 1,
+            "batch_pool": f"blocks of 100 typical cases, block k drawn with seed [{args.seed + 1}, k]",
             "case_distribution": (
                 f"tensions uniform in [0, {MAX_TENSION}] N, each tendon slack with probability "
                 f"1/2; round(n/3) cases with a tip force uniform in [0, {MAX_TIP_FORCE}] N in magnitude, "
@@ -627,7 +763,9 @@ def main(argv=None) -> dict:
             "hard_case_tensions": list(HARD_TENSIONS),
             "warm_start": f"guess = solution of the same case with {WARM_FACTOR} x tensions",
             "gradient": "eqx.filter_grad of sum(tip_position) w.r.t. the TendonRobot (all inexact arrays)",
-            "single_solve_call": "jc.solve(robot, loads, guess=robot.initial_guess(loads)) (straight guess)",
+            "single_solve_call": "jc.solve(robot, loads, guess=g), g = robot.initial_guess(loads) computed "
+                                 "outside the timed call (the library's default start: the base wrench "
+                                 "balancing the loads on the straight, undeformed robot); also g = 0",
         },
         "cases": cases,
     }
@@ -635,10 +773,18 @@ def main(argv=None) -> dict:
         f"load average {result['machine']['load_average_at_start']}")
 
     # 2-3. Single solves.
-    log("single solves (cold, straight guess)...")
-    single = bench_single(robot, cases + [hard], reps, log)
+    log("single solves (cold: the library's default guess, then the zero wrench)...")
+    all_cases = cases + [hard]
+    single = bench_single(robot, all_cases, default_guesses(robot, all_cases), reps, log,
+                          "default guess (trace + compile + run)")
     per_case, hard_jax = single["per_case"][:-1], single["per_case"][-1]
     result["single"] = {**summarize_solves(per_case), "per_case": per_case}
+    zero = bench_single(robot, all_cases, zero_guesses(robot, all_cases), reps, log, "zero guess")
+    result["single_zero_guess"] = {
+        **summarize_solves(zero["per_case"][:-1]),
+        "hard_case": zero["per_case"][-1],
+        "note": "guess = zeros (base wrench of the straight, unloaded rod)",
+    }
     log(f"  median {result['single']['median_ms']:.2f} ms, converged "
         f"{result['single']['num_converged']}/{n_cases}")
 
@@ -650,8 +796,11 @@ def main(argv=None) -> dict:
 
     # 5. Batched.
     log("batched solves...")
-    pool = make_cases(max(sizes), args.seed + 1)
-    result["batched"] = bench_batched(robot, pool, sizes, log, quick)
+    pool = batch_pool(max(sizes), args.seed + 1)
+    max_call_s = args.max_call_s or (60.0 if quick else 400.0)
+    result["config"]["max_call_s"] = max_call_s
+    result["config"]["max_vmap"] = args.max_vmap
+    result["batched"] = bench_batched(robot, pool, sizes, log, quick, max_call_s, args.max_vmap)
 
     # 6. Gradient.
     log("gradient w.r.t. all robot parameters...")
@@ -664,7 +813,8 @@ def main(argv=None) -> dict:
 
     # 7. Baseline.
     base = {"num_cases": 0, "num_success": 0, "median_ms": None, "ratio_to_jax_single": None}
-    agreement = {"num_reference_cases": 0, "reference_max_um": None, "reference_um": [],
+    agreement = {"num_reference_cases": 0, "reference_max_um": None,
+                 "reference_max_um_no_tip_force": None, "reference_max_um_tip_force": None,
                  "num_baseline_cases": 0, "baseline_max_um": None}
     hard_base = {"time_ms": float("nan"), "success": None}
     if not args.no_baseline:
@@ -685,9 +835,11 @@ def main(argv=None) -> dict:
         both = [i for i, c in enumerate(bl_cases) if c["success"] and per_case[i]["converged"]]
         d_bl = [1e6 * float(np.linalg.norm(bl_cases[i]["tip_position"] - per_case[i]["tip_position"]))
                 for i in both]
+        no_force = [d for i, d in zip(both, d_bl) if not np.any(cases[i]["tip_force"] != 0)]
         agreement.update({"num_baseline_cases": len(both),
                           "baseline_max_um": max(d_bl) if d_bl else None,
-                          "baseline_median_um": float(np.median(d_bl)) if d_bl else None})
+                          "baseline_median_um": float(np.median(d_bl)) if d_bl else None,
+                          "baseline_max_um_no_tip_force": _max_or_none(no_force)})
         if n_fd and grads is not None:
             log("baseline central-difference gradient...")
             fd = bench_fd_gradient(cases[:n_fd])
@@ -702,7 +854,8 @@ def main(argv=None) -> dict:
                         "onto these parameters by the chain rule",
                 "num_cases": len(fd),
                 "median_ms": float(np.median([f["time_ms"] for f in fd])),
-                "all_success": bool(all(f["success"] for f in fd)),
+                "num_solves": int(sum(f["num_solves"] for f in fd)),
+                "num_success": int(sum(f["num_success"] for f in fd)),
                 "ratio_to_jax_gradient": float(np.median([f["time_ms"] for f in fd]))
                 / float(np.median(grad_info["per_case_ms"][:n_fd])),
                 "relative_difference_to_jax": rel,
@@ -711,31 +864,50 @@ def main(argv=None) -> dict:
                 "jax_gradients": jax_g,
             }
         log("tip agreement with the reference baseline...")
-        ref_idx = [i for i, c in enumerate(per_case) if c["converged"]][: n_ref - 1]
+        conv_idx = [i for i, c in enumerate(per_case) if c["converged"]]
+        ref_idx = conv_idx if n_ref is None else conv_idx[: n_ref - 1]
+        labels = ref_idx + (["hard"] if hard_jax["converged"] else [])
         ref_cases = [cases[i] for i in ref_idx] + ([hard] if hard_jax["converged"] else [])
         ref_tips = [per_case[i]["tip_position"] for i in ref_idx] + (
             [hard_jax["tip_position"]] if hard_jax["converged"] else [])
-        d_ref = tip_agreement(ref_cases, ref_tips, log)
-        agreement.update({"num_reference_cases": len(d_ref), "reference_um": d_ref,
-                          "reference_max_um": max(d_ref) if d_ref else None,
-                          "reference_case_indices": ref_idx + (["hard"] if hard_jax["converged"] else [])})
+        ref_rows = [r for r in tip_agreement(ref_cases, labels, ref_tips) if r["reference_success"]]
+        agreement.update({
+            "num_reference_cases": len(ref_rows),
+            "reference": ref_rows,
+            "reference_max_um": _max_or_none([r["distance_um"] for r in ref_rows]),
+            "reference_max_um_no_tip_force": _max_or_none(
+                [r["distance_um"] for r in ref_rows if not r["has_tip_force"]]),
+            "reference_max_um_tip_force": _max_or_none(
+                [r["distance_um"] for r in ref_rows if r["has_tip_force"]]),
+            "num_reference_cases_tip_force": int(sum(r["has_tip_force"] for r in ref_rows)),
+            "reference_max_base_balance_N": _max_or_none(
+                [r["reference_base_balance_N"] for r in ref_rows]),
+            "jax_max_base_balance_N": _max_or_none([c["base_balance_N"] for c in per_case]),
+            "note": "the reference omits the kink force of tendons that pass the segment "
+                    "boundary (scipy_baseline docstring); its whole-robot force balance is off "
+                    "by that force, which is largest when a tip force is combined with tendons "
+                    "of both segments; compare reference_max_base_balance_N with "
+                    "jax_max_base_balance_N",
+        })
     result["baseline"] = base
     result["agreement"] = agreement
     result["hard_case"] = {"tensions": list(HARD_TENSIONS), "jax": hard_jax, "baseline": hard_base}
 
-    ref_b = next((row for row in result["batched"] if row["batch_size"] == 100), result["batched"][-1])
+    ran = [row for row in result["batched"] if not row["skipped"]]
+    direct = [row for row in ran if row["num_calls_per_batch"] == 1] or ran
+    ref_b = next((row for row in direct if row["batch_size"] == 100), direct[-1])
     result["compile"] = {
         "single_s": single["compile_s"],
         "batched_s": ref_b["compile_s"],
         "batched_reference_size": ref_b["batch_size"],
-        "batched_per_size_s": {row["batch_size"]: row["compile_s"] for row in result["batched"]},
+        "batched_per_size_s": {row["batch_size"]: row["compile_s"] for row in direct},
         "gradient_s": grad_info.get("compile_s"),
     }
 
     # 8. Published reference and targets.
     s = result["single"]
     all_conv = s["num_converged"] == s["num_cases"] and bool(hard_jax["converged"])
-    best = max(result["batched"], key=lambda row: row["solves_per_s"])
+    best = max(ran, key=lambda row: row["solves_per_s"])
     ratio = grad_info.get("ratio_to_single_solve")
     result["published_reference"] = {
         **PUBLISHED,
@@ -764,10 +936,12 @@ def main(argv=None) -> dict:
         },
     }
     result["total_wall_s"] = time.perf_counter() - wall0
+    try:
+        result["machine"]["load_average_at_end"] = list(os.getloadavg())
+    except OSError:
+        result["machine"]["load_average_at_end"] = None
 
     # Drop the bulky solution vectors from the JSON, keep the tips.
-    for c in result["single"]["per_case"] + [hard_jax]:
-        c.pop("value", None)
     for c in result["baseline"].get("per_case", []):
         c.pop("base_strains", None)
     if isinstance(hard_base, dict):

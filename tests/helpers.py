@@ -64,9 +64,7 @@ def rao() -> TendonRobot:
 
 @functools.cache
 def rao_rw_convention() -> TendonRobot:
-    r = jc.presets.rao2021()
-    return TendonRobot(r.segments, r.termination, r.gravity, max_tension=r.max_tension,
-                       disk_gravity=r.disk_gravity, pass_through_loads=False)
+    return jc.presets.rao2021(pass_through_loads=False)
 
 
 def loads(tensions, tip_force=(0.0, 0.0, 0.0), tip_moment=(0.0, 0.0, 0.0)):
