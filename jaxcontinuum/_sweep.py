@@ -43,6 +43,10 @@ def _solve_chunk(model, phi, max_steps, max_continuation_steps):
 # chunks of their own.
 DIRECT_STEPS = 12
 FALLBACK_CHUNK = 8
+# A vmapped call of ~1000 rod solves deadlocked twice on 2 CPU cores inside jaxlib's
+# batched LAPACK (getrf/trsm; its multi-threaded path starts near 926 6 x 6 matrices,
+# seen in benchmarks/bench_rod.py). Chunks stay well below that.
+DEFAULT_CHUNK = 256
 
 
 def _batch_size(phi) -> int:
@@ -71,7 +75,7 @@ def compiled_chunk_size(num: int, chunk_size: int) -> int:
 
 
 def iter_solve(
-    model: AbstractEquilibriumModel, phi: PyTree, chunk_size: int = 1024
+    model: AbstractEquilibriumModel, phi: PyTree, chunk_size: int = DEFAULT_CHUNK
 ) -> Iterator[tuple[int, int, Solution]]:
     """Solve a batch of actuations chunk by chunk, yielding as each chunk finishes.
 
@@ -128,7 +132,7 @@ def iter_solve(
 def solve_batch(
     model: AbstractEquilibriumModel,
     phi: PyTree,
-    chunk_size: int = 1024,
+    chunk_size: int = DEFAULT_CHUNK,
     progress: Callable[[int, int], None] | None = None,
 ) -> Solution:
     """Solve a batch of actuations of one model with a single compiled, vmapped solve.

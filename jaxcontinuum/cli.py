@@ -483,7 +483,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--input", "-i", required=True, metavar="CASES.json", help="the load cases")
     p.add_argument("--output", "-o", required=True, metavar="RESULTS.json", help="where to write the results")
     p.add_argument(
-        "--chunk-size", type=_positive_int, default=1024, metavar="C",
+        "--chunk-size", type=_positive_int, default=256, metavar="C",
         help="cases per compiled batch (default: %(default)s)",
     )
     p.set_defaults(run=_cmd_solve)
