@@ -384,7 +384,7 @@ def _cmd_workspace(args) -> int:
 def _cmd_presets(args) -> int:
     width = max(map(len, presets.PRESETS))
     for name in sorted(presets.PRESETS):
-        print(f"{name:<{width}}  {presets.PRESETS[name]}")
+        print(f"{name:<{width}}  {presets.PRESETS[name].summary}")
     return 0
 
 

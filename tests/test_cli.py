@@ -260,5 +260,5 @@ def test_presets_console_script():
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.splitlines()
     assert len(lines) == len(jc.presets.PRESETS)
-    for name, description in jc.presets.PRESETS.items():
-        assert any(line.startswith(name + " ") and description in line for line in lines)
+    for name, preset in jc.presets.PRESETS.items():
+        assert any(line.startswith(name + " ") and preset.summary in line for line in lines)

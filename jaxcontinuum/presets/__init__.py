@@ -1,10 +1,19 @@
-"""Built-in robots. Every number carries its source."""
+"""Built-in robots. Every number carries its source.
 
-from ._rao2021 import rao2021 as rao2021, rao2021_small as rao2021_small
+`PRESETS` maps each name to its `Preset` (how the command line builds, drives and reports
+it); `get(name)` builds the robot with its default options.
+"""
 
-PRESETS = {
-    "rao2021": "Rao et al. (2021) reference robot: 2 x 0.2 m NiTi, 6 tendons at 10 mm (tdcr-modeling c++/main.cpp)",
-    "rao2021_small": "tdcr-modeling constructor defaults: 2 x 0.1 m, E = 60 GPa, tendons at 8 / 6 mm",
+from ._rao2021 import RAO2021, RAO2021_SMALL, rao2021 as rao2021, rao2021_small as rao2021_small
+from ._registry import CaseKey as CaseKey, Preset as Preset
+
+# One entry per built-in robot; a new model registers its `Preset` here.
+PRESETS: dict[str, Preset] = {
+    p.name: p
+    for p in (
+        RAO2021,
+        RAO2021_SMALL,
+    )
 }
 
 
@@ -12,4 +21,4 @@ def get(name: str):
     """The preset robot called `name`; a `ValueError` lists the known names."""
     if name not in PRESETS:
         raise ValueError(f"Unknown preset {name!r}; known presets: {', '.join(sorted(PRESETS))}.")
-    return globals()[name]()
+    return PRESETS[name].build()

@@ -85,3 +85,85 @@ def rao2021_small(steps_per_disk: int = 2, pass_through_loads: bool = True) -> T
         steps=steps_per_disk,
         pass_through_loads=pass_through_loads,
     )
+
+
+# ---- the command line's view of these robots (see `_registry.Preset`) -----------------
+
+
+def _rod_case_keys():
+    from ._registry import CaseKey
+
+    return (
+        CaseKey("tensions", lambda robot: robot.num_tendons, "N",
+                "one per tendon, in the robot's tendon order", minimum=0.0),
+        CaseKey("tip_force", 3, "N", "x, y, z in the base frame", default=0.0),
+        CaseKey("tip_moment", 3, "N m", "x, y, z in the base frame", default=0.0),
+    )
+
+
+def rod_actuation(robot, cases):
+    from ..rod import RodLoads
+
+    return RodLoads(cases["tensions"], cases["tip_force"], cases["tip_moment"])
+
+
+def rod_report(robot, outputs):
+    return {
+        "tip_position": outputs.tip_position,
+        "tip_rotation": outputs.tip_rotation,
+        "disk_positions": outputs.disk_frames[:, :, :3, 3],
+    }
+
+
+_ROD_REPORT_HELP = """\
+"tip_position":   [x, y, z]                                [m]
+"tip_rotation":   3x3 rows; columns = tip axes in the base frame
+"disk_positions": [[x, y, z], ...] base disk first         [m]"""
+
+
+def rod_sample(robot, n, seed):
+    from .._sweep import sample_tensions
+
+    return {
+        "tensions": sample_tensions(robot, n, seed),
+        "tip_force": np.zeros((n, 3)),
+        "tip_moment": np.zeros((n, 3)),
+    }
+
+
+def rod_shape(outputs, i):
+    return outputs.node_positions[i], outputs.disk_frames[i, :, :3, 3]
+
+
+def _rod_preset(name, summary, build):
+    from ._registry import Preset
+
+    return Preset(
+        name=name,
+        summary=summary,
+        build=build,
+        case_keys=_rod_case_keys(),
+        actuation=rod_actuation,
+        report=rod_report,
+        report_help=_ROD_REPORT_HELP,
+        tip_position=lambda outputs: outputs.tip_position,
+        jacobian_key="tensions",
+        sample=rod_sample,
+        sample_help=(
+            "each tendon slack (0 N) with probability 1/2, else uniform in "
+            "[0, max_tension] N; no tip load"
+        ),
+        shape=rod_shape,
+    )
+
+
+RAO2021 = _rod_preset(
+    "rao2021",
+    "Rao et al. (2021) reference robot: 2 x 0.2 m NiTi, 6 tendons at 10 mm (tdcr-modeling c++/main.cpp)",
+    rao2021,
+)
+RAO2021_SMALL = _rod_preset(
+    "rao2021_small",
+    "tdcr-modeling constructor defaults: 2 x 0.1 m, E = 60 GPa, tendons at 8 / 6 mm",
+    rao2021_small,
+)
