@@ -4,7 +4,9 @@
 it); `get(name)` builds the robot with its default options.
 """
 
+from ._dong2025 import DONG2025, dong2025 as dong2025
 from ._rao2021 import RAO2021, RAO2021_SMALL, rao2021 as rao2021, rao2021_small as rao2021_small
+from ._minir2 import MINIR2, minir2 as minir2
 from ._registry import CaseKey as CaseKey, Preset as Preset
 
 # One entry per built-in robot; a new model registers its `Preset` here.
@@ -13,6 +15,8 @@ PRESETS: dict[str, Preset] = {
     for p in (
         RAO2021,
         RAO2021_SMALL,
+        MINIR2,
+        DONG2025,
     )
 }
 

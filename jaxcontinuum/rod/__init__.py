@@ -7,3 +7,10 @@ from ._routing import (
     StraightRouting as StraightRouting,
 )
 from ._segment import FlexibleSegment as FlexibleSegment, RigidSegment as RigidSegment
+from ._capstan import GuideTubes as GuideTubes
+from ._shaft_robot import (
+    ShaftDrivenRobot as ShaftDrivenRobot,
+    ShaftLoads as ShaftLoads,
+    ShaftRobotOutputs as ShaftRobotOutputs,
+)
+from ._wrist import RigidWrist as RigidWrist
