@@ -35,7 +35,7 @@ give `|J2 - J3| = 3.000 mm = a5`.) The jaw is a rigid body turning about `J1` by
 two points of the jaw (its tip at `a3` and a point at `a6`), so every reading of its
 garbled signs that keeps both points on the jaw changes by exactly `2 (theta_3 - theta_3i)`.
 We report the opening from the closed state, `alpha = 2 (theta_3 - theta_3i)`: 0 closed,
-57.6 deg at the end of the stated nut range `z_max - d = 2.1 mm`, against the 53 deg the
+57.57 deg at the end of the stated nut range `z_max - d = 2.1 mm`, against the 53 deg the
 seed measured (section 4.5).
 """
 
