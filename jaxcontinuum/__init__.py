@@ -1,6 +1,9 @@
 """jaxcontinuum: a differentiable JAX engine for the mechanics of continuum robots."""
 
 from . import presets as presets, rod as rod
+from . import arc as arc
+from . import lumped as lumped
+from . import vertebra as vertebra
 from ._equilibrium import (
     AbstractEquilibriumModel as AbstractEquilibriumModel,
     default_tol as default_tol,

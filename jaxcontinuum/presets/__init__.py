@@ -8,6 +8,8 @@ from ._dong2025 import DONG2025, dong2025 as dong2025
 from ._rao2021 import RAO2021, RAO2021_SMALL, rao2021 as rao2021, rao2021_small as rao2021_small
 from ._minir2 import MINIR2, minir2 as minir2
 from ._registry import CaseKey as CaseKey, Preset as Preset
+from ._snake import SNAKE, snake as snake
+from ._takobot import TAKOBOT, takobot as takobot
 
 # One entry per built-in robot; a new model registers its `Preset` here.
 PRESETS: dict[str, Preset] = {
@@ -15,8 +17,10 @@ PRESETS: dict[str, Preset] = {
     for p in (
         RAO2021,
         RAO2021_SMALL,
+        TAKOBOT,
         MINIR2,
         DONG2025,
+        SNAKE,
     )
 }
 
