@@ -1,0 +1,481 @@
+"""TakoBot: a lumped wire-driven robot of rigid rods, universal joints and sliding discs.
+
+Seed 000 (sections 2-3). `n` rigid rods are joined by universal joints; on every rod a
+disc may slide along it (linear bearing) and turn about it. Four compression springs
+join neighbouring discs; wires run inside the springs (and, in the proximal section,
+through further eyelets) from the base disc to the disc where they end. Every wire is
+tensioned by a pretension mechanism and driven by a lead-screw motor that pulls one wire
+of a pair and releases the other.
+
+**Kinematics** (seed eqs. 1-7). Rod `i = 1..n` has the frame
+`R_i = R_{i-1} R_y(theta_y,i) R_x(theta_x,i)`, `R_0 = I`; its universal joint sits at
+`u_1 = (0, 0, l_0)`, `u_{i+1} = u_i + L R_i e_z`. Disc `i` has its centre at
+`p_i = u_i + l_i R_i e_z` (slide `l_i`; the tip disc `n` has the fixed `l_n`) and the frame
+`D_i = R_i R_z(psi_i)` (twist `psi_i` about its rod). The base disc `0` is the base frame.
+Eyelet `w` of disc `i` is at `e_{i,w} = p_i + D_i r (cos alpha_w, sin alpha_w, 0)`.
+
+**Potential energy.** Every force is conservative:
+
+- springs (eq. 10): chord `g = |e_{j,s} - e_{j-1,s}|` of spring `s` in gap `j`, force
+  `S = k (L_s - g)` (positive in compression), energy `k (L_s - g)^2 / 2`;
+- wires and pretension springs (eqs. 13-15, derived below): energy `k_p u_w^2 / 2`;
+- gravity of discs, rods and payload: `-m g . x`.
+
+**Pretension mechanism (eqs. 13-15, derived; the OCR of eqs. 14-15 is garbled).** A wire
+runs half round a roller on the roller holder, which a pretension spring of stiffness
+`k_p` pushes: the spring carries both strands, `2 f = k_p u_p` (eq. 13). The roller is a
+movable pulley, so taking up a length `Delta` of wire moves it, and compresses the spring,
+by `Delta / 2`. Two things take up wire: the motor, pulling wire `sigma` by
+`s = lambda phi / (2 pi)` (lead `lambda`) and paying out its partner `sigma^` by the same
+`s`; and the robot, whose eyelet-to-eyelet path `P_w = sum_j |e_{j,w} - e_{j-1,w}|`
+exceeds its straight length `P_w0`. Hence
+
+    u_p,sigma  = u_p0 + s / 2 + (P_sigma  - P_sigma0 ) / 2,
+    u_p,sigma^ = u_p0 - s / 2 + (P_sigma^ - P_sigma^0) / 2,      (eq. 14 divided by 2)
+    f_w = k_p u_p,w / 2.                                          (eq. 15)
+
+(The printed eq. 15 carries `2 u_p0` where eq. 14 gives `u_p0`; we use eq. 14.) The energy
+`k_p u^2 / 2` gives the generalised force `k_p u du/dv = f dP/dv`: a frictionless wire of
+tension `f` along its path, and `dV/dphi = (f_sigma - f_sigma^) lambda / (2 pi)`, the motor
+torque.
+
+**Residual** (the seed's eqs. 8-11, in generalised coordinates). With `F_k`, `N_k` the net
+force on disc `k` and its moment about the origin (springs, wires, weight, payload),
+`W_k` the weight of rod `k` at its midpoint `c_k`:
+
+- joint `i`: the moment of everything distal, `M_i = sum_{k>=i} (N_k + c_k x W_k) -
+  u_i x sum_{k>=i} (F_k + W_k)` (reverse cumulative sums), projected on the joint's two
+  axes `R_{i-1} R_y e_x` and `R_{i-1} e_y` (the third component is carried by the
+  universal joint; the seed's 3-vector balance is only right for discs, see below);
+- disc twist: the moment on disc `i` about its own centre along `R_i e_z`;
+- disc slide: the force on disc `i` along `R_i e_z` (eq. 11).
+
+Each is the generalised force `-dV/dq` by virtual work, which the tests check against
+`jax.grad` of the energy. Moments are divided by `k L * L`, forces by `k L` (`k` the spring
+stiffness, `L` the joint spacing), and the slides are the unknowns `(l - l_ref) / L`, so
+that `residual = -grad V / (k L^2)` exactly.
+
+**Unknowns.** `theta_x, theta_y` of every joint, then `psi_i` of every disc that turns and
+`(l_i - l_ref) / L` of every disc that slides. By default (hardware of sec. 2.1,
+assumption 3.1 (2): "all discs do not rotate about a backbone shaft") the base, tip and
+section-boundary discs do not slide and no disc turns: `3n - 2` unknowns.
+`twisting=True` adds the disc turns: the seed's springs push along their chord only, so a
+turned disc between compressed springs is pushed further round, and without
+`twist_stiffness` the distal discs' twist is *unstable* (a negative eigenvalue of the
+energy Hessian, see `stability`); that is why the seed assumes it away.
+`twisting=True, fixed_boundary=False, tip_twists=True` is the seed's count `4n - 1`; the
+proximal wires ending on the boundary disc then drag it towards the base (reported by
+`status` when it leaves its rod). `sliding=False` (the prototype) has `2n`.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float, Int
+
+from .._equilibrium import AbstractEquilibriumModel
+
+# Wires, in this order everywhere: a, a^, c, c^ (distal section, through every disc)
+# and b, b^, d, d^ (proximal section, ending at the boundary disc). Eyelet angles [rad]
+# are an assumption (the seed's Fig. 17 gives no numbers): a at +y so that motor a bends
+# the distal section in the y-z plane (the seed's planar tasks), c at +x, and the proximal
+# pairs at 45 / 135 degrees, so that motors b and d together bend the proximal section in
+# the y-z plane (sec. 4.2: "we actuated motor a, motor b and motor d").
+WIRE_NAMES = ("a", "a^", "c", "c^", "b", "b^", "d", "d^")
+WIRE_ANGLES = np.deg2rad([90.0, 270.0, 0.0, 180.0, 45.0, 225.0, 135.0, 315.0])
+# Motors in the order (a, b, c, d); wire w is driven by motor WIRE_MOTOR[w] with sign
+# WIRE_SIGN[w] (+1: pulled when the motor angle grows).
+WIRE_MOTOR = np.array([0, 0, 2, 2, 1, 1, 3, 3])
+WIRE_SIGN = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
+
+# Status bits of `TakoBotOutputs.status` (0: physical).
+STATUS_WIRE_SLACK = 1
+STATUS_SPRING_SOLID = 2
+STATUS_DISC_PAST_ROD_END = 4
+STATUS_MESSAGES = {
+    STATUS_WIRE_SLACK: (
+        "a wire went slack (it would need negative tension): its pretension spring is past its free "
+        "length (the motor paid out more wire than the pretension holds); reduce that "
+        "motor angle or raise `pretension_compression`"
+    ),
+    STATUS_SPRING_SOLID: (
+        "a spring is compressed below its solid length; reduce the motor angles"
+    ),
+    STATUS_DISC_PAST_ROD_END: (
+        "a disc slid past the end of its rod (outside [slide_min, slide_max])"
+    ),
+}
+
+
+def status_message(code: int) -> str:
+    """Human-readable meaning of a `status` bit field; `"ok"` for 0."""
+    code = int(code)
+    if code == 0:
+        return "ok"
+    return "; ".join(msg for bit, msg in STATUS_MESSAGES.items() if code & bit)
+
+
+def _rot_x(t):
+    c, s = jnp.cos(t), jnp.sin(t)
+    o, z = jnp.ones_like(t), jnp.zeros_like(t)
+    return jnp.stack([jnp.stack([o, z, z], -1), jnp.stack([z, c, -s], -1),
+                      jnp.stack([z, s, c], -1)], -2)
+
+
+def _rot_y(t):
+    c, s = jnp.cos(t), jnp.sin(t)
+    o, z = jnp.ones_like(t), jnp.zeros_like(t)
+    return jnp.stack([jnp.stack([c, z, s], -1), jnp.stack([z, o, z], -1),
+                      jnp.stack([-s, z, c], -1)], -2)
+
+
+def _rot_z(t):
+    c, s = jnp.cos(t), jnp.sin(t)
+    o, z = jnp.ones_like(t), jnp.zeros_like(t)
+    return jnp.stack([jnp.stack([c, -s, z], -1), jnp.stack([s, c, z], -1),
+                      jnp.stack([z, z, o], -1)], -2)
+
+
+class TakoBotOutputs(eqx.Module):
+    """The state of a TakoBot at equilibrium (SI units, base frame).
+
+    - `tip_position` (3,) [m], `tip_rotation` (3, 3): the tip disc frame.
+    - `disc_frames` (n + 1, 4, 4): homogeneous frames of the base disc and discs 1..n.
+    - `joint_positions` (n, 3) [m]: the universal joints `u_1..u_n`.
+    - `slides` (n,) [m]: `l_i`, rod joint to disc, for discs 1..n (the tip's is fixed).
+    - `twists` (n,) [rad]: disc turn about its rod.
+    - `wire_tensions` (8,) [N]: wires a, a^, c, c^, b, b^, d, d^ (negative = would be slack).
+    - `wire_lengths` (8,) [m]: eyelet-to-eyelet path in the robot.
+    - `spring_forces` (n, 4) [N]: gap j = 1..n (disc j-1 to j), positive in compression.
+    - `spring_lengths` (n, 4) [m].
+    - `motor_torques` (4,) [N m]: motors a, b, c, d (ideal lead screws).
+    - `status` (): bit field, 0 if physical, else `STATUS_*` bits (`status_message`).
+    - `coordinates` (num_unknowns,): the unknowns `v` (to evaluate e.g. `stability`).
+    """
+
+    tip_position: Float[Array, "3"]
+    tip_rotation: Float[Array, "3 3"]
+    disc_frames: Float[Array, "discs 4 4"]
+    joint_positions: Float[Array, "joints 3"]
+    slides: Float[Array, " joints"]
+    twists: Float[Array, " joints"]
+    wire_tensions: Float[Array, "8"]
+    wire_lengths: Float[Array, "8"]
+    spring_forces: Float[Array, "joints 4"]
+    spring_lengths: Float[Array, "joints 4"]
+    motor_torques: Float[Array, "4"]
+    status: Int[Array, ""]
+    coordinates: Float[Array, " v"]
+
+
+class _State(eqx.Module):
+    rods: Array  # (n, 3, 3) R_i
+    prev: Array  # (n, 3, 3) R_{i-1}
+    joints: Array  # (n, 3) u_i
+    centres: Array  # (n + 1, 3) p_0..p_n
+    frames: Array  # (n + 1, 3, 3) D_0..D_n
+    eyelets: Array  # (n + 1, 8, 3)
+    chords: Array  # (n, 8, 3): gap j = 1..n, eyelet j minus eyelet j - 1
+    slides: Array  # (n,)
+    twists: Array  # (n,)
+    theta_y: Array  # (n,)
+
+
+class TakoBot(AbstractEquilibriumModel):
+    """The TakoBot equilibrium model (seed 000, eqs. 1-15); actuation: the motor angles
+    `(4,)` [rad] of motors a, b, c, d.
+
+    **Fields** (SI units; `n` units, of which the `num_proximal` nearest the base form the
+    proximal section driven by motors b and d, the rest the distal one, motors a and c):
+
+    - `segment_length` [m]: joint spacing `L` (Table 1: 35 mm).
+    - `base_offset` [m]: base disc to the first joint, `l_0`.
+    - `tip_offset` [m]: last joint to the tip disc, `l_n`.
+    - `reference_slide` [m]: joint to disc of every fixed disc, and of the sliding
+      discs at `v = 0`.
+    - `eyelet_radius` [m]: radius of the eyelets and springs on the discs.
+    - `spring_stiffness` [N/m], `spring_free_length` [m], `spring_solid_length` [m].
+    - `pretension_stiffness` [N/m] (`k_p`), `pretension_compression` [m] (`u_p0`, the
+      pretension spring's compression with the motors at 0 and the robot straight).
+    - `lead` [m]: lead-screw advance per motor revolution (`lambda`).
+    - `disc_mass`, `rod_mass`, `payload` [kg]: per disc (at its centre), per rod (at its
+      midpoint), at the tip disc centre.
+    - `gravity` (3,) [m/s^2].
+    - `slide_min`, `slide_max` [m]: the travel of a sliding disc on its rod.
+    - `num_units`, `num_proximal`, `sliding`, `fixed_boundary`, `twisting`,
+      `tip_twists`: static structure (see the module docstring).
+    - `twist_stiffness` [N m/rad]: a torsion spring `k_psi (psi_j - psi_{j-1})^2 / 2`
+      between neighbouring discs (only with `twisting=True`; default 0, the seed's
+      springs that push along their chord only).
+    """
+
+    segment_length: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    base_offset: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    tip_offset: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    reference_slide: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    eyelet_radius: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    spring_stiffness: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    spring_free_length: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    spring_solid_length: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    pretension_stiffness: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    pretension_compression: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    lead: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    disc_mass: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    rod_mass: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    payload: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    gravity: Float[Array, "3"] = eqx.field(converter=jnp.asarray)
+    slide_min: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    slide_max: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    num_units: int = eqx.field(static=True)
+    num_proximal: int = eqx.field(static=True)
+    sliding: bool = eqx.field(static=True, default=True)
+    fixed_boundary: bool = eqx.field(static=True, default=True)
+    twisting: bool = eqx.field(static=True, default=False)
+    tip_twists: bool = eqx.field(static=True, default=False)
+    twist_stiffness: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=0.0)
+
+    def __check_init__(self):
+        if not isinstance(self.num_units, int) or self.num_units < 2:
+            raise ValueError(
+                f"TakoBot needs num_units >= 2 (one unit per section at least), got "
+                f"{self.num_units!r}."
+            )
+        if not 1 <= self.num_proximal <= self.num_units - 1:
+            raise ValueError(
+                f"num_proximal must be in [1, num_units - 1] = [1, {self.num_units - 1}] "
+                f"(both sections need a unit), got {self.num_proximal!r}."
+            )
+        if jnp.shape(self.gravity) != (3,):
+            raise ValueError(f"gravity must be a 3-vector [m/s^2], got shape {jnp.shape(self.gravity)}.")
+
+    # ---- structure (static NumPy) --------------------------------------------------
+
+    @property
+    def _slide_free(self) -> np.ndarray:
+        """(n,) which discs 1..n slide."""
+        i = np.arange(1, self.num_units + 1)
+        free = (i < self.num_units) & self.sliding
+        if self.fixed_boundary:
+            free &= i != self.num_proximal
+        return free
+
+    @property
+    def _twist_free(self) -> np.ndarray:
+        i = np.arange(1, self.num_units + 1)
+        free = ((i < self.num_units) | self.tip_twists) & self.sliding & self.twisting
+        if self.fixed_boundary:
+            free &= i != self.num_proximal
+        return free
+
+    @property
+    def num_unknowns(self) -> int:
+        return 2 * self.num_units + int(self._twist_free.sum()) + int(self._slide_free.sum())
+
+    @property
+    def _wire_present(self) -> np.ndarray:
+        """(n, 8): whether wire w crosses gap j (disc j-1 to disc j), j = 1..n."""
+        j = np.arange(1, self.num_units + 1)[:, None]
+        distal = np.arange(8)[None, :] < 4
+        return distal | (j <= self.num_proximal)
+
+    @property
+    def _spring_wire(self) -> np.ndarray:
+        """(n, 4): the eyelet (wire index) each spring of gap j is fitted round: the
+        proximal wires' in the proximal section, the distal wires' in the distal one."""
+        j = np.arange(1, self.num_units + 1)[:, None]
+        return np.where(j <= self.num_proximal, np.arange(4, 8)[None], np.arange(4)[None])
+
+    # ---- scales and unknowns -------------------------------------------------------
+
+    def _force_scale(self):
+        return self.spring_stiffness * self.segment_length
+
+    def _unpack(self, v):
+        n = self.num_units
+        tx, ty = v[:n], v[n : 2 * n]
+        nt = int(self._twist_free.sum())
+        tw = v[2 * n : 2 * n + nt]
+        sl = v[2 * n + nt :]
+        twists = jnp.zeros(n, v.dtype).at[np.nonzero(self._twist_free)[0]].set(tw)
+        slides = jnp.full(n, self.reference_slide, v.dtype)
+        slides = slides.at[np.nonzero(self._slide_free)[0]].add(self.segment_length * sl)
+        slides = slides.at[n - 1].set(self.tip_offset)
+        return tx, ty, twists, slides
+
+    def _state(self, v) -> _State:
+        n = self.num_units
+        tx, ty, twists, slides = self._unpack(v)
+        ry = _rot_y(ty)
+        local = ry @ _rot_x(tx)  # eq. 1-3: R_y(theta_y) R_x(theta_x)
+        rods = jax.lax.associative_scan(jnp.matmul, local)
+        eye = jnp.eye(3, dtype=v.dtype)
+        prev = jnp.concatenate([eye[None], rods[:-1]], 0)
+        axis = rods[:, :, 2]
+        base = jnp.zeros(3, v.dtype).at[2].set(self.base_offset)
+        steps = self.segment_length * axis[:-1]
+        joints = base + jnp.concatenate([jnp.zeros((1, 3), v.dtype), jnp.cumsum(steps, 0)], 0)
+        centres = joints + slides[:, None] * axis  # eq. 4
+        frames = rods @ _rot_z(twists)
+        centres = jnp.concatenate([jnp.zeros((1, 3), v.dtype), centres], 0)
+        frames = jnp.concatenate([eye[None], frames], 0)
+        local_eyelets = self.eyelet_radius * jnp.stack(
+            [jnp.cos(WIRE_ANGLES), jnp.sin(WIRE_ANGLES), jnp.zeros(8)], -1
+        ).astype(v.dtype)
+        eyelets = centres[:, None, :] + jnp.einsum("dab,wb->dwa", frames, local_eyelets)  # eq. 6
+        chords = eyelets[1:] - eyelets[:-1]
+        return _State(rods, prev, joints, centres, frames, eyelets, chords, slides, twists, ty)
+
+    # ---- physics --------------------------------------------------------------------
+
+    def _straight_wire_lengths(self, dtype):
+        """Wire paths of the straight robot [m]: the span from the base disc to the
+        disc where each wire ends (sliding does not change it while straight)."""
+        n, m = self.num_units, self.num_proximal
+        tip = self.base_offset + (n - 1) * self.segment_length + self.tip_offset
+        boundary = self.base_offset + (m - 1) * self.segment_length + self.reference_slide
+        return jnp.where(jnp.arange(8) < 4, tip, boundary).astype(dtype)
+
+    def _wire_forces(self, st: _State, phi):
+        present = jnp.asarray(self._wire_present)
+        lengths = jnp.linalg.norm(st.chords, axis=-1)  # (n, 8)
+        paths = jnp.sum(jnp.where(present, lengths, 0.0), 0)
+        pull = self.lead * phi / (2 * jnp.pi)  # lead screw: wire pulled per motor angle
+        take_up = WIRE_SIGN * pull[WIRE_MOTOR] + paths - self._straight_wire_lengths(st.chords.dtype)
+        compression = self.pretension_compression + 0.5 * take_up  # eq. 14 / 2
+        tension = 0.5 * self.pretension_stiffness * compression  # eq. 13
+        return tension, compression, paths, lengths
+
+    def _spring_chords(self, st: _State):
+        idx = self._spring_wire
+        return jnp.take_along_axis(st.chords, jnp.asarray(idx)[..., None], axis=1)  # (n, 4, 3)
+
+    def energy(self, v: Float[Array, " v"], phi: Float[Array, "4"]) -> Float[Array, ""]:
+        """Potential energy [J]: springs, pretension springs, gravity. Its gradient with
+        respect to the unknowns is `-residual * k L^2` (see the module docstring)."""
+        st = self._state(v)
+        g = jnp.linalg.norm(self._spring_chords(st), axis=-1)
+        e_spring = 0.5 * self.spring_stiffness * jnp.sum((self.spring_free_length - g) ** 2)
+        _, compression, _, _ = self._wire_forces(st, phi)
+        e_wire = 0.5 * self.pretension_stiffness * jnp.sum(compression**2)
+        mids = st.joints + 0.5 * self.segment_length * st.rods[:, :, 2]
+        height = -(self.disc_mass * jnp.sum(st.centres[1:] @ self.gravity)
+                   + self.rod_mass * jnp.sum(mids @ self.gravity)
+                   + self.payload * (st.centres[-1] @ self.gravity))
+        e_twist = 0.5 * self.twist_stiffness * jnp.sum(jnp.diff(st.twists, prepend=0.0) ** 2)
+        return e_spring + e_wire + height + e_twist
+
+    def _loads(self, st: _State, phi):
+        """Per disc 0..n: net force, moment about the origin and about its centre."""
+        n = self.num_units
+        dtype = st.chords.dtype
+        tension, _, _, lengths = self._wire_forces(st, phi)
+        present = jnp.asarray(self._wire_present)
+        t = st.chords / lengths[..., None]
+        # Wire w pulls eyelet (k, w) towards both neighbours: f (t_{k+1} - t_k); where it
+        # ends only the incoming strand pulls (eq. 8); the base disc's load is not used.
+        tw = jnp.where(present[..., None], t, 0.0) * tension[None, :, None]
+        zero = jnp.zeros((1, 8, 3), dtype)
+        eyelet_force = jnp.concatenate([tw, zero], 0) - jnp.concatenate([zero, tw], 0)
+        # Springs (eq. 10) push the two discs of their gap apart along the chord.
+        sc = self._spring_chords(st)
+        sg = jnp.linalg.norm(sc, axis=-1)
+        push = (self.spring_stiffness * (self.spring_free_length - sg))[..., None] * sc / sg[..., None]
+        idx = jnp.asarray(self._spring_wire)
+        rows = jnp.arange(n)[:, None]
+        eyelet_force = eyelet_force.at[rows + 1, idx].add(push)
+        eyelet_force = eyelet_force.at[rows, idx].add(-push)
+        weight = self.disc_mass * self.gravity
+        weights = jnp.broadcast_to(weight, (n + 1, 3)).at[-1].add(self.payload * self.gravity)
+        force = eyelet_force.sum(1) + weights
+        arm = st.eyelets - st.centres[:, None]
+        own = jnp.cross(arm, eyelet_force).sum(1)  # about the disc centre
+        moment = own + jnp.cross(st.centres, force)  # about the origin
+        return force, moment, own
+
+    def _generalised_forces(self, v, phi):
+        """`-dV/dq` by hand (eqs. 8-11): joint moments on their axes, disc twist
+        torques, disc slide forces; units N m, N m, N."""
+        st = self._state(v)
+        force, moment, own = self._loads(st, phi)
+        force, moment, own = force[1:], moment[1:], own[1:]
+        mids = st.joints + 0.5 * self.segment_length * st.rods[:, :, 2]
+        w_rod = jnp.broadcast_to(self.rod_mass * self.gravity, mids.shape)
+        f_tot = force + w_rod
+        m_tot = moment + jnp.cross(mids, w_rod)
+        # Reverse cumulative sums: the loads of everything distal to joint i.
+        f_dist = jnp.flip(jnp.cumsum(jnp.flip(f_tot, 0), 0), 0)
+        m_dist = jnp.flip(jnp.cumsum(jnp.flip(m_tot, 0), 0), 0)
+        m_joint = m_dist - jnp.cross(st.joints, f_dist)
+        axis_y = st.prev[:, :, 1]  # R_{i-1} e_y
+        axis_x = (st.prev @ _rot_y(st.theta_y))[:, :, 0]  # R_{i-1} R_y e_x
+        axis_z = st.rods[:, :, 2]
+        q_x = jnp.sum(m_joint * axis_x, -1)
+        q_y = jnp.sum(m_joint * axis_y, -1)
+        # Twist springs between neighbouring discs (base disc: psi_0 = 0).
+        rel = jnp.diff(st.twists, prepend=0.0)
+        q_twist = (jnp.sum(own * axis_z, -1) - self.twist_stiffness * rel
+                   + self.twist_stiffness * jnp.append(rel[1:], 0.0))
+        q_slide = jnp.sum(force * axis_z, -1)
+        return q_x, q_y, q_twist, q_slide
+
+    def residual(self, v, phi):
+        q_x, q_y, q_twist, q_slide = self._generalised_forces(v, phi)
+        fs = self._force_scale()
+        ms = fs * self.segment_length
+        parts = [q_x / ms, q_y / ms, q_twist[np.nonzero(self._twist_free)[0]] / ms,
+                 q_slide[np.nonzero(self._slide_free)[0]] / fs]
+        return jnp.concatenate(parts)
+
+    def initial_guess(self, phi):
+        """The straight robot with every disc at `reference_slide`."""
+        return jnp.zeros(self.num_unknowns, jnp.result_type(phi, float))
+
+    def check_actuation(self, phi):
+        if jnp.shape(phi) != (4,):
+            raise ValueError(
+                f"TakoBot takes the motor angles of motors a, b, c, d as a (4,) array [rad], "
+                f"got shape {jnp.shape(phi)}."
+            )
+        return phi
+
+    def outputs(self, v, phi) -> TakoBotOutputs:
+        st = self._state(v)
+        tension, _, paths, _ = self._wire_forces(st, phi)
+        sg = jnp.linalg.norm(self._spring_chords(st), axis=-1)
+        spring = self.spring_stiffness * (self.spring_free_length - sg)
+        torque = jnp.zeros(4, v.dtype).at[WIRE_MOTOR].add(WIRE_SIGN * tension) * self.lead / (2 * jnp.pi)
+        free = jnp.asarray(self._slide_free)
+        past = jnp.any(free & ((st.slides < self.slide_min) | (st.slides > self.slide_max)))
+        status = (STATUS_WIRE_SLACK * jnp.any(tension < 0)
+                  + STATUS_SPRING_SOLID * jnp.any(sg < self.spring_solid_length)
+                  + STATUS_DISC_PAST_ROD_END * past).astype(jnp.int32)
+        frames = jnp.zeros((self.num_units + 1, 4, 4), v.dtype)
+        frames = frames.at[:, :3, :3].set(st.frames).at[:, :3, 3].set(st.centres).at[:, 3, 3].set(1.0)
+        return TakoBotOutputs(
+            tip_position=st.centres[-1],
+            tip_rotation=st.frames[-1],
+            disc_frames=frames,
+            joint_positions=st.joints,
+            slides=st.slides,
+            twists=st.twists,
+            wire_tensions=tension,
+            wire_lengths=paths,
+            spring_forces=spring,
+            spring_lengths=sg,
+            motor_torques=torque,
+            status=status,
+            coordinates=v,
+        )
+
+    def hessian(self, v, phi) -> Float[Array, "v v"]:
+        """Hessian of the energy in the (dimensionless) unknowns, divided by `k L^2`."""
+        return jax.hessian(self.energy)(v, phi) / (self._force_scale() * self.segment_length)
+
+
+@eqx.filter_jit
+def stability(model: TakoBot, v: Float[Array, " v"], phi: Float[Array, "4"]) -> Float[Array, ""]:
+    """Smallest eigenvalue of `model.hessian(v, phi)`: > 0 for a stable equilibrium
+    (a strict local minimum of the potential energy), < 0 for an unstable one.
+    Dimensionless (energy / (k L^2) per unit of the dimensionless unknowns)."""
+    return jnp.linalg.eigvalsh(model.hessian(v, phi))[0]

@@ -1,0 +1,164 @@
+"""TakoBot (seed 000): the simulation robot of its Table 2 with the geometry of Table 1.
+
+Every number below cites the seed; dimensions the seed does not give are assumptions,
+each with its reason.
+"""
+
+import jax.numpy as jnp
+import numpy as np
+
+from ._registry import CaseKey, Preset
+
+G = 9.80665  # Table 2, "gz"; the OCR's unit "mm/s^2" is m/s^2 (standard gravity).
+
+
+def takobot(
+    sliding: bool = True,
+    units: tuple[int, int] = (4, 3),
+    *,
+    fixed_boundary: bool = False,
+    twisting: bool = False,
+    twist_stiffness: float = 0.0,
+    payload: float = 0.0,
+):
+    """The TakoBot of seed 000.
+
+    **Arguments:**
+
+    - `sliding`: discs slide on their rods (TakoBot); `False`: the prototype with discs
+      fixed on the rods (Table 1, Fig. 2b).
+    - `units`: `(distal, proximal)` units: `(4, 3)` is the simulated robot of sec. 4
+      (n = 7), `(5, 5)` the real robot (sec. 2.1, Table 1: 10 segments).
+    - `fixed_boundary`: the disc between the sections is fixed on its rod, as on the
+      real robot (sec. 2.1: "the discs, except for one that separates the first and
+      second section, slide"). The default `False` is the seed's simulation: every disc
+      but the tip slides, 3n - 1 = 20 equations for n = 7 (sec. 4).
+    - `twisting`, `twist_stiffness` [N m/rad]: disc turns about the rods (see `TakoBot`).
+    - `payload` [kg] at the tip disc (Table 2: 0).
+
+    **Returns:**
+
+    A `jaxcontinuum.lumped.TakoBot`; its actuation is the motor angles `(4,)` [rad] of
+    motors a, b, c, d.
+    """
+    from ..lumped import TakoBot
+
+    distal, proximal = (int(u) for u in units)
+    return TakoBot(
+        segment_length=35e-3,  # Table 1: segment length 35 mm (joint to joint)
+        # Assumption: the base disc sits 10 mm below the first joint and the tip disc
+        # 25 mm above the last, so that with every disc at 25 mm from its joint (Fig. 21b:
+        # "the initial positions of all discs are 25 mm") all gaps of the straight robot
+        # are one segment, 35 mm.
+        base_offset=10e-3,
+        tip_offset=25e-3,
+        reference_slide=25e-3,  # Fig. 21b
+        # Assumption: eyelets and springs on a 20 mm radius of the 50 mm discs (Table 1),
+        # leaving a 5 mm rim for the springs' coils.
+        eyelet_radius=20e-3,
+        spring_stiffness=0.8e3,  # Table 2: k_s = 0.8 N/mm
+        spring_free_length=60e-3,  # Table 2: L_s = 60 mm
+        # Assumption: solid length a quarter of the free length (a close-wound spring of
+        # ~10 coils of 1.5 mm wire); the seed gives none.
+        spring_solid_length=15e-3,
+        pretension_stiffness=1.6e3,  # Table 2: k_p = 1.6 N/mm
+        # Table 2: pulling length to yield pretension l_p = 30 mm. Pulling the wire by
+        # l_p moves the roller (a movable pulley, eq. 14) by l_p / 2: u_p0 = 15 mm, so
+        # f_0 = k_p u_p0 / 2 = 12 N per wire. (Reading l_p as u_p0 gives 24 N, and the
+        # straight robot then buckles: the Hessian of the energy has a negative
+        # eigenvalue, tested in tests/test_takobot_model.py.)
+        pretension_compression=15e-3,
+        lead=6e-3,  # sec. 2.3: lead screw, lead 6 mm
+        # Assumption: the seed gives no masses (m_p of eqs. 9, 11 is not in Table 2);
+        # 10 g for a 50 mm plastic disc with its bearing, 10 g for a rod with its joint.
+        disc_mass=0.010,
+        rod_mass=0.010,
+        payload=payload,  # Table 2: m_w = 0 kg
+        # Table 2 gives gravity along z: the robot stands on its base, z up.
+        gravity=jnp.array([0.0, 0.0, -G]),
+        # Assumption: a disc's bearing can travel 5 mm to 30 mm from its joint on the
+        # 35 mm rod (half a universal-joint housing at either end).
+        slide_min=5e-3,
+        slide_max=30e-3,
+        num_units=distal + proximal,
+        num_proximal=proximal,
+        sliding=sliding,
+        fixed_boundary=fixed_boundary,
+        twisting=twisting,
+        twist_stiffness=twist_stiffness,
+    )
+
+
+# ---- the command line's view (see `_registry.Preset`) ------------------------------
+
+
+def takobot_actuation(model, cases):
+    return np.asarray(cases["motor_angles"], dtype=np.float64)
+
+
+def takobot_report(model, outputs):
+    return {
+        "tip_position": np.asarray(outputs.tip_position),
+        "tip_rotation": np.asarray(outputs.tip_rotation),
+        "disk_positions": np.asarray(outputs.disc_frames)[:, :, :3, 3],
+        "joint_positions": np.asarray(outputs.joint_positions),
+        "slides": np.asarray(outputs.slides),
+        "wire_tensions": np.asarray(outputs.wire_tensions),
+        "spring_forces": np.asarray(outputs.spring_forces),
+        "motor_torques": np.asarray(outputs.motor_torques),
+        "status": np.asarray(outputs.status),
+    }
+
+
+_REPORT_HELP = """\
+"tip_position":    [x, y, z] of the tip disc centre             [m]
+"tip_rotation":    3x3 rows; columns = tip disc axes in the base frame
+"disk_positions":  [[x, y, z], ...] base disc first              [m]
+"joint_positions": [[x, y, z], ...] universal joints 1..n        [m]
+"slides":          joint to disc along each rod, discs 1..n      [m]
+"wire_tensions":   wires a, a^, c, c^, b, b^, d, d^              [N]
+"spring_forces":   [[4 springs], ...] gaps 1..n, + = compressed  [N]
+"motor_torques":   motors a, b, c, d                             [N m]
+"status":          0 physical; bits 1 wire slack, 2 spring solid, 4 disc past rod end"""
+
+# Workspace sampling range: +-6 revolutions, the largest motor turn of the seed's
+# simulations (Figs. 20-22).
+SAMPLE_RANGE = 12 * np.pi
+
+
+def takobot_sample(model, n, seed):
+    if n < 0:
+        raise ValueError(f"n must be >= 0, got {n}.")
+    rng = np.random.default_rng(seed)
+    return {"motor_angles": rng.uniform(-SAMPLE_RANGE, SAMPLE_RANGE, (n, 4))}
+
+
+def takobot_shape(outputs, i):
+    discs = np.asarray(outputs.disc_frames)[i, :, :3, 3]
+    joints = np.asarray(outputs.joint_positions)[i]
+    backbone = np.concatenate([np.zeros((1, 3)), joints, discs[-1:]], 0)
+    return backbone, discs
+
+
+def _takobot_type():
+    from ..lumped import TakoBot
+
+    return TakoBot
+
+
+TAKOBOT = Preset(
+    name="takobot",
+    summary="TakoBot (seed 000): 4 + 3 units, sliding discs, pretensioned wires, 4 lead-screw motors",
+    build=takobot,
+    case_keys=(
+        CaseKey("motor_angles", 4, "rad", "motors a, b, c, d (lead 6 mm per 2 pi)"),
+    ),
+    actuation=takobot_actuation,
+    report=takobot_report,
+    report_help=_REPORT_HELP,
+    tip_position=lambda outputs: outputs.tip_position,
+    jacobian_key="motor_angles",
+    sample=takobot_sample,
+    sample_help="each motor uniform in [-6, 6] revolutions",
+    shape=takobot_shape,
+)
