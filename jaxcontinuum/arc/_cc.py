@@ -37,8 +37,8 @@ def _series(t, c0, c1, c2, c3):
     return c0 + t * (c1 + t * (c2 + t * c3))
 
 
-def _safe(t, exact, series):
-    small = t < _SMALL
+def _safe(t, exact, series, switch=_SMALL):
+    small = t < switch
     # Evaluate the exact branch only where it is safe, so its gradient never sees 0/0.
     t_safe = jnp.where(small, 1.0, t)
     return jnp.where(small, series(t), exact(t_safe))
@@ -69,6 +69,9 @@ def sinc3_sq(t: Float[Array, "*b"]) -> Float[Array, "*b"]:
         t,
         lambda t: (jnp.sqrt(t) - jnp.sin(jnp.sqrt(t))) / (t * jnp.sqrt(t)),
         lambda t: _series(t, 1 / 6, -1 / 120, 1 / 5040, -1 / 362880),
+        # The exact form cancels (relative error ~6 eps / x^2), so switch later: at
+        # x^2 = 1e-2 the first neglected term, x^8 / 11!, is 2.5e-16 of the value.
+        switch=1e-2,
     )
 
 

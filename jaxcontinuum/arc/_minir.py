@@ -64,7 +64,8 @@ class MinirOutputs(eqx.Module):
     - `bending_planes` (3,) [rad]: the seed's `delta` (0 for a straight segment).
     - `joints` (3, 3): `(theta_1 [rad], theta_2 [rad], d_3 [m])` per segment (eqs. 5-7).
     - `tendon_slack` (3, 4) [m]: available minus path length of every tendon (>= 0).
-    - `feasible` (): no tendon stretched beyond `SLACK_TOL`.
+    - `feasible` (): no tendon stretched beyond `SLACK_TOL` and no segment bent beyond
+      the model's `max_arc_angle`.
     """
 
     tip_position: Float[Array, "3"]
@@ -94,6 +95,10 @@ class MinirII(AbstractEquilibriumModel):
     - `r1`, `r2`: radii [m] of the tendon holes on disk a (where a tendon branches out
       of the central axis) and on disk b (where it ends), eqs. 1-2.
     - `flexural_rigidity`: `(segments,)` `beta` [N m^2] (section V).
+    - `max_arc_angle`: largest arc angle `2 theta` [rad] of a segment (default pi: disk b
+      turned by 180 deg). Eqs. 1-2 have roots beyond it (the segment curling into a
+      circle, until the chord reaches `|r1 - r2|`); such solutions are flagged not
+      `feasible`.
     - `kinematics`: `"poe"` (the seed's product of exponentials, eq. 8) or `"arc"`
       (the CC rotation of each segment; same disk positions).
     """
@@ -102,6 +107,7 @@ class MinirII(AbstractEquilibriumModel):
     r1: Float[Array, ""] = eqx.field(converter=jnp.asarray)
     r2: Float[Array, ""] = eqx.field(converter=jnp.asarray)
     flexural_rigidity: Float[Array, " segments"] = eqx.field(converter=jnp.asarray)
+    max_arc_angle: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=np.pi)
     kinematics: str = eqx.field(static=True, default="poe")
 
     def __check_init__(self):
@@ -180,7 +186,8 @@ class MinirII(AbstractEquilibriumModel):
             bending_planes=jnp.arctan2(alpha[:, 1], alpha[:, 0]),
             joints=self.joints(alpha),
             tendon_slack=slack,
-            feasible=jnp.all(slack >= -SLACK_TOL),
+            feasible=jnp.all(slack >= -SLACK_TOL)
+            & jnp.all(jnp.hypot(alpha[:, 0], alpha[:, 1]) <= self.max_arc_angle),
         )
 
     def displacements(self, alpha: Float[Array, "segments 2"]) -> Float[Array, " tendons"]:
