@@ -81,6 +81,8 @@ def test_poe_equals_eq16_and_disk_position_is_the_arc(bent):
     np.testing.assert_allclose(
         [frames[1, 0, 3], frames[1, 2, 3], -frames[1, 1, 3]],
         [-np.cos(t2) * np.sin(t1) * d3, np.cos(t1) * np.cos(t2) * d3, np.sin(t2) * d3], atol=1e-17)
+    # The model's closed form of eq. 16 is the product of exponentials, for all disks.
+    np.testing.assert_allclose(MODEL.frames(alpha), frames, atol=1e-15)
     # Disk b of the first segment is exactly at the end of the CC arc (eqs. 5-7).
     np.testing.assert_allclose(frames[1, :3, 3], cc[1, :3, 3], atol=1e-17)
     # Its tangent too? Only in the plane of one pair; in between the PoE orientation
@@ -112,13 +114,16 @@ def test_joints_smooth_at_straight():
     np.testing.assert_allclose(J, [[-0.5, 0.0], [0.0, -0.5], [0.0, 0.0]], atol=1e-15)
 
 
+def _tip_frame(p):
+    return arc.poe_frames(p.reshape(-1, 3))[-1]
+
+
+_tip_frame_and_jacobian = jax.jit(lambda p: (_tip_frame(p), jax.jacfwd(_tip_frame)(p)))
+
+
 def _spatial_velocity_jacobian(psi):
     """(dg/dpsi) g^-1, vee'd, by autodiff: an independent spatial Jacobian."""
-    def g(p):
-        return arc.poe_frames(p.reshape(-1, 3))[-1]
-
-    G = np.asarray(g(psi.reshape(-1)))
-    dG = np.asarray(jax.jacfwd(g)(psi.reshape(-1)))
+    G, dG = (np.asarray(a) for a in _tip_frame_and_jacobian(psi.reshape(-1)))
     cols = []
     for i in range(dG.shape[-1]):
         Xi = dG[..., i] @ np.linalg.inv(G)
@@ -129,7 +134,7 @@ def _spatial_velocity_jacobian(psi):
 def test_spatial_jacobian_against_autodiff(bent):
     alpha, _ = bent
     psi = MODEL.joints(alpha)
-    J = np.asarray(arc.spatial_jacobian(psi))
+    J = np.asarray(jax.jit(arc.spatial_jacobian)(psi))
     assert J.shape == (6, 9)
     np.testing.assert_allclose(J, _spatial_velocity_jacobian(psi), atol=1e-14)
     # Eqs. 17, 22: the theta_1 column is xi_1 + xi'_4: joint 1 through the origin about
@@ -150,14 +155,10 @@ def test_force_model_virtual_work_and_energy(bent):
     F = jnp.array([0.03, -0.02, 0.05])
     M = jnp.array([1e-4, 2e-4, -1e-4])
     beta = MODEL.flexural_rigidity
-    tau = np.asarray(arc.tip_generalized_forces(psi, F, M, beta, MODEL.lengths))
+    tau = np.asarray(jax.jit(arc.tip_generalized_forces)(psi, F, M, beta, MODEL.lengths))
     # Second formulation: the virtual work of F and M. d/dpsi (F . p) + (M . omega) with
     # omega from dR R^T, plus grad E_e with its d3 entry dropped.
-    def tip(p):
-        return arc.poe_frames(p.reshape(-1, 3))[-1]
-
-    G = np.asarray(tip(psi.reshape(-1)))
-    dG = np.asarray(jax.jacfwd(tip)(psi.reshape(-1)))
+    G, dG = (np.asarray(a) for a in _tip_frame_and_jacobian(psi.reshape(-1)))
     work = []
     for i in range(9):
         W = dG[:3, :3, i] @ G[:3, :3].T

@@ -31,6 +31,7 @@ from ._poe import (
     elastic_energy as elastic_energy,
     poe_frames as poe_frames,
     segment_joints as segment_joints,
+    segment_transforms as segment_transforms,
     spatial_jacobian as spatial_jacobian,
     tip_generalized_forces as tip_generalized_forces,
 )

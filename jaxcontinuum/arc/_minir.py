@@ -32,7 +32,7 @@ from jaxtyping import Array, Bool, Float
 
 from .._equilibrium import AbstractEquilibriumModel
 from ._cc import arc_transform, compose
-from ._poe import poe_frames, segment_joints, tip_generalized_forces
+from ._poe import segment_joints, segment_transforms, tip_generalized_forces
 from ._routing import chord_length, straight_chord_length, tendon_displacements
 
 # A tendon counts as stretched (infeasible) beyond this [m]; the solve's tolerance puts
@@ -164,7 +164,8 @@ class MinirII(AbstractEquilibriumModel):
     def frames(self, alpha: Float[Array, "segments 2"]) -> Float[Array, "disks 4 4"]:
         """Disk frames from the arc angles, by the model's `kinematics`."""
         if self.kinematics == "poe":
-            return poe_frames(self.joints(alpha))
+            # Eq. 16 in closed form (equal to `poe_frames`, the product of exponentials).
+            return segment_transforms(self.joints(alpha))
         u = jnp.stack([-alpha[:, 1], alpha[:, 0]], axis=1) / self.lengths[:, None]
         return compose(u, self.lengths)
 

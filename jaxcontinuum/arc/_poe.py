@@ -135,6 +135,27 @@ def poe_frames(psi: Float[Array, "segments 3"]) -> Float[Array, "disks 4 4"]:
     return jnp.stack(frames)
 
 
+def segment_transforms(psi: Float[Array, "segments 3"]) -> Float[Array, "disks 4 4"]:
+    """The same disk frames as `poe_frames`, from the closed form of eq. 16,
+    `g = G Trans(d_3 e_z) G`, `G = R_y(-theta_1) R_x(theta_2)`: a much smaller graph
+    (faster to compile and to differentiate), tested against the product of
+    exponentials."""
+    t1, t2, d3 = psi[:, 0], psi[:, 1], psi[:, 2]
+    c1, s1, c2, s2 = jnp.cos(t1), jnp.sin(t1), jnp.cos(t2), jnp.sin(t2)
+    zero = jnp.zeros_like(t1)
+    # R_y(-t1) R_x(t2), row by row.
+    G = jnp.stack([
+        jnp.stack([c1, -s1 * s2, -s1 * c2], -1),
+        jnp.stack([zero, c2, -s2], -1),
+        jnp.stack([s1, c1 * s2, c1 * c2], -1),
+    ], -2)
+    local = transform(G @ G, d3[:, None] * G[:, :, 2])
+    frames = [jnp.eye(4, dtype=psi.dtype)]
+    for k in range(psi.shape[0]):
+        frames.append(frames[-1] @ local[k])
+    return jnp.stack(frames)
+
+
 def spatial_jacobian(psi: Float[Array, "segments 3"]) -> Float[Array, "6 dofs"]:
     """The spatial Jacobian `(6, 3 * segments)` of the tip with respect to
     `psi = (theta_1, theta_2, d_3)` of every segment (eqs. 17-22).
