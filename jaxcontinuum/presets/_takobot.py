@@ -74,8 +74,12 @@ def takobot(
         disc_mass=0.010,
         rod_mass=0.010,
         payload=payload,  # Table 2: m_w = 0 kg
-        # Table 2 gives gravity along z: the robot stands on its base, z up.
-        gravity=jnp.array([0.0, 0.0, -G]),
+        # Table 2 gives gravity along z ("gz"). Assumption: the robot hangs from its
+        # base (z, along the backbone, points down), so that bending "lifts" the tip
+        # (sec. 4.1, Fig. 22) and the tip can move "upward along the z-axis 130 mm"
+        # (Fig. 24) towards the base plane; "up" is -z. Gravity hardly matters here:
+        # a unit weighs 0.2 N against 12 N per wire.
+        gravity=jnp.array([0.0, 0.0, G]),
         # Assumption: a disc's bearing can travel 5 mm to 30 mm from its joint on the
         # 35 mm rod (half a universal-joint housing at either end).
         slide_min=5e-3,
