@@ -44,9 +44,13 @@ Assumptions for what the seed omits (each a keyword of `dong2025`):
   midway along the pitching body); a payload (`tip_mass`) hangs at the gripper frame 15;
 - the shafts' weight (steel, 7850 kg/m^3, our assumption) rides on the spine (with
   `shaft_gravity=True`; the seed's model weighs only the spine and the disks);
-- the shafts add no bending stiffness (the seed's model; `shaft_bending_stiffness=True`
-  adds the bending and torsion stiffness of the shafts present in each segment, each
-  bending about its own axis, as parallel beams).
+- the shafts bend with the spine: the seed measured their modulus and Poisson ratio (4.2),
+  which a static model can only use as stiffness, and calls the system "coupled spinal
+  rod + flexible shafts". Each shaft present in a segment slides freely along its hole and
+  bends about its own axis, so its EI and GJ add to the spine's as parallel beams:
+  (E_rod + n E_shaft) I with equal 1 mm sections, n = 6 proximally and 3 distally (EI x
+  3.2 and x 2.1). `shaft_bending_stiffness=False` is the bare spine of the seed's eq. 21,
+  with which the section-4.4 drives bend each segment by several radians.
 """
 
 import warnings
@@ -106,7 +110,7 @@ def dong2025(
     steps_per_disk: int = 4,
     *,
     shaft_gravity: bool = True,
-    shaft_bending_stiffness: bool = False,
+    shaft_bending_stiffness: bool = True,
     disk_mass: float | None = None,
     wrist_mass: float = 5e-3,
     pitch_radius: float = 5 * MM,
@@ -244,7 +248,9 @@ _REPORT_HELP = """\
 
 def dong2025_sample(robot, n, seed):
     rng = np.random.default_rng(seed)
-    forces = rng.uniform(0.0, MAX_SAMPLE_FORCE, (n, 6)) * (rng.random((n, 6)) < 0.5)
+    # Active shafts above their tube's static friction (else they would not move).
+    low = np.asarray(robot.tubes.static_friction)
+    forces = rng.uniform(low, MAX_SAMPLE_FORCE, (n, 6)) * (rng.random((n, 6)) < 0.5)
     w = robot.wrist
     pitch = rng.uniform(float(w.pitch_min), float(w.pitch_max), n)
     roll = rng.uniform(-np.pi, np.pi, n)
@@ -282,7 +288,8 @@ def _preset():
         jacobian_key="shaft_forces",
         sample=dong2025_sample,
         sample_help=(
-            "each shaft idle with probability 1/2, else uniform in [0, 10] N; pitch, roll "
+            "each shaft idle with probability 1/2, else uniform from its tube's static "
+            "friction to 10 N; pitch, roll "
             "and gripper travel uniform over their ranges; no payload"
         ),
         shape=dong2025_shape,
