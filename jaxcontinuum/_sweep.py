@@ -49,6 +49,18 @@ FALLBACK_CHUNK = 8
 DEFAULT_CHUNK = 256
 
 
+def host_arrays(tree):
+    """`tree` with every array leaf as a NumPy array.
+
+    The compiled chunk is cached by the abstract signature of its arguments, which
+    includes JAX's *weak type* flag: `jnp.asarray(0.2)` is weakly typed, the same number
+    read from a robot file is not, and the two would compile the solver twice. NumPy
+    arrays are never weak, so two models with the same structure share one executable,
+    however they were built.
+    """
+    return jtu.tree_map(lambda x: np.asarray(x) if eqx.is_array(x) else x, tree)
+
+
 def _batch_size(phi) -> int:
     leaves = jtu.tree_leaves(phi)
     if not leaves:
@@ -75,7 +87,12 @@ def compiled_chunk_size(num: int, chunk_size: int) -> int:
 
 
 def iter_solve(
-    model: AbstractEquilibriumModel, phi: PyTree, chunk_size: int = DEFAULT_CHUNK
+    model: AbstractEquilibriumModel,
+    phi: PyTree,
+    chunk_size: int = DEFAULT_CHUNK,
+    *,
+    pad_to: int | None = None,
+    place: Callable[[PyTree], PyTree] | None = None,
 ) -> Iterator[tuple[int, int, Solution]]:
     """Solve a batch of actuations chunk by chunk, yielding as each chunk finishes.
 
@@ -84,6 +101,10 @@ def iter_solve(
     - `model`: any `AbstractEquilibriumModel` (one model for the whole batch).
     - `phi`: the model's actuation pytree with a leading batch axis on every array leaf.
     - `chunk_size`: actuations per compiled call (see `compiled_chunk_size`).
+    - `pad_to`: compile this batch shape instead (>= the chunks), e.g. to share one
+      executable between calls with batches of different sizes.
+    - `place`: applied to each chunk's actuations before solving, e.g. to shard them
+      over devices (`jax.device_put` with a `NamedSharding`).
 
     **Yields:**
 
@@ -93,7 +114,11 @@ def iter_solve(
     kilobytes per solve).
     """
     num = _batch_size(phi)
-    size = compiled_chunk_size(num, chunk_size)
+    size = compiled_chunk_size(num, chunk_size) if pad_to is None else pad_to
+    if size < min(num, chunk_size):
+        raise ValueError(f"pad_to={pad_to} is smaller than the chunks ({min(num, chunk_size)}).")
+    place = (lambda x: x) if place is None else place
+    model = host_arrays(model)
     # Slice and pad on the host: a device array would be copied once per chunk anyway.
     phi = jtu.tree_map(np.asarray, phi)
     for start in range(0, num, size):
@@ -109,14 +134,14 @@ def iter_solve(
             return x
 
         real = stop - start
-        chunk = jax.device_get(_solve_chunk(model, jtu.tree_map(take, phi), DIRECT_STEPS, 0))
+        chunk = jax.device_get(_solve_chunk(model, place(jtu.tree_map(take, phi)), DIRECT_STEPS, 0))
         chunk = jtu.tree_map(lambda x: np.array(x)[:real], chunk)
         failed = np.nonzero(~np.asarray(chunk.converged))[0]
         for k in range(0, failed.size, FALLBACK_CHUNK):
             idx = failed[k : k + FALLBACK_CHUNK]
             fill = np.concatenate([idx, np.repeat(idx[-1:], FALLBACK_CHUNK - idx.size)])
             sub = jtu.tree_map(lambda x, fill=fill: x[start + fill], phi)
-            again = jax.device_get(_solve_chunk(model, sub, 32, 24))
+            again = jax.device_get(_solve_chunk(model, place(sub), 32, 24))
             spent = np.asarray(chunk.num_steps)[idx]
 
             def merge(x, y, idx=idx):

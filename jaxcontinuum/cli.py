@@ -21,15 +21,17 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+import equinox as eqx
 import jax
+import jax.tree_util as jtu
 import numpy as np
 
 from . import __version__, presets
-from ._sweep import compiled_chunk_size, iter_solve, sample_tensions, solve_batch
-from .rod import RodLoads
+from ._equilibrium import solve
+from ._sweep import compiled_chunk_size, host_arrays, iter_solve, solve_batch
+from .io import load_robot
 
 _PROG = "jaxcontinuum"
-_CASE_KEYS = ("tensions", "tip_force", "tip_moment")
 _MAX_ERRORS = 20  # problems listed per invalid input file
 
 
@@ -41,13 +43,27 @@ class _UsageError(Exception):
 
 
 def _robot(name: str):
-    try:
-        return presets.get(name)
-    except ValueError as e:
-        msg = str(e)
-        if os.sep in name or "/" in name or Path(name).suffix:
-            msg += " Robot description files are not supported yet; pass a preset name."
-        raise _UsageError(msg) from None
+    """`(robot, preset, label)` for a preset name or a robot file (.toml / .json)."""
+    if name in presets.PRESETS:
+        preset = presets.PRESETS[name]
+        return preset.build(), preset, name
+    path = Path(name)
+    if path.suffix.lower() in (".toml", ".json"):
+        if not path.is_file():
+            raise _UsageError(f"robot file {name!r} does not exist.")
+        try:
+            robot, kind = load_robot(path)
+        except ValueError as e:
+            raise _UsageError(str(e)) from None
+        if kind not in presets.PRESETS:
+            raise _UsageError(
+                f"{name!r}: kind = {kind!r} is not a preset; known: {', '.join(sorted(presets.PRESETS))}."
+            )
+        return robot, presets.PRESETS[kind], path.name
+    raise _UsageError(
+        f"Unknown preset {name!r}; known presets: {', '.join(sorted(presets.PRESETS))} "
+        "(or give a robot file, .toml or .json)."
+    )
 
 
 def _format_seconds(seconds: float) -> str:
@@ -185,8 +201,9 @@ def _vector(case, key, length, index, errors, what):
     return out
 
 
-def _read_cases(path, robot, robot_name):
-    """The cases of a CASES.json file as one batched `RodLoads` (float64 NumPy leaves)."""
+def _read_cases(path, robot, preset, label):
+    """The cases of a CASES.json file as `(count, {key: (count, size) float64 array})`,
+    checked against the preset's case keys; every problem is listed at once."""
     try:
         text = Path(path).read_text()
     except OSError as e:
@@ -201,91 +218,165 @@ def _read_cases(path, robot, robot_name):
     if not isinstance(cases, list):
         raise _UsageError(f'{str(path)!r}: "cases" must be a list, got {type(cases).__name__}.')
 
-    num = robot.num_tendons
-    tensions, forces, moments, errors = [], [], [], []
+    keys = {k.name: k for k in preset.case_keys}
+    names = ", ".join(keys)
+    columns = {name: [] for name in keys}
+    errors = []
     for i, case in enumerate(cases):
         if not isinstance(case, dict):
-            errors.append(f"cases[{i}] must be an object with {', '.join(_CASE_KEYS)}.")
+            errors.append(f"cases[{i}] must be an object with keys among {names}.")
             continue
         # A misspelt key ("tip_forces") would otherwise silently mean "no tip force".
-        unknown = sorted(set(case) - set(_CASE_KEYS))
+        unknown = sorted(set(case) - set(keys))
         if unknown:
             errors.append(
-                f"cases[{i}] has unknown key(s) {', '.join(map(repr, unknown))}; "
-                f"allowed: {', '.join(_CASE_KEYS)}."
+                f"cases[{i}] has unknown key(s) {', '.join(map(repr, unknown))}; allowed: {names}."
             )
-        if "tensions" not in case:
-            errors.append(f"cases[{i}] is missing 'tensions' ({num} tendon tensions [N]).")
-            t = None
-        else:
-            t = _vector(case, "tensions", num, i, errors, f"(one per tendon of {robot_name}) [N]")
-            if t is not None and np.any(t < 0):
-                j = int(np.flatnonzero(t < 0)[0])
-                errors.append(
-                    f"cases[{i}].tensions[{j}] = {t[j]} is negative: a tendon can pull, "
-                    "not push (tensions >= 0 N)."
-                )
-                t = None
-        f = np.zeros(3)
-        m = np.zeros(3)
-        if "tip_force" in case:
-            f = _vector(case, "tip_force", 3, i, errors, "(x, y, z in the base frame) [N]")
-        if "tip_moment" in case:
-            m = _vector(case, "tip_moment", 3, i, errors, "(x, y, z in the base frame) [N m]")
-        tensions.append(t)
-        forces.append(f)
-        moments.append(m)
+        for name, key in keys.items():
+            size = key.length(robot)
+            what = f"({key.help}) [{key.unit}]"
+            if name not in case:
+                if key.default is None:
+                    errors.append(f"cases[{i}] is missing {name!r}: {size} value(s) {what}.")
+                    columns[name].append(None)
+                else:
+                    columns[name].append(np.full(size, key.default, dtype=np.float64))
+                continue
+            if key.scalar:
+                value = case[name]
+                if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+                    errors.append(f"cases[{i}].{name} = {json.dumps(value)} must be a finite number {what}.")
+                    columns[name].append(None)
+                    continue
+                x = np.asarray([value], dtype=np.float64)
+            else:
+                x = _vector(case, name, size, i, errors, what)
+                if x is None:
+                    columns[name].append(None)
+                    continue
+            if key.minimum is not None and np.any(x < key.minimum):
+                j = int(np.flatnonzero(x < key.minimum)[0])
+                where = f"cases[{i}].{name}" + ("" if key.scalar else f"[{j}]")
+                if key.minimum == 0:
+                    errors.append(f"{where} = {x[j]} is negative; {name} must be >= 0 {key.unit} {what}.")
+                else:
+                    errors.append(f"{where} = {x[j]} is below its minimum {key.minimum:g} {key.unit} {what}.")
+                columns[name].append(None)
+                continue
+            columns[name].append(x)
 
     if errors:
         shown = errors[:_MAX_ERRORS]
         if len(errors) > _MAX_ERRORS:
             shown.append(f"... and {len(errors) - _MAX_ERRORS} more.")
-        raise _UsageError(
-            f"invalid cases in {str(path)!r}:\n  " + "\n  ".join(shown)
-        )
-    if not cases:
-        return None
-    return RodLoads(np.stack(tensions), np.stack(forces), np.stack(moments))
+        raise _UsageError(f"invalid cases in {str(path)!r}:\n  " + "\n  ".join(shown))
+    arrays = {}
+    for name, key in keys.items():
+        stacked = np.stack(columns[name]) if cases else np.zeros((0, key.length(robot)))
+        arrays[name] = stacked[:, 0] if key.scalar else stacked
+    return len(cases), arrays
+
+
+def _actuation(robot, preset, cases, label):
+    try:
+        return preset.actuation(robot, cases)
+    except ValueError as e:
+        raise _UsageError(f"{label}: {e}") from None
+
+
+def _jacobians(robot, preset, cases, values, chunk_size):
+    """d tip position / d (the preset's jacobian key), `(count, 3, size)`, by the implicit
+    function theorem at the solved equilibria `values` (so each solve restarts on its
+    solution and only the linearisation is new)."""
+    key = preset.jacobian_key
+    count = values.shape[0]
+    size = compiled_chunk_size(count, chunk_size)
+    out = []
+    for lo in range(0, count, size):
+        hi = min(lo + size, count)
+        idx = np.minimum(np.arange(lo, lo + size), hi - 1)  # pad with the last case
+        chunk = {k: v[idx] for k, v in cases.items()}
+        jac = np.asarray(_jacobian_chunk(host_arrays(robot), preset, chunk, values[idx], key))
+        out.append(jac[: hi - lo])
+    return np.concatenate(out)
+
+
+def _jacobian_chunk(robot, preset, chunk, values, key):
+    return _jacobian_chunk_jit(robot, _Static(preset), chunk, values, key)
+
+
+class _Static:
+    """A hashable wrapper so a `Preset` (with its functions) is a static jit argument."""
+
+    def __init__(self, preset):
+        self.preset = preset
+
+    def __hash__(self):
+        return hash(self.preset.name)
+
+    def __eq__(self, other):
+        return isinstance(other, _Static) and other.preset is self.preset
+
+
+@eqx.filter_jit
+def _jacobian_chunk_jit(robot, static, chunk, values, key):
+    preset = static.preset
+
+    def one(case, value):
+        def tip(x):
+            phi = preset.actuation(robot, {**{k: v[None] for k, v in case.items()}, key: x[None]})
+            phi = jtu.tree_map(lambda a: a[0], phi)
+            # From the solved equilibrium: Newton is done in a step or two, and no load
+            # continuation is compiled in (a smaller program to compile).
+            sol = solve(robot, phi, guess=value, max_steps=8, max_continuation_steps=0)
+            return preset.tip_position(sol.outputs)
+
+        return jax.jacfwd(tip)(case[key])
+
+    return jax.vmap(one)(chunk, values)
 
 
 def _cmd_solve(args) -> int:
-    robot = _robot(args.robot)
-    loads = _read_cases(args.input, robot, args.robot)
-    num = 0 if loads is None else loads.tensions.shape[0]
+    robot, preset, label = _robot(args.robot)
+    if args.jacobian and (preset.tip_position is None or preset.jacobian_key is None):
+        raise _UsageError(f"{label} has no tip position to differentiate; --jacobian is not available.")
+    num, cases = _read_cases(args.input, robot, preset, label)
+    phi = _actuation(robot, preset, cases, label) if num else None
     start = time.perf_counter()
     with _AtomicFile(args.output) as out:
         results = []
         if num:
             size = compiled_chunk_size(num, args.chunk_size)
             print(
-                f"Solving {num} case(s) of {args.robot} (batches of {size}; the first "
+                f"Solving {num} case(s) of {label} (batches of {size}; the first "
                 "compiles, which takes a while)...",
                 flush=True,
             )
-            # RodLoads converts its fields to JAX arrays; solve_batch slices on the host.
-            sol = solve_batch(robot, loads, chunk_size=args.chunk_size)
-            outputs = sol.outputs
+            sol = solve_batch(robot, phi, chunk_size=args.chunk_size)
+            report = {k: np.asarray(v) for k, v in preset.report(robot, sol.outputs).items()}
             converged = np.asarray(sol.converged)
+            jac = None
+            if args.jacobian:
+                print("Differentiating the tip positions (implicit function theorem)...", flush=True)
+                jac = _jacobians(robot, preset, cases, np.asarray(sol.value), args.chunk_size)
             for i in range(num):
-                results.append(
-                    {
-                        "tip_position": _json_array(outputs.tip_position[i]),
-                        "tip_rotation": _json_array(outputs.tip_rotation[i]),
-                        "disk_positions": _json_array(outputs.disk_frames[i, :, :3, 3]),
-                        "converged": bool(converged[i]),
-                        "residual": _json_float(sol.residual[i]),
-                        "iterations": int(sol.num_steps[i]),
-                    }
-                )
-        json.dump({"robot": args.robot, "results": results}, out, indent=2, allow_nan=False)
+                entry = {k: _json_array(v[i]) for k, v in report.items()}
+                entry["converged"] = bool(converged[i])
+                entry["residual"] = _json_float(sol.residual[i])
+                entry["iterations"] = int(sol.num_steps[i])
+                if jac is not None:
+                    # A Jacobian at a point that is not an equilibrium means nothing.
+                    entry["jacobian"] = _json_array(jac[i] if converged[i] else np.full_like(jac[i], np.nan))
+                results.append(entry)
+        json.dump({"robot": label, "results": results}, out, indent=2, allow_nan=False)
         out.write("\n")
     elapsed = time.perf_counter() - start
     if not num:
-        print(f"{args.robot}: no cases; wrote {args.output}")
+        print(f"{label}: no cases; wrote {args.output}")
         return 0
     failed = [i for i, r in enumerate(results) if not r["converged"]]
     print(
-        f"{args.robot}: {num - len(failed)}/{num} case(s) converged in "
+        f"{label}: {num - len(failed)}/{num} case(s) converged in "
         f"{_format_seconds(elapsed)}; wrote {args.output}"
     )
     if failed:
@@ -304,60 +395,60 @@ def _cmd_solve(args) -> int:
 def _cmd_workspace(args) -> int:
     from .plot import draw_workspace  # matplotlib only for this command
 
-    robot = _robot(args.robot)
-    if robot.max_tension is None:
-        raise _UsageError(f"{args.robot} has no max_tension, the range tensions are sampled from.")
+    robot, preset, label = _robot(args.robot)
+    if preset.sample is None:
+        raise _UsageError(f"{label} has no actuation sampler; workspace is not available for it.")
     out_dir = Path(args.out)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise _UsageError(f"cannot create output directory {str(out_dir)!r}: {e.strerror}.") from None
     n = args.samples
-    tensions = sample_tensions(robot, n, args.seed)
-    loads = RodLoads(tensions, np.zeros((n, 3)), np.zeros((n, 3)))
+    try:
+        cases = preset.sample(robot, n, args.seed)
+    except ValueError as e:
+        raise _UsageError(f"{label}: {e}") from None
+    phi = _actuation(robot, preset, cases, label)
+    main_key = preset.case_keys[0].name
 
     tips = np.full((n, 3), np.nan)
     converged = np.zeros(n, dtype=bool)
     residual = np.full(n, np.inf)
     iterations = np.zeros(n, dtype=np.int64)
     # Shapes to draw: candidates spread over the (i.i.d.) samples, chosen up front so that
-    # only their backbones are kept, not ~2 kB of outputs for every sample.
+    # only their backbones are kept, not the full outputs of every sample.
     candidates = np.unique(np.linspace(0, n - 1, min(n, 4 * args.shapes)).round().astype(int))
     shapes = {}
 
     size = compiled_chunk_size(n, args.chunk_size)
-    max_t = np.asarray(robot.max_tension)
-    upper = f"{max_t.max():g}" if np.all(max_t == max_t.max()) else f"max_tension (<= {max_t.max():g})"
     print(
-        f"Sampling {n} actuations of {args.robot} (seed {args.seed}; tensions in "
-        f"[0, {upper}] N, each tendon slack with probability 1/2), batches of {size}; "
-        "the first batch compiles, which takes a while.",
+        f"Sampling {n} actuations of {label} (seed {args.seed}; {preset.sample_help}), "
+        f"batches of {size}; the first batch compiles, which takes a while.",
         flush=True,
     )
     with _AtomicFile(out_dir / "workspace.npz", "wb") as npz, _AtomicFile(out_dir / "workspace.png", "wb") as png:
         start = time.perf_counter()
         progress = _Progress(n)
-        for lo, hi, sol in iter_solve(robot, loads, args.chunk_size):
-            tips[lo:hi] = sol.outputs.tip_position
+        for lo, hi, sol in iter_solve(robot, phi, args.chunk_size):
+            tips[lo:hi] = preset.report(robot, sol.outputs)["tip_position"]
             converged[lo:hi] = np.asarray(sol.converged)
             residual[lo:hi] = sol.residual
             iterations[lo:hi] = sol.num_steps
-            for i in candidates[(candidates >= lo) & (candidates < hi)]:
-                shapes[int(i)] = (
-                    sol.outputs.node_positions[i - lo],
-                    sol.outputs.disk_frames[i - lo, :, :3, 3],
-                )
+            if preset.shape is not None:
+                for i in candidates[(candidates >= lo) & (candidates < hi)]:
+                    shapes[int(i)] = preset.shape(sol.outputs, int(i - lo))
             progress(hi)
         elapsed = time.perf_counter() - start
 
         np.savez(
             npz,
             tip_positions=tips,
-            actuations=tensions,
+            actuations=np.asarray(cases[main_key]),
+            actuation_key=np.array(main_key),
             converged=converged,
             residual=residual,
             iterations=iterations,
-            robot=np.array(args.robot),
+            robot=np.array(label),
             seed=np.array(args.seed),
         )
         drawn = [shapes[i] for i in sorted(shapes) if converged[i]][: args.shapes]
@@ -366,11 +457,11 @@ def _cmd_workspace(args) -> int:
             tips[converged],
             drawn,
             png,
-            title=f"{args.robot}: {count} converged tips of {n} samples (seed {args.seed})",
+            title=f"{label}: {count} converged tips of {n} samples (seed {args.seed})",
         )
 
     print(
-        f"{args.robot}: {count}/{n} converged ({100.0 * count / n:.1f}%) in "
+        f"{label}: {count}/{n} converged ({100.0 * count / n:.1f}%) in "
         f"{_format_seconds(elapsed)}; wrote {out_dir / 'workspace.npz'} and "
         f"{out_dir / 'workspace.png'}",
         flush=True,
@@ -385,6 +476,27 @@ def _cmd_presets(args) -> int:
     width = max(map(len, presets.PRESETS))
     for name in sorted(presets.PRESETS):
         print(f"{name:<{width}}  {presets.PRESETS[name].summary}")
+    return 0
+
+
+# ---- robot files ---------------------------------------------------------------------
+
+
+def _cmd_robot(args) -> int:
+    robot, preset, label = _robot(args.robot)
+    path = Path(args.output)
+    if path.suffix.lower() not in (".toml", ".json"):
+        raise _UsageError(f"cannot tell the format of {args.output!r}: give a .toml or .json file name.")
+    from .io import robot_text
+
+    try:
+        # Before the output file is touched: e.g. a robot with custom functions fails here.
+        text = robot_text(robot, path.suffix.lower().lstrip("."), kind=preset.name)
+    except ValueError as e:
+        raise _UsageError(f"{label}: {e}") from None
+    with _AtomicFile(path) as out:
+        out.write(text)
+    print(f"wrote {label} to {args.output} (kind {preset.name!r}); edit it and pass it as ROBOT.")
     return 0
 
 
@@ -409,42 +521,74 @@ _seed = _int_at_least(0, "an integer >= 0")
 
 
 _ROBOT_HELP = (
-    "a preset robot, see `jaxcontinuum presets` (robot description files are not "
-    "supported yet)"
+    "a preset robot (see `jaxcontinuum presets`) or a robot file, .toml or .json (see "
+    "`jaxcontinuum robot`)"
 )
 
 _UNITS = """\
-units: SI throughout, in the robot's base frame: lengths and positions in m (plots in mm),
-forces in N, moments in N m; residuals are dimensionless. All computation is float64."""
+compilation cache: $JAXCONTINUUM_CACHE_DIR (default ~/.cache/jaxcontinuum/xla; "" = off)
 
-_SOLVE_EPILOG = """\
-CASES.json:
-  {"cases": [{"tensions":   [t1, ..., tT],  one per tendon, >= 0      [N]
-              "tip_force":  [fx, fy, fz],   optional, default 0       [N]
-              "tip_moment": [mx, my, mz]},  optional, default 0       [N m]
-             ...]}
-  Every case is checked before solving; any error exits with status 2 and writes nothing.
+units: SI throughout, in the robot's base frame: lengths and positions in m (plots in mm),
+forces in N, moments in N m, angles in rad, masses in kg; residuals are dimensionless.
+All computation is float64."""
+
+
+def _case_lines(preset) -> str:
+    lines = []
+    width = max(len(k.name) for k in preset.case_keys)
+    for k in preset.case_keys:
+        size = "" if callable(k.size) else (" 1 number" if k.scalar else f" {k.size} values")
+        extra = "required" if k.default is None else f"optional, default {k.default:g}"
+        if k.minimum is not None:
+            extra += f", >= {k.minimum:g}"
+        lines.append(f"    {k.name:<{width}} [{k.unit}]{size}: {k.help} ({extra})")
+    return "\n".join(lines)
+
+
+def _solve_epilog() -> str:
+    blocks = []
+    for name in sorted(presets.PRESETS):
+        p = presets.PRESETS[name]
+        report = textwrap.indent(p.report_help, "    ")
+        blocks.append(f"  {name}: case keys\n{_case_lines(p)}\n  {name}: result keys\n{report}")
+    return (
+        'CASES.json:  {"cases": [{KEY: VALUE, ...}, ...]} with the keys of the robot:\n\n'
+        + "\n\n".join(blocks)
+        + """
+
+  A robot file uses the keys of its `kind`. Every case is checked before solving; any
+  error exits with status 2 and writes nothing.
 
 RESULTS.json (cases in input order):
   {"robot": ROBOT,
-   "results": [{"tip_position":   [x, y, z]                          [m]
-                "tip_rotation":   3x3 rows; columns = tip axes in the base frame
-                "disk_positions": [[x, y, z], ...] base disk first   [m]
-                "converged":      true/false (false: numbers are the last iterate)
-                "residual":       inf-norm of the residual (null if not finite) [-]
-                "iterations":     solver iterations, all attempts}, ...]}
+   "results": [{<the robot's result keys above>,
+                "converged":  true/false (false: numbers are the last iterate)
+                "residual":   inf-norm of the dimensionless residual (null if not finite)
+                "iterations": solver iterations, all attempts
+                "jacobian":   with --jacobian: d tip_position / d <the robot's actuation
+                              key>, 3 rows [m per unit of the key]; null if not converged},
+               ...]}
   Written to a temporary file and renamed, so RESULTS.json is never half-written.
 
-""" + _UNITS
+"""
+        + _UNITS
+    )
 
-_WORKSPACE_EPILOG = """\
-Each tendon is slack (0 N) with probability 1/2, else uniform in [0, max_tension] N of
-the preset. Writes, in DIR:
-  workspace.npz  tip_positions (N, 3) [m], actuations (N, tendons) [N], converged (N,),
-                 residual (N,) [-], iterations (N,), robot, seed
+
+def _workspace_epilog() -> str:
+    lines = [f"  {name}: {presets.PRESETS[name].sample_help}" for name in sorted(presets.PRESETS)
+             if presets.PRESETS[name].sample is not None]
+    return (
+        "Sampling, per robot:\n" + "\n".join(lines) + """
+
+Writes, in DIR:
+  workspace.npz  tip_positions (N, 3) [m], actuations (N, size) [unit of actuation_key],
+                 actuation_key, converged (N,), residual (N,) [-], iterations (N,), robot, seed
   workspace.png  converged tip positions [mm] and a few robot shapes
 
-""" + _UNITS
+"""
+        + _UNITS
+    )
 
 
 def _fill(text: str) -> str:
@@ -472,11 +616,11 @@ def _parser() -> argparse.ArgumentParser:
         "solve",
         help="solve the equilibria of load cases from a JSON file",
         description=_fill(
-            "Solve the equilibrium of every load case in CASES.json (tendon "
-            "tensions [N], tip force [N], tip moment [N m]) in one batched, compiled solve, "
-            "and write tip poses and disk positions [m] to RESULTS.json."
+            "Solve the equilibrium of every load case in CASES.json (actuations and "
+            "loads, keys per robot below) in batched, compiled solves, and write tip poses "
+            "and disk positions [m] to RESULTS.json."
         ),
-        epilog=_SOLVE_EPILOG,
+        epilog=_solve_epilog(),
         formatter_class=fmt,
     )
     p.add_argument("robot", metavar="ROBOT", help=_ROBOT_HELP)
@@ -486,16 +630,21 @@ def _parser() -> argparse.ArgumentParser:
         "--chunk-size", type=_positive_int, default=256, metavar="C",
         help="cases per compiled batch (default: %(default)s)",
     )
+    p.add_argument(
+        "--jacobian", action="store_true",
+        help="add each case's actuation Jacobian d tip_position / d actuation [m per unit] "
+        "(implicit function theorem)",
+    )
     p.set_defaults(run=_cmd_solve)
 
     p = sub.add_parser(
         "workspace",
         help="sample random actuations and map the reachable tip positions",
         description=_fill(
-            "Sample N random tendon actuations [N], solve them in batches with "
+            "Sample N random actuations of the robot, solve them in batches with "
             "progress, and write the tip positions [m] and a picture of the workspace [mm]."
         ),
-        epilog=_WORKSPACE_EPILOG,
+        epilog=_workspace_epilog(),
         formatter_class=fmt,
     )
     p.add_argument("robot", metavar="ROBOT", help=_ROBOT_HELP)
@@ -511,6 +660,21 @@ def _parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_cmd_workspace)
 
     p = sub.add_parser(
+        "robot",
+        help="write a robot (a preset or a robot file) to a TOML or JSON robot file",
+        description=_fill(
+            "Write every parameter of ROBOT to a robot file (TOML or JSON, by the suffix), "
+            "which can be edited and passed as ROBOT to any command. Parameters are in SI "
+            "units, as documented by each model class; reading the file back gives the same "
+            "robot bit for bit."
+        ),
+        formatter_class=fmt,
+    )
+    p.add_argument("robot", metavar="ROBOT", help=_ROBOT_HELP)
+    p.add_argument("--output", "-o", required=True, metavar="FILE", help="the .toml or .json file to write")
+    p.set_defaults(run=_cmd_robot)
+
+    p = sub.add_parser(
         "presets",
         help="list the preset robots",
         description="List the preset robots usable as ROBOT, with a one-line description.",
@@ -519,10 +683,48 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _enable_compilation_cache() -> None:
+    """JAX's persistent compilation cache, so that a second run of the same command
+    loads its compiled solver instead of compiling it again (a minute -> seconds).
+
+    The directory is `$JAXCONTINUUM_CACHE_DIR`, else `$XDG_CACHE_HOME/jaxcontinuum/xla`,
+    else `~/.cache/jaxcontinuum/xla`; `JAXCONTINUUM_CACHE_DIR=""` turns the cache off.
+    """
+    path = os.environ.get("JAXCONTINUUM_CACHE_DIR")
+    if path is None:
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        path = os.path.join(base, "jaxcontinuum", "xla")
+    if not path:
+        return
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError:
+        return  # an unwritable cache only costs time; never fail a command for it
+    # The cache cannot store executables with host callbacks, and equinox's runtime error
+    # checks (`eqx.error_if`, inside optimistix and lineax) are host callbacks unless
+    # `EQX_ON_ERROR=nan`, which makes a failed check a NaN instead. The command line
+    # loses nothing by that: a NaN makes the residual non-finite, so the case is reported
+    # as not converged. equinox reads the variable at import (before this runs), so its
+    # module setting is changed directly; an explicit EQX_ON_ERROR is respected.
+    if "EQX_ON_ERROR" not in os.environ:
+        try:
+            import equinox._errors as eqx_errors
+
+            if hasattr(eqx_errors, "EQX_ON_ERROR"):
+                eqx_errors.EQX_ON_ERROR = "nan"
+        except ImportError:
+            pass
+    jax.config.update("jax_compilation_cache_dir", path)
+    # Cache every compilation that took a while (the solvers), not the small ones.
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line with `argv` (default: `sys.argv[1:]`); returns the exit status."""
     # Before any array is made: the solver's tolerances (1e-9) need float64.
     jax.config.update("jax_enable_x64", True)
+    _enable_compilation_cache()
     parser = _parser()
     try:
         args = parser.parse_args(argv)

@@ -67,5 +67,7 @@ def test_structural_mistakes():
 
 
 def test_unknown_preset_lists_known_ones():
-    with pytest.raises(ValueError, match="known presets: rao2021, rao2021_small"):
+    with pytest.raises(ValueError, match="known presets: ") as info:
         jc.presets.get("nope")
+    for name in jc.presets.PRESETS:
+        assert name in str(info.value)

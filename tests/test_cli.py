@@ -262,3 +262,71 @@ def test_presets_console_script():
     assert len(lines) == len(jc.presets.PRESETS)
     for name, preset in jc.presets.PRESETS.items():
         assert any(line.startswith(name + " ") and preset.summary in line for line in lines)
+
+
+# ---- --jacobian ----------------------------------------------------------------------
+
+
+def test_solve_jacobian_matches_finite_differences(tmp_path, robot):
+    """`--jacobian` (implicit function theorem) against central differences of solves of
+    the same compiled batch (8 cases: the base case and +-h on tensions 1 and 4)."""
+    case = GOOD_CASES[1]
+    cases = _write_cases(tmp_path / "cases.json", [case])
+    out = tmp_path / "results.json"
+    assert main(["solve", ROBOT, "-i", str(cases), "-o", str(out), "--jacobian"]) == 0
+    res = json.loads(out.read_text())["results"][0]
+    jac = np.asarray(res["jacobian"])
+    assert jac.shape == (3, robot.num_tendons)
+
+    h = 1e-4  # N; central differences: error ~ h^2 |d3p/dt3| << 1e-8 m/N here
+    base = _loads(case)
+    perturbed = []
+    for j in (0, 3):
+        for sign in (1.0, -1.0):
+            t = np.array(base.tensions)
+            t[j] += sign * h
+            perturbed.append(t)
+    tensions = np.stack(perturbed)
+    loads = jc.RodLoads(tensions, np.repeat(np.asarray(base.tip_force)[None], 4, 0),
+                        np.zeros((4, 3)))
+    sol = jc.solve_batch(robot, loads, chunk_size=8)
+    assert np.all(sol.converged)
+    tips = sol.outputs.tip_position
+    for k, j in enumerate((0, 3)):
+        fd = (tips[2 * k] - tips[2 * k + 1]) / (2 * h)
+        np.testing.assert_allclose(jac[:, j], fd, rtol=0, atol=1e-7)
+    # Tendon 1 (at +y) bends the robot towards +y.
+    assert jac[1, 0] > 0.01
+
+
+# ---- robot files as ROBOT ------------------------------------------------------------
+
+
+def test_robot_command_and_file_as_robot(tmp_path, results, capsys):
+    """`jaxcontinuum robot` writes a file; `solve FILE` gives the preset's results."""
+    path = tmp_path / "robot.toml"
+    assert main(["robot", ROBOT, "-o", str(path)]) == 0
+    assert path.read_text().startswith('format = "jaxcontinuum-robot"')
+    cases = _write_cases(tmp_path / "cases.json", GOOD_CASES)
+    out = tmp_path / "results.json"
+    assert main(["solve", str(path), "-i", str(cases), "-o", str(out)]) == 0
+    from_file = json.loads(out.read_text())
+    assert from_file["robot"] == "robot.toml"
+    for a, b in zip(from_file["results"], results["results"]):
+        assert a == b  # bit for bit: the same robot, the same compiled solve
+
+
+def test_robot_file_errors(tmp_path, capsys):
+    cases = _write_cases(tmp_path / "cases.json", GOOD_CASES)
+    out = tmp_path / "r.json"
+    missing = tmp_path / "nope.toml"
+    assert main(["solve", str(missing), "-i", str(cases), "-o", str(out)]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    bad = tmp_path / "bad.toml"
+    bad.write_text('format = "jaxcontinuum-robot"\nversion = 1\nkind = "rao2021"\n[model\n')
+    assert main(["solve", str(bad), "-i", str(cases), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "not valid TOML" in err and "line 4" in err
+    assert main(["robot", ROBOT, "-o", str(tmp_path / "robot.yaml")]) == 2
+    assert "give a .toml or .json" in capsys.readouterr().err
+    assert not out.exists()

@@ -150,10 +150,11 @@ def _rod_preset(name, summary, build):
         jacobian_key="tensions",
         sample=rod_sample,
         sample_help=(
-            "each tendon slack (0 N) with probability 1/2, else uniform in "
-            "[0, max_tension] N; no tip load"
+            "tensions [N]: each tendon slack (0 N) with probability 1/2, else uniform "
+            "in [0, max_tension] of the robot; no tip load"
         ),
         shape=rod_shape,
+        model_type=TendonRobot,
     )
 
 

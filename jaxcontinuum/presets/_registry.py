@@ -62,6 +62,8 @@ class Preset:
     - `sample`: `sample(model, n, seed) -> cases` (the same dict as `actuation` takes) of
       reproducible random actuations for `workspace`, or `None`.
     - `sample_help`: one line on how `sample` draws.
+    - `model_type`: the model class this preset drives (robot files of that class use
+      this preset's load cases by default), or `None`.
     - `shape`: `shape(outputs, i) -> (backbone (k, 3), disks (d, 3))` of batched outputs,
       the points `workspace` draws of case `i` [m]; `None` if not drawable.
     """
@@ -78,3 +80,4 @@ class Preset:
     sample: Callable[[Any, int, int], dict[str, np.ndarray]] | None = None
     sample_help: str = ""
     shape: Callable[[Any, int], tuple[np.ndarray, np.ndarray]] | None = None
+    model_type: type | None = None

@@ -1,0 +1,292 @@
+"""Sweeps at scale: any model, any number of actuations, bounded memory, every local
+device, results streamed to disk so that an interrupted sweep resumes.
+
+`sweep` cuts the actuations into chunks of one compiled shape (see `_sweep.iter_solve`
+for the two-pass solve of each chunk), shards every chunk over the local devices along
+its batch axis (one code path for one CPU, two forced host devices or several GPUs), and
+either returns the results or writes each chunk to a directory as it finishes:
+
+    DIR/manifest.json        what is being swept (counts, chunk size, fingerprints)
+    DIR/chunk_000000.npz     result, residual, num_steps, and the kept outputs of
+    DIR/chunk_000001.npz     samples [start, stop), written atomically
+
+Run the same call again after an interruption and only the missing chunks are solved;
+`load_sweep(DIR)` concatenates them. A directory written for other actuations or another
+model is refused, never mixed in.
+
+Multi-host clusters: call `jax.distributed.initialize()` first in every process; the
+local devices of each host then solve their own share (give each host its slice of the
+actuations and its own `out` directory; the code path is the same).
+"""
+
+import hashlib
+import json
+import os
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import equinox as eqx
+import jax
+import jax.tree_util as jtu
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from ._sweep import _batch_size, DEFAULT_CHUNK, host_arrays, iter_solve
+
+_MANIFEST = "manifest.json"
+_FORMAT = "jaxcontinuum-sweep"
+
+
+def _available_memory() -> int | None:
+    """Bytes of memory available to new allocations (Linux `MemAvailable`), or None."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
+def auto_chunk_size(model, phi_one, num_devices: int = 1, memory: int | None = None) -> int:
+    """A chunk size that keeps a sweep's memory bounded whatever its length.
+
+    The bytes one solve keeps (its outputs and solution, from `jax.eval_shape`) times a
+    working-set factor of 64 (the solver's intermediates under `vmap`: forward-mode
+    Jacobians, stage values), against a quarter of the available memory; at most
+    `DEFAULT_CHUNK` per device (the measured sweet spot on CPU), a multiple of the
+    number of devices.
+    """
+    from ._equilibrium import solve
+
+    shape = jax.eval_shape(lambda m, p: solve(m, p), model, phi_one)
+    per_solve = sum(int(np.prod(x.shape)) * x.dtype.itemsize for x in jtu.tree_leaves(shape))
+    per_solve = max(per_solve, 1) * 64
+    memory = _available_memory() if memory is None else memory
+    cap = DEFAULT_CHUNK * num_devices
+    if memory is not None:
+        cap = min(cap, max(1, int(0.25 * memory // per_solve)))
+    return max(num_devices, cap // num_devices * num_devices)
+
+
+def _fingerprint(tree) -> str:
+    """SHA-256 of a pytree's structure and array bytes."""
+    h = hashlib.sha256()
+    leaves, treedef = jtu.tree_flatten(tree)
+    h.update(str(treedef).encode())
+    for x in leaves:
+        if eqx.is_array(x):
+            a = np.ascontiguousarray(np.asarray(x))
+            h.update(str((a.dtype, a.shape)).encode())
+            h.update(a.tobytes())
+        else:
+            h.update(repr(x).encode())
+    return h.hexdigest()
+
+
+def _write_atomic_npz(path: Path, arrays: dict):
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, **arrays)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _flatten_outputs(tree, prefix="outputs") -> dict:
+    """A pytree of arrays as `{path: array}` for `.npz` (keys like `outputs.tip_position`)."""
+    flat = {}
+    for path, leaf in jtu.tree_flatten_with_path(tree)[0]:
+        key = prefix + "".join(
+            f".{p.name}" if hasattr(p, "name") else f".{getattr(p, 'key', getattr(p, 'idx', p))}"
+            for p in path
+        )
+        flat[key] = np.asarray(leaf)
+    return flat
+
+
+class _Sharded:
+    """Puts each chunk's actuations on the devices, split along the batch axis."""
+
+    def __init__(self, devices):
+        self.devices = list(devices)
+        self.mesh = Mesh(np.array(self.devices), ("batch",))
+        self.sharding = NamedSharding(self.mesh, PartitionSpec("batch"))
+
+    def __call__(self, phi):
+        nd = len(self.devices)
+        # The small fallback chunks of the two-pass solve may not split evenly: they run
+        # unsharded (they are a few failures, not the bulk).
+        if nd == 1 or any(np.shape(x)[0] % nd for x in jtu.tree_leaves(phi)):
+            return phi
+        return jtu.tree_map(lambda x: jax.device_put(x, self.sharding), phi)
+
+
+def sweep(
+    model,
+    phi,
+    *,
+    out: str | os.PathLike | None = None,
+    chunk_size: int | None = None,
+    devices=None,
+    keep: Callable | None = None,
+    progress: bool | Callable[[int, int], None] = False,
+):
+    """Solve a model at every actuation of a batch, in bounded memory, on every local
+    device, optionally streaming the results to a directory that a rerun resumes from.
+
+    **Arguments:**
+
+    - `model`: any `AbstractEquilibriumModel`.
+    - `phi`: the actuation pytree with a leading batch axis on every leaf (NumPy arrays
+      are fine, and cheapest: chunks are sliced on the host).
+    - `out`: a directory to stream chunks to (created if missing). With `out`, a rerun
+      of the same sweep skips the chunks already there.
+    - `chunk_size`: solves per compiled call (default `auto_chunk_size`); rounded up to a
+      multiple of the number of devices.
+    - `devices`: the devices to shard each chunk over (default `jax.local_devices()`).
+    - `keep`: `keep(outputs) -> pytree` of the (batched) outputs to keep, e.g.
+      `lambda o: o.tip_position`; default all outputs.
+    - `progress`: `True` to print a line per chunk with rate and time left, or a callable
+      `progress(done, total)`.
+
+    **Returns:**
+
+    Without `out`: a dict with `result`, `residual`, `num_steps`, `value` and `outputs`
+    (the kept pytree), NumPy arrays with the batch axis first. With `out`: the same,
+    loaded from the directory (`load_sweep(out)`).
+    """
+    total = _batch_size(phi)
+    if total == 0:
+        raise ValueError("sweep: the batch is empty.")
+    devices = jax.local_devices() if devices is None else list(devices)
+    if not devices:
+        raise ValueError("sweep: no devices.")
+    nd = len(devices)
+    phi = jtu.tree_map(np.asarray, phi)
+    model = host_arrays(model)
+    if chunk_size is None:
+        chunk_size = auto_chunk_size(model, jtu.tree_map(lambda x: x[0], phi), nd)
+    if chunk_size < 1:
+        raise ValueError(f"sweep: chunk_size must be >= 1, got {chunk_size}.")
+    chunk_size = -(-chunk_size // nd) * nd
+    keep = (lambda o: o) if keep is None else keep
+    report = _progress_printer(total) if progress is True else (progress or None)
+
+    directory = None
+    done_chunks = set()
+    if out is not None:
+        directory = Path(out)
+        directory.mkdir(parents=True, exist_ok=True)
+        manifest = {
+            "format": _FORMAT,
+            "total": total,
+            "chunk_size": chunk_size,
+            "model": _fingerprint(model),
+            "actuations": _fingerprint(phi),
+        }
+        path = directory / _MANIFEST
+        if path.exists():
+            old = json.loads(path.read_text())
+            if old != manifest:
+                diff = sorted(k for k in manifest if old.get(k) != manifest[k])
+                raise ValueError(
+                    f"sweep: {str(directory)!r} holds a different sweep (differs in "
+                    f"{', '.join(diff)}); use another directory or delete it."
+                )
+            done_chunks = {int(p.stem.split("_")[1]) for p in directory.glob("chunk_*.npz")}
+        else:
+            path.write_text(json.dumps(manifest, indent=1) + "\n")
+
+    shard = _Sharded(devices)
+    results = []
+    starts = range(0, total, chunk_size)
+    todo = [k for k, s in enumerate(starts) if k not in done_chunks]
+    done = total - sum(min(chunk_size, total - starts[k]) for k in todo)
+    if report is not None and done:
+        report(done, total)
+    for k in todo:
+        lo = starts[k]
+        hi = min(lo + chunk_size, total)
+        part = jtu.tree_map(lambda x: x[lo:hi], phi)
+        # One chunk through the two-pass solve, on all devices.
+        for _, _, sol in iter_solve(model, part, chunk_size, pad_to=chunk_size, place=shard):
+            arrays = {
+                "start": np.asarray(lo),
+                "stop": np.asarray(hi),
+                "result": np.asarray(sol.result._value),
+                "residual": np.asarray(sol.residual),
+                "num_steps": np.asarray(sol.num_steps),
+                "value": np.asarray(sol.value),
+                **_flatten_outputs(keep(sol.outputs)),
+            }
+            if directory is not None:
+                _write_atomic_npz(directory / f"chunk_{k:06d}.npz", arrays)
+            else:
+                results.append((arrays, keep(sol.outputs)))
+        done += hi - lo
+        if report is not None:
+            report(done, total)
+    if directory is not None:
+        return load_sweep(directory)
+    out = {
+        name: np.concatenate([a[name] for a, _ in results])
+        for name in ("result", "residual", "num_steps", "value")
+    }
+    out["outputs"] = jtu.tree_map(lambda *xs: np.concatenate(xs), *[o for _, o in results])
+    return out
+
+
+def load_sweep(directory) -> dict:
+    """The results of a sweep directory, concatenated in sample order: `result`,
+    `residual`, `num_steps`, `value`, and `outputs` as a dict keyed by output path (e.g.
+    `"outputs.tip_position"`). Raises if chunks are missing (an unfinished sweep)."""
+    directory = Path(directory)
+    path = directory / _MANIFEST
+    if not path.exists():
+        raise ValueError(f"{str(directory)!r} is not a sweep directory (no {_MANIFEST}).")
+    manifest = json.loads(path.read_text())
+    total, size = manifest["total"], manifest["chunk_size"]
+    count = -(-total // size)
+    missing = [k for k in range(count) if not (directory / f"chunk_{k:06d}.npz").exists()]
+    if missing:
+        raise ValueError(
+            f"{str(directory)!r}: {len(missing)} of {count} chunks missing (first: {missing[0]}); "
+            "rerun the sweep to finish it."
+        )
+    parts = []
+    for k in range(count):
+        with np.load(directory / f"chunk_{k:06d}.npz") as data:
+            parts.append({name: data[name] for name in data.files})
+    merged = {name: np.concatenate([p[name] for p in parts]) for name in parts[0] if name not in ("start", "stop")}
+    outputs = {name: merged.pop(name) for name in list(merged) if name.startswith("outputs")}
+    merged["outputs"] = outputs
+    return merged
+
+
+def _progress_printer(total: int):
+    start = time.perf_counter()
+    first = []
+
+    def report(done, total=total):
+        now = time.perf_counter()
+        if not first:
+            first.append((now, done))
+            print(f"  {done}/{total} (compiled + solved first chunk, {now - start:.1f} s)", flush=True)
+            return
+        t1, d1 = first[0]
+        rate = (done - d1) / max(now - t1, 1e-9)
+        eta = (total - done) / rate if rate > 0 else float("inf")
+        print(f"  {done}/{total} ({100 * done / total:5.1f}%)  {rate:8.1f} solves/s  ETA {eta:7.1f} s", flush=True)
+
+    return report
+
+
+__all__ = ["auto_chunk_size", "load_sweep", "sweep"]

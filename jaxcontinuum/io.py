@@ -1,0 +1,422 @@
+"""Robot files (TOML or JSON) and exports of shapes to the formats other codes read.
+
+A robot file holds every parameter of a model, so that `load_robot(save_robot(robot))`
+gives back the same robot, bit for bit:
+
+    format = "jaxcontinuum-robot"    # what this file is
+    version = 1
+    kind = "rao2021"                 # the preset whose load cases and outputs apply
+    [model]
+    type = "jaxcontinuum.rod.TendonRobot"
+    [model.fields]
+    ...
+
+`model` is the model's `eqx.Module`, written field by field, recursively: a module is a
+table with its `type` (the import path of its class) and `fields`; an array is a table
+`{array = [...], dtype = "float64"}`; a tuple is a table `{tuple = [...]}`; `None` is
+`{none = true}`; numbers, strings and booleans are themselves. Floats are written with
+Python's shortest round-trip representation, so nothing is lost. The units of every
+field are those of the class's docstring: SI throughout (m, N, Pa, kg, rad).
+
+A hand-written file may give any array as a plain number or list (`length = 0.2`), and a
+field it omits takes the class's default. Files are read through the classes' own
+constructors, so a hand-edited file is validated like code (`FlexibleSegment(length=-1)`
+fails with the same message). Only classes of `jaxcontinuum` (and `diffrax` solvers) are
+loaded: a file cannot make the loader import anything else.
+"""
+
+import dataclasses
+import importlib
+import inspect
+import json
+import math
+import re
+import tomllib
+from pathlib import Path
+
+import equinox as eqx
+import jax
+import numpy as np
+
+FORMAT = "jaxcontinuum-robot"
+VERSION = 1
+_ALLOWED_MODULES = ("jaxcontinuum.", "diffrax.")
+
+
+class RobotFileError(ValueError):
+    """A robot file that cannot be read: the message names the file and the key."""
+
+
+# ---- encoding ------------------------------------------------------------------------
+
+
+def _encode(value, where: str):
+    if isinstance(value, eqx.Module):
+        cls = type(value)
+        fields = {}
+        for f in dataclasses.fields(value):
+            if not f.init:
+                continue
+            fields[f.name] = _encode(getattr(value, f.name), f"{where}.{f.name}")
+        return {"type": _class_path(cls), "fields": fields}
+    if isinstance(value, (jax.Array, np.ndarray, np.generic)):
+        arr = np.asarray(value)
+        if arr.dtype.kind not in "biuf":
+            raise ValueError(f"{where}: cannot write an array of dtype {arr.dtype}.")
+        return {"array": arr.tolist(), "dtype": str(arr.dtype)}
+    if isinstance(value, tuple):
+        return {"tuple": [_encode(v, f"{where}[{i}]") for i, v in enumerate(value)]}
+    if isinstance(value, list):
+        return [_encode(v, f"{where}[{i}]") for i, v in enumerate(value)]
+    if value is None:
+        return {"none": True}
+    if isinstance(value, (bool, int, float, str)):
+        return value
+    if callable(value):
+        raise ValueError(
+            f"{where} is a Python function ({getattr(value, '__name__', value)!r}); a robot "
+            "with custom functions (e.g. CustomRouting) cannot be written to a file."
+        )
+    raise ValueError(f"{where}: cannot write a value of type {type(value).__name__}.")
+
+
+def _class_path(cls) -> str:
+    """The shortest public import path of `cls`: `jaxcontinuum.rod.TendonRobot`, not
+    `jaxcontinuum.rod._robot.TendonRobot`, where a package re-exports it."""
+    parts = cls.__module__.split(".")
+    best = cls.__module__
+    for k in range(len(parts) - 1, 0, -1):
+        parent = ".".join(parts[:k])
+        try:
+            module = importlib.import_module(parent)
+        except ImportError:
+            break
+        if getattr(module, cls.__qualname__, None) is cls:
+            best = parent
+        else:
+            break
+    return f"{best}.{cls.__qualname__}"
+
+
+def _class(path: str, where: str):
+    if not path.startswith(_ALLOWED_MODULES):
+        raise RobotFileError(
+            f"{where}.type = {path!r}: only classes of jaxcontinuum (and diffrax solvers) "
+            "can be loaded from a robot file."
+        )
+    module, _, name = path.rpartition(".")
+    try:
+        obj = importlib.import_module(module)
+        for part in name.split("."):
+            obj = getattr(obj, part)
+    except (ImportError, AttributeError):
+        raise RobotFileError(f"{where}.type = {path!r} is not a known class.") from None
+    if not (isinstance(obj, type) and issubclass(obj, eqx.Module)):
+        raise RobotFileError(f"{where}.type = {path!r} is not a model class.")
+    return obj
+
+
+def _decode(value, where: str):
+    if isinstance(value, dict):
+        keys = set(value)
+        if keys == {"type", "fields"} or keys == {"type"}:
+            cls = _class(value["type"], where)
+            fields = value.get("fields", {})
+            if not isinstance(fields, dict):
+                raise RobotFileError(f"{where}.fields must be a table.")
+            known = {f.name for f in dataclasses.fields(cls) if f.init}
+            unknown = sorted(set(fields) - known)
+            if unknown:
+                raise RobotFileError(
+                    f"{where}.fields has unknown key(s) {', '.join(map(repr, unknown))} for "
+                    f"{cls.__name__}; its fields are: {', '.join(sorted(known))}."
+                )
+            kwargs = {k: _decode(v, f"{where}.fields.{k}") for k, v in fields.items()}
+            try:
+                inspect.signature(cls).bind(**kwargs)
+            except TypeError as e:
+                raise RobotFileError(f"{where}: {cls.__name__}: {e}.") from None
+            try:
+                return cls(**kwargs)
+            except (ValueError, TypeError) as e:
+                raise RobotFileError(f"{where}: {e}") from None
+        if "array" in keys and keys <= {"array", "dtype"}:
+            dtype = value.get("dtype", "float64")
+            try:
+                return np.asarray(value["array"], dtype=np.dtype(dtype))
+            except (TypeError, ValueError) as e:
+                raise RobotFileError(f"{where}: not an array of {dtype}: {e}.") from None
+        if keys == {"tuple"}:
+            items = value["tuple"]
+            if not isinstance(items, list):
+                raise RobotFileError(f"{where}.tuple must be a list.")
+            return tuple(_decode(v, f"{where}[{i}]") for i, v in enumerate(items))
+        if keys == {"none"}:
+            return None
+        raise RobotFileError(
+            f"{where} is a table with keys {sorted(keys)}; expected a model "
+            "({type, fields}), an array ({array, dtype}), a tuple ({tuple}) or {none}."
+        )
+    if isinstance(value, list):
+        # A plain list: a tuple of whatever it holds (array fields convert it themselves).
+        return tuple(_decode(v, f"{where}[{i}]") for i, v in enumerate(value))
+    return value
+
+
+# ---- TOML writing (the standard library only reads TOML) -------------------------------
+
+_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
+
+
+def _toml_key(key: str) -> str:
+    return key if _BARE_KEY.match(key) else json.dumps(key)
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "nan"
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        text = repr(value)  # shortest round-trip form, e.g. 1e-09, 0.2, 54000000000.0
+        return text if any(c in text for c in ".en") else text + ".0"
+    if isinstance(value, str):
+        return json.dumps(value)  # a JSON string is a valid TOML basic string
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in value.items()) + " }"
+    raise TypeError(type(value))
+
+
+def _is_model(value) -> bool:
+    return isinstance(value, dict) and "type" in value and "fields" in value
+
+
+def _toml_table(lines: list, path: str, table: dict):
+    """Writes `table` under header `path`: plain values first, then sub-models as their
+    own tables (tuples of models as arrays of tables), so files stay readable."""
+    simple = {}
+    nested = {}
+    for key, value in table.items():
+        if _is_model(value):
+            nested[key] = ("table", value)
+        elif (
+            isinstance(value, dict)
+            and set(value) == {"tuple"}
+            and value["tuple"]
+            and all(_is_model(v) for v in value["tuple"])
+        ):
+            nested[key] = ("tuple_of_models", value["tuple"])
+        else:
+            simple[key] = value
+    for key, value in simple.items():
+        lines.append(f"{_toml_key(key)} = {_toml_value(value)}")
+    for key, (how, value) in nested.items():
+        sub = f"{path}.{_toml_key(key)}"
+        if how == "table":
+            _toml_model(lines, sub, value)
+        else:
+            # A tuple of models: `key.tuple` is an array of tables.
+            for item in value:
+                lines.append("")
+                lines.append(f"[[{sub}.tuple]]")
+                lines.append(f"type = {_toml_value(item['type'])}")
+                _toml_fields(lines, f"{sub}.tuple", item["fields"], in_array=True)
+
+
+def _toml_fields(lines, path, fields, in_array=False):
+    # Inside an array of tables, a sub-table header refers to the array's last element.
+    lines.append("")
+    lines.append(f"[{path}.fields]")
+    _toml_table(lines, f"{path}.fields", fields)
+
+
+def _toml_model(lines, path, model):
+    lines.append("")
+    lines.append(f"[{path}]")
+    lines.append(f"type = {_toml_value(model['type'])}")
+    _toml_fields(lines, path, model["fields"])
+
+
+def _to_toml(doc: dict) -> str:
+    lines = [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in doc.items() if k != "model"]
+    _toml_model(lines, "model", doc["model"])
+    return "\n".join(lines) + "\n"
+
+
+# ---- public --------------------------------------------------------------------------
+
+
+def _format(path: Path, fmt: str | None) -> str:
+    fmt = fmt or path.suffix.lstrip(".").lower()
+    if fmt not in ("toml", "json"):
+        raise ValueError(
+            f"cannot tell the format of {str(path)!r}: give a .toml or .json file name "
+            "(or format='toml' / 'json')."
+        )
+    return fmt
+
+
+def robot_document(robot: eqx.Module, kind: str | None = None) -> dict:
+    """The robot file's content as a dictionary (what `save_robot` writes)."""
+    if kind is None:
+        kind = _kind_of(robot)
+    return {"format": FORMAT, "version": VERSION, "kind": kind, "model": _encode(robot, "model")}
+
+
+def _kind_of(robot) -> str:
+    from . import presets
+
+    for name, preset in presets.PRESETS.items():
+        if preset.model_type is not None and isinstance(robot, preset.model_type):
+            return name
+    raise ValueError(
+        f"no preset drives a {type(robot).__name__}; pass kind= (the preset whose load "
+        f"cases apply), one of: {', '.join(sorted(presets.PRESETS))}."
+    )
+
+
+def save_robot(robot: eqx.Module, path, kind: str | None = None, format: str | None = None) -> Path:
+    """Write `robot` to a TOML or JSON robot file (chosen by the suffix, or `format`).
+
+    **Arguments:**
+
+    - `robot`: any model of the library (an `eqx.Module`); functions inside it (e.g. a
+      `CustomRouting`) cannot be written and raise `ValueError`.
+    - `path`: the file to write (`.toml` or `.json`).
+    - `kind`: the preset whose load cases and outputs the command line uses with this
+      robot (default: the first preset of the same model class, e.g. `"rao2021"` for any
+      `TendonRobot`).
+
+    **Returns:** the path written.
+    """
+    path = Path(path)
+    text = robot_text(robot, _format(path, format), kind)
+    path.write_text(text)
+    return path
+
+
+def robot_text(robot: eqx.Module, format: str, kind: str | None = None) -> str:
+    """The text of the robot file `save_robot` writes, in `format` `"toml"` or `"json"`."""
+    doc = robot_document(robot, kind)
+    if format == "json":
+        try:
+            return json.dumps(doc, indent=1, allow_nan=False) + "\n"
+        except ValueError:
+            raise ValueError("the robot has non-finite parameters, which JSON cannot hold; use TOML.") from None
+    if format == "toml":
+        return _to_toml(doc)
+    raise ValueError(f"format must be 'toml' or 'json', got {format!r}.")
+
+
+def read_robot_document(path, format: str | None = None) -> dict:
+    """Parse a robot file into its dictionary (no model built); errors name the line."""
+    path = Path(path)
+    fmt = _format(path, format)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise RobotFileError(f"cannot read {str(path)!r}: {e.strerror}.") from None
+    try:
+        doc = tomllib.loads(text) if fmt == "toml" else json.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise RobotFileError(f"{str(path)!r} is not valid TOML: {e}.") from None
+    except json.JSONDecodeError as e:
+        raise RobotFileError(f"{str(path)!r} is not valid JSON: {e}.") from None
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        raise RobotFileError(f'{str(path)!r} is not a robot file: it needs format = "{FORMAT}".')
+    if doc.get("version") != VERSION:
+        raise RobotFileError(f"{str(path)!r}: version {doc.get('version')!r} is not supported (only {VERSION}).")
+    for key in ("kind", "model"):
+        if key not in doc:
+            raise RobotFileError(f"{str(path)!r} is missing the key {key!r}.")
+    unknown = sorted(set(doc) - {"format", "version", "kind", "model"})
+    if unknown:
+        raise RobotFileError(f"{str(path)!r} has unknown top-level key(s) {', '.join(map(repr, unknown))}.")
+    return doc
+
+
+def load_robot(path, format: str | None = None):
+    """Read a robot file written by `save_robot` (or by hand); returns `(robot, kind)`.
+
+    Raises `RobotFileError` (a `ValueError`) naming the file and the key at fault.
+    """
+    doc = read_robot_document(path, format)
+    model = doc["model"]
+    if not _is_model(model) and not (isinstance(model, dict) and set(model) == {"type"}):
+        raise RobotFileError(f"{str(path)!r}: 'model' must be a table with 'type' and 'fields'.")
+    try:
+        robot = _decode(model, "model")
+    except RobotFileError as e:
+        raise RobotFileError(f"{str(path)!r}: {e}") from None
+    return robot, doc["kind"]
+
+
+# ---- exports of shapes ---------------------------------------------------------------
+
+
+def frames_to_text(frames) -> str:
+    """A `(n, 4, 4)` stack of homogeneous frames as the 4 x 4n text layout of
+    tdcr-modeling and CRVisToolkit: four rows, the frames side by side, whitespace
+    separated, positions in the unit of `frames` (m here)."""
+    frames = np.asarray(frames, dtype=float)
+    if frames.ndim != 3 or frames.shape[1:] != (4, 4):
+        raise ValueError(f"frames must have shape (n, 4, 4), got {frames.shape}.")
+    block = np.concatenate(list(frames), axis=1)  # (4, 4n)
+    return "\n".join(" ".join(repr(float(x)) for x in row) for row in block) + "\n"
+
+
+def text_to_frames(text: str) -> np.ndarray:
+    """Inverse of `frames_to_text`: the 4 x 4n layout back to `(n, 4, 4)`."""
+    block = np.array([[float(x) for x in line.split()] for line in text.strip().splitlines()])
+    if block.ndim != 2 or block.shape[0] != 4 or block.shape[1] % 4:
+        raise ValueError(f"expected 4 rows of 4n numbers, got shape {block.shape}.")
+    return block.reshape(4, -1, 4).transpose(1, 0, 2)
+
+
+def save_frames(frames, path) -> Path:
+    """Write disk frames `(n, 4, 4)` as `.npy` (the stack) or `.txt` (4 x 4n layout)."""
+    path = Path(path)
+    if path.suffix == ".npy":
+        frames = np.asarray(frames, dtype=float)
+        if frames.ndim != 3 or frames.shape[1:] != (4, 4):
+            raise ValueError(f"frames must have shape (n, 4, 4), got {frames.shape}.")
+        np.save(path, frames)
+    elif path.suffix == ".txt":
+        path.write_text(frames_to_text(frames))
+    else:
+        raise ValueError(f"{str(path)!r}: give a .npy or .txt file name.")
+    return path
+
+
+def save_backbone_csv(positions, path, arclength=None) -> Path:
+    """Write a backbone curve `(k, 3)` [m] as CSV with header `s_m,x_m,y_m,z_m` (or
+    `x_m,y_m,z_m` without `arclength`)."""
+    positions = np.asarray(positions, dtype=float)
+    if positions.ndim != 2 or positions.shape[1] != 3:
+        raise ValueError(f"positions must have shape (k, 3), got {positions.shape}.")
+    cols, header = [positions], "x_m,y_m,z_m"
+    if arclength is not None:
+        arclength = np.asarray(arclength, dtype=float)
+        if arclength.shape != (positions.shape[0],):
+            raise ValueError(f"arclength must have shape ({positions.shape[0]},), got {arclength.shape}.")
+        cols, header = [arclength[:, None], positions], "s_m," + header
+    np.savetxt(path, np.concatenate(cols, axis=1), delimiter=",", header=header, comments="", fmt="%.17g")
+    return Path(path)
+
+
+__all__ = [
+    "frames_to_text",
+    "load_robot",
+    "RobotFileError",
+    "save_backbone_csv",
+    "save_frames",
+    "robot_text",
+    "save_robot",
+    "text_to_frames",
+]

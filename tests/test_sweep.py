@@ -1,0 +1,124 @@
+"""`jaxcontinuum.sweep`: chunked, sharded, streamed to disk, resumable. A toy model
+(a nonlinear spring per coordinate, compiled in a second) exercises the machinery; the
+rod's batched solves are covered by tests/test_cli.py and the benchmarks."""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxcontinuum as jc
+
+
+class Springs(jc.AbstractEquilibriumModel):
+    """k v + v^3 = f per coordinate: one real root, v = 0 at f = 0."""
+
+    k: jax.Array
+
+    def residual(self, v, phi):
+        return (self.k * v + v**3 - phi) / (1.0 + jnp.abs(phi))
+
+    def initial_guess(self, phi):
+        return jnp.zeros_like(phi)
+
+    def outputs(self, v, phi):
+        return {"v": v, "energy": jnp.sum(0.5 * self.k * v**2 + 0.25 * v**4)}
+
+
+MODEL = Springs(jnp.asarray(2.0))
+FORCES = np.linspace(-5.0, 40.0, 50 * 2).reshape(50, 2)
+
+
+def _exact(f, k=2.0):
+    # The real root of v^3 + k v - f = 0 (Cardano; one real root since k > 0).
+    d = np.sqrt((f / 2) ** 2 + (k / 3) ** 3)
+    return np.cbrt(f / 2 + d) + np.cbrt(f / 2 - d)
+
+
+def test_sweep_in_memory_matches_closed_form():
+    res = jc.sweep(MODEL, FORCES, chunk_size=16)
+    assert res["value"].shape == (50, 2)
+    assert np.all(res["result"] == 0) and np.all(res["residual"] <= 1e-9)
+    np.testing.assert_allclose(res["value"], _exact(FORCES), rtol=0, atol=1e-10)
+    np.testing.assert_allclose(res["outputs"]["v"], res["value"], rtol=0, atol=0)
+
+
+def test_sweep_streams_and_resumes(tmp_path):
+    out = tmp_path / "sw"
+    calls = []
+
+    def stop_after_two(done, total):
+        calls.append(done)
+        if len(calls) == 2:
+            raise KeyboardInterrupt  # an interrupted sweep
+
+    with pytest.raises(KeyboardInterrupt):
+        jc.sweep(MODEL, FORCES, out=out, chunk_size=16, keep=lambda o: o["v"], progress=stop_after_two)
+    chunks = sorted(p.name for p in out.glob("chunk_*.npz"))
+    assert chunks == ["chunk_000000.npz", "chunk_000001.npz"]
+    assert not list(out.glob(".*tmp"))  # nothing half-written
+    with pytest.raises(ValueError, match="2 of 4 chunks missing"):
+        jc.load_sweep(out)
+
+    seen = []
+    res = jc.sweep(MODEL, FORCES, out=out, chunk_size=16, keep=lambda o: o["v"],
+                   progress=lambda d, t: seen.append(d))
+    # The rerun starts from the 32 samples on disk and solves only the last two chunks.
+    assert seen == [32, 48, 50]
+    np.testing.assert_allclose(res["value"], _exact(FORCES), rtol=0, atol=1e-10)
+    np.testing.assert_allclose(res["outputs"]["outputs"], res["value"], rtol=0, atol=0)
+    assert json.loads((out / "manifest.json").read_text())["total"] == 50
+
+
+def test_sweep_refuses_a_directory_of_another_sweep(tmp_path):
+    out = tmp_path / "sw"
+    jc.sweep(MODEL, FORCES[:8], out=out, chunk_size=8)
+    with pytest.raises(ValueError, match="different sweep.*actuations"):
+        jc.sweep(MODEL, FORCES[:8] + 1.0, out=out, chunk_size=8)
+    with pytest.raises(ValueError, match="different sweep.*model"):
+        jc.sweep(Springs(jnp.asarray(3.0)), FORCES[:8], out=out, chunk_size=8)
+
+
+def test_auto_chunk_size_is_bounded_by_memory():
+    one = FORCES[0]
+    assert jc.auto_chunk_size(MODEL, one) == 256  # small outputs: the CPU default
+    # 1 kB of memory: a single solve per chunk, never zero.
+    assert jc.auto_chunk_size(MODEL, one, memory=1024) == 1
+    assert jc.auto_chunk_size(MODEL, one, num_devices=2, memory=1024) == 2
+    with pytest.raises(ValueError, match="empty"):
+        jc.sweep(MODEL, FORCES[:0])
+
+
+_TWO_DEVICES = textwrap.dedent(
+    """
+    import os, sys
+    sys.path.insert(0, {tests!r})
+    import jax
+    jax.config.update("jax_enable_x64", True)
+    import numpy as np
+    assert len(jax.local_devices()) == 2, jax.local_devices()
+    import jaxcontinuum as jc
+    from test_sweep import MODEL, FORCES
+    two = jc.sweep(MODEL, FORCES, chunk_size=16)
+    one = jc.sweep(MODEL, FORCES, chunk_size=16, devices=jax.local_devices()[:1])
+    np.save({out!r}, np.stack([two["value"], one["value"]]))
+    """
+)
+
+
+def test_two_forced_host_devices_give_the_same_results(tmp_path):
+    out = tmp_path / "values.npy"
+    script = _TWO_DEVICES.format(tests=str(Path(__file__).parent), out=str(out))
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    two, one = np.load(out)
+    np.testing.assert_array_equal(two, one)
+    np.testing.assert_allclose(two, _exact(FORCES), rtol=0, atol=1e-10)
