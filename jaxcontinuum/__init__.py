@@ -12,6 +12,7 @@ from ._equilibrium import (
     solve as solve,
     Solution as Solution,
 )
+from ._bigsweep import auto_chunk_size as auto_chunk_size, load_sweep as load_sweep, sweep as sweep
 from ._jacobian import actuation_jacobian as actuation_jacobian
 from ._sweep import sample_tensions as sample_tensions, solve_batch as solve_batch
 from .rod import RodLoads as RodLoads, TendonRobot as TendonRobot
