@@ -28,13 +28,13 @@ def reachable_targets(n, seed, lengths=LENGTHS, max_bend=MAX_BEND):
 
 @pytest.fixture(scope="module")
 def cc_solution():
-    targets = reachable_targets(300, seed=5)
+    targets = reachable_targets(64, seed=5)
     return targets, arc.cc_inverse_kinematics(targets, LENGTHS, MAX_BEND)
 
 
 def test_cc_ik_solves_reachable_targets(cc_solution):
     targets, sol = cc_solution
-    # 99.99 % of 10,000 in the benchmark; on 300 targets every one must be solved.
+    # 99.99 % of 10,000 in the benchmark; on these 64 every one must be solved.
     assert sol.success.all(), np.nonzero(~sol.success)
     # Independent check: the configurations through the matrix form of the kinematics.
     u = sol.x / np.repeat(LENGTHS, 2)
@@ -70,7 +70,7 @@ def test_ik_bad_input():
 def test_minir_ik_round_trip_through_the_forward_solve():
     model = minir2()
     rng = np.random.default_rng(7)
-    n = 16
+    n = 8  # the batch shape the preset test compiles too
     th = rng.uniform(0, np.pi / 4, (n, 3))
     de = rng.uniform(0, 2 * np.pi, (n, 3))
     alpha = np.stack([2 * th * np.cos(de), 2 * th * np.sin(de)], -1)

@@ -64,14 +64,14 @@ def test_straight_arc_and_its_exact_derivative():
     np.testing.assert_array_equal(T0, np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, L], [0, 0, 0, 1]]))
     # d p / d u at u = 0: first order, p = (u_y, -u_x, 0) L^2 / 2 (from p = V L e3 with
     # V = I + W/2 + ...), d R / d u = L hat(u). Finite and exact, no NaN.
-    J = np.asarray(jax.jacfwd(lambda u: arc.arc_transform(u, L))(jnp.zeros(2)))
+    J = np.asarray(jax.jit(jax.jacfwd(lambda u: arc.arc_transform(u, L)))(jnp.zeros(2)))
     assert np.all(np.isfinite(J))
     np.testing.assert_allclose(J[:3, 3], [[0, L**2 / 2], [-L**2 / 2, 0], [0, 0]], atol=1e-18)
     np.testing.assert_allclose(J[0, 2], [0, L], atol=1e-18)
     np.testing.assert_allclose(J[1, 2], [-L, 0], atol=1e-18)
     # Second derivatives too (the Hessian of the tip z: -L^3/3 per unit curvature^2,
     # from z = sin(kL)/k = L - k^2 L^3 / 6).
-    H = np.asarray(jax.hessian(lambda u: arc.arc_transform(u, L)[2, 3])(jnp.zeros(2)))
+    H = np.asarray(jax.jit(jax.hessian(lambda u: arc.arc_transform(u, L)[2, 3]))(jnp.zeros(2)))
     np.testing.assert_allclose(H, -np.eye(2) * L**3 / 3, rtol=1e-12)
     # (kappa, phi) form: exact at kappa = 0 for every phi.
     for phi in (0.0, 1.0, -2.5):

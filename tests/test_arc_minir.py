@@ -343,3 +343,30 @@ def test_preset_rejects_both_tendons_of_a_pair_pulled():
     d[1, 7] = np.nan
     with pytest.raises(ValueError, match="finite"):
         MINIR2.actuation(model, {"tendon_displacements": d})
+
+
+def test_radius_and_bending_plane_from_rx_rz():
+    # The seed's composition (Fig. 3): R = Rx Rz / sqrt(Rx^2 + Rz^2), delta = atan(Rx / Rz),
+    # with Rx set by the pair at 0/180 deg (eq. 1) and Rz by the pair at 90/270 deg (eq. 2).
+    dx, dy = 1.5e-3, 0.8e-3
+    phi = jnp.zeros(12).at[0].set(dx).at[2].set(-5e-3).at[1].set(dy).at[3].set(-5e-3)
+    out = _solve(MODEL, phi).outputs
+    # Each radius from its own planar law of cosines (bisection on eq. 1, independent of
+    # the model's Newton): l(S / R) = l0 - Delta.
+    l0 = float(arc.straight_chord_length(S, R1, R2))
+
+    def radius(delta):
+        lo, hi = 1e-9, 3.0
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            if float(arc.chord_length(mid, S, R1, R2)) > l0 - delta:
+                lo = mid
+            else:
+                hi = mid
+        return S / (0.5 * (lo + hi))
+
+    Rx, Rz = radius(dx), radius(dy)
+    R = Rx * Rz / np.hypot(Rx, Rz)
+    np.testing.assert_allclose(float(out.bending_angles[0]), S / (2 * R), rtol=1e-10)
+    np.testing.assert_allclose(float(out.bending_planes[0]), np.arctan(Rx / Rz), rtol=1e-10)
+    np.testing.assert_allclose(out.arc_angles[1:], 0.0, atol=1e-15)

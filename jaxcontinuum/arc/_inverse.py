@@ -230,7 +230,9 @@ def solve_ik(kin, targets, *, scale=None, tol: float = 1e-6, iterations: int = 4
             size = min(size, chunk)
             fill = np.concatenate([idx, np.repeat(idx[-1:], size - idx.size)])
             x0 = x[fill] if warm else np.broadcast_to(starts[i], (size, n))
-            xi, ei = _attempt(kin, jnp.asarray(targets[fill]), jnp.asarray(x0), scale, tol, its)
+            # Budgets and tolerances as arrays: one compilation serves every pass.
+            xi, ei = _attempt(kin, jnp.asarray(targets[fill]), jnp.asarray(x0),
+                              jnp.asarray(scale, float), jnp.asarray(tol, float), jnp.asarray(its))
             xi, ei = np.asarray(xi)[: idx.size], np.asarray(ei)[: idx.size]
             better = ei < err[idx]
             x[idx[better]] = xi[better]
