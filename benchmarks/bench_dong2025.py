@@ -154,7 +154,6 @@ def main(argv=None):
     fd_params = [("friction_coefficient", 4), ("static_friction", 4)] if args.quick else \
         [(k, i) for k in ("static_friction", "friction_coefficient") for i in range(6)]
     from jaxcontinuum.presets import _dong2025 as d
-    t0 = time.perf_counter()
     fd = []
     base_arrays = {"static_friction": np.array(d.STATIC_FRICTION), "friction_coefficient": np.array(d.FRICTION_COEFFICIENT)}
     for k, i in fd_params:
@@ -163,11 +162,13 @@ def main(argv=None):
         for sgn in (1, -1):
             arr = base_arrays[k].copy()
             arr[i] += sgn * h
-            r = DongBaseline.from_preset_constants(**{k: arr}).solve(*grad_case)
+            # Tight tolerances so that the differences resolve the derivative (the timing
+            # estimate below uses the baseline's default tolerances instead).
+            r = DongBaseline.from_preset_constants(**{k: arr}).solve(*grad_case, rtol=1e-9, atol=1e-12)
             vals.append(r["tip_position"][1])
         fd.append((vals[0] - vals[1]) / (2 * h))
-    fd_time = time.perf_counter() - t0
-    fd_time_full = fd_time / len(fd_params) * 14
+    # A central-difference gradient in 14 parameters costs 28 baseline solves.
+    fd_time_full = 28 * float(np.median(b_times))
 
     jax_single = single["median_ms"] / 1e3
     result = {
@@ -184,7 +185,7 @@ def main(argv=None):
                      "d_height_d_friction_coefficient": grad_vec[6:12].tolist(),
                      "d_height_d_youngs": grad_vec[12:].tolist()},
         "baseline": {"median_ms": 1e3 * float(np.median(b_times)), "converged": b_ok, "nfev": b_nfev,
-                     "fd_gradient_s_for_14_params_est": fd_time_full,
+                     "fd_gradient_s_for_14_params_est (28 median solves)": fd_time_full,
                      "fd_gradient_flexible_tip_height": dict(zip([f"{k}[{i}]" for k, i in fd_params], fd)),
                      "ift_gradient_same_params": [float(grad_vec[(0 if k == "static_friction" else 6) + i])
                                                   for k, i in fd_params]},
