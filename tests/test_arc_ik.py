@@ -84,3 +84,14 @@ def test_minir_ik_round_trip_through_the_forward_solve():
     # Out of reach (beyond 60 mm): flagged.
     bad, _ = arc.minir_inverse_kinematics(model, np.array([[0.0, 0.0, 0.07]]))
     assert not bad.success.any() and bad.error[0] > 9e-3
+
+
+def test_cc_ik_to_tendon_displacements(cc_solution):
+    # Targets -> arc angles -> tendon displacements -> (inverse Webster-Jones) -> tips.
+    targets, sol = cc_solution
+    angles = np.array([0.0, 2 * np.pi / 3, 4 * np.pi / 3])
+    d = arc.cc_tendon_displacements(sol.x[:10], LENGTHS, 8e-3, angles)
+    assert d.shape == (10, 2, 3)
+    u = jax.vmap(lambda s: arc.peripheral_curvature(s, jnp.asarray(LENGTHS), 8e-3, angles))(jnp.asarray(d))
+    tips = jax.vmap(lambda v: arc.compose(v, jnp.asarray(LENGTHS))[-1, :3, 3])(u)
+    np.testing.assert_allclose(tips, targets[:10], atol=1e-6 + 1e-12)

@@ -12,6 +12,7 @@ from ._cc import (
 )
 from ._inverse import (
     cc_inverse_kinematics as cc_inverse_kinematics,
+    cc_tendon_displacements as cc_tendon_displacements,
     CCKinematics as CCKinematics,
     default_starts as default_starts,
     MinirKinematics as MinirKinematics,

@@ -25,7 +25,7 @@ from jaxtyping import Array, Bool, Float
 
 import numpy as np
 
-from ._cc import compose, tip_position_components
+from ._cc import compose, peripheral_length_change, tip_position_components
 
 
 class IKSolution(eqx.Module):
@@ -264,3 +264,14 @@ def minir_inverse_kinematics(model, targets, max_bend=0.5 * np.pi, **kwargs):
     sol = solve_ik(MinirKinematics(model, max_bend), targets, **kwargs)
     disp = jax.vmap(lambda a: model.displacements(a.reshape(-1, 2)))(jnp.asarray(sol.x))
     return sol, np.asarray(disp)
+
+
+def cc_tendon_displacements(x, lengths, radius, angles):
+    """Tendon displacements [m] (positive = pulled) of a peripherally routed CC robot
+    for IK configurations `x` (batch, 2 * segments) [rad] from `cc_inverse_kinematics`:
+    `(batch, segments, tendons)`, the Webster-Jones mapping `peripheral_length_change`
+    (tendons of segment `j` through segments `1..j`, holes at `radius` [m] and `angles`
+    [rad])."""
+    lengths = jnp.asarray(lengths, dtype=float)
+    u = jnp.asarray(x).reshape(len(x), -1, 2) / lengths[None, :, None]
+    return np.asarray(jax.vmap(lambda v: peripheral_length_change(v, lengths, radius, angles))(u))
