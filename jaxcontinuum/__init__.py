@@ -13,6 +13,7 @@ from ._equilibrium import (
     Solution as Solution,
 )
 from ._bigsweep import auto_chunk_size as auto_chunk_size, load_sweep as load_sweep, sweep as sweep
+from ._ik import line_targets as line_targets, PathResult as PathResult, resolved_rate_step as resolved_rate_step, track_path as track_path
 from ._jacobian import actuation_jacobian as actuation_jacobian
 from ._sweep import sample_tensions as sample_tensions, solve_batch as solve_batch
 from .rod import RodLoads as RodLoads, TendonRobot as TendonRobot

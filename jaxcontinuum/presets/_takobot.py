@@ -77,8 +77,9 @@ def takobot(
         # Table 2 gives gravity along z ("gz"). Assumption: the robot hangs from its
         # base (z, along the backbone, points down), so that bending "lifts" the tip
         # (sec. 4.1, Fig. 22) and the tip can move "upward along the z-axis 130 mm"
-        # (Fig. 24) towards the base plane; "up" is -z. Gravity hardly matters here:
-        # a unit weighs 0.2 N against 12 N per wire.
+        # (Fig. 24) towards the base plane; "up" is -z. Gravity is not negligible: the
+        # 0.14 N m weight moment of a robot bent by 100 mm compares with 12 N x 20 mm
+        # per wire (motor a at 6 rev: tip 107 mm off the axis hanging, 129 mm standing).
         gravity=jnp.array([0.0, 0.0, G]),
         # Assumption: a disc's bearing can travel 5 mm to 30 mm from its joint on the
         # 35 mm rod (half a universal-joint housing at either end).
