@@ -8,3 +8,9 @@ from ._robot import (
     VertebraOutputs as VertebraOutputs,
     VertebraRobot as VertebraRobot,
 )
+from ._trajectories import (
+    head_trajectory_3d as head_trajectory_3d,
+    lateral_undulation as lateral_undulation,
+    load_trajectory_csv as load_trajectory_csv,
+)
+from ._work import work_of_forces as work_of_forces

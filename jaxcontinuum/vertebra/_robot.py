@@ -58,8 +58,10 @@ def _concrete(x):
 
 
 def _float(x):
+    # A strongly typed float array: Python scalars would be weakly typed, and a weak type
+    # is a different jit cache key (one recompilation per spelling of the same load).
     x = jnp.asarray(x)
-    return x if jnp.issubdtype(x.dtype, jnp.inexact) else x.astype(float)
+    return jnp.asarray(x, dtype=x.dtype if jnp.issubdtype(x.dtype, jnp.inexact) else float)
 
 
 class VertebraLoads(eqx.Module):

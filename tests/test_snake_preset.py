@@ -1,0 +1,146 @@
+"""The snake preset (CLI protocol), bad inputs, trajectory generators, CSV loading and
+the work of forces (seed 003)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxcontinuum as jc
+from jaxcontinuum._trajectory import optimise_trajectory
+from jaxcontinuum.presets import PRESETS
+from jaxcontinuum.presets._snake import PAIRS
+from jaxcontinuum.vertebra import (
+    head_trajectory_3d,
+    lateral_undulation,
+    load_trajectory_csv,
+    VertebraLoads,
+    VertebraRobot,
+    work_of_forces,
+)
+
+PRESET = PRESETS["snake"]
+
+
+def _cases(t):
+    n = len(t)
+    return {"tensions": np.asarray(t, float), "tip_force": np.zeros((n, 3)),
+            "tip_moment": np.zeros((n, 3)), "friction_sign": np.ones(n)}
+
+
+def test_preset_build_actuation_report_and_projection():
+    robot = PRESET.build()
+    assert isinstance(robot, VertebraRobot) and robot.num_vertebrae == 8
+    assert PRESET.jacobian_key == "tensions"
+    assert [k.name for k in PRESET.case_keys][0] == "tensions"
+    # Case 2 pulls both tendons of pair (1, 4): projected to the net pull on tendon 1.
+    phi = PRESET.actuation(robot, _cases([[0.5, 0.0, 0.0, 0.0], [0.8, 0.0, 0.0, 0.3]]))
+    # One solve per case (reusing the single-solve compilation of the model tests),
+    # stacked into the batched outputs `report` takes, as solve_batch returns them.
+    sols = [jc.solve(robot, jax.tree_util.tree_map(lambda x, k=k: x[k], phi)) for k in range(2)]
+    assert all(bool(s.converged) for s in sols)
+    sol = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *sols)
+    rep = PRESET.report(robot, sol.outputs)
+    assert rep["tip_position"].shape == (2, 3)
+    assert rep["tip_rotation"].shape == (2, 3, 3)
+    assert rep["disk_positions"].shape == (2, 9, 3)
+    np.testing.assert_allclose(rep["disk_positions"][:, -1], rep["tip_position"])
+    np.testing.assert_allclose(rep["applied_tensions"][1], [0.5, 0, 0, 0], atol=1e-15)
+    assert list(rep["antagonistic_projected"]) == [False, True]
+    # The projected case is the same robot state as pulling 0.5 N on tendon 1 alone.
+    np.testing.assert_allclose(rep["tip_position"][1], rep["tip_position"][0], atol=1e-12)
+    # Rotations are orthonormal.
+    R = rep["tip_rotation"]
+    np.testing.assert_allclose(R @ np.swapaxes(R, 1, 2), np.broadcast_to(np.eye(3), R.shape),
+                               atol=1e-12)
+    # Tendon 1 (+x) bends the tip towards +x (seed numbering, eq. 5 with pairs 1-4, 2-3).
+    assert rep["tip_position"][0, 0] > 0.02 and abs(rep["tip_position"][0, 1]) < 1e-12
+    backbone, disks = PRESET.shape(sol.outputs, 0)
+    np.testing.assert_allclose(backbone[-1], disks[-1], atol=1e-14)
+
+
+def test_preset_sample_follows_the_seed_scan():
+    robot = PRESET.build()
+    a = PRESET.sample(robot, 50, 3)
+    b = PRESET.sample(robot, 50, 3)
+    np.testing.assert_array_equal(a["tensions"], b["tensions"])
+    t = a["tensions"]
+    assert t.shape == (50, 4) and np.all(t >= 0) and np.all(t <= 1.2)
+    for i, j in PAIRS:  # the antagonistic rule, eqs. 49-50
+        assert np.all((t[:, i] == 0) | (t[:, j] == 0))
+
+
+def test_bad_inputs_raise_clear_errors():
+    robot = PRESET.build()
+    with pytest.raises(ValueError, match="must be >= 0"):
+        PRESET.actuation(robot, _cases([[0.5, -0.1, 0, 0]]))
+    with pytest.raises(ValueError, match="must be >= 0"):
+        VertebraLoads(jnp.array([0.1, -1.0, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="friction_sign"):
+        VertebraLoads(jnp.zeros(4), friction_sign=2.0)
+    kw = dict(lengths=[0.02, 0.02], stiffness=0.1, tendon_offset=0.01)
+    for bad in (0.0, -0.1, [[0.1, 0.1], [0.1, 0.0]]):
+        with pytest.raises(ValueError, match="zero or negative width"):
+            VertebraRobot(**kw, limits=bad)
+    with pytest.raises(ValueError, match="lengths"):
+        VertebraRobot(lengths=[0.02, -0.01], stiffness=0.1, tendon_offset=0.01)
+    with pytest.raises(ValueError, match="antagonistic_pairs"):
+        VertebraRobot(**kw, antagonistic_pairs=((0, 0),))
+    with pytest.raises(ValueError, match="environment"):
+        jc.presets.snake("space")
+
+
+def test_trajectory_generators_and_csv(tmp_path):
+    two = lateral_undulation(0.05)
+    np.testing.assert_allclose(two, [[0.05, 0.0], [-0.05, 0.0]])
+    traj = head_trajectory_3d()
+    assert traj.shape == (241, 2)
+    np.testing.assert_allclose(traj[0], 0.0, atol=1e-15)
+    np.testing.assert_allclose(np.abs(traj).max(0), [0.05, 0.015], rtol=1e-3)
+    path = tmp_path / "t.csv"
+    path.write_text("t,y,x\n0,1.5,2\n1,-3,4.25\n")
+    np.testing.assert_allclose(load_trajectory_csv(path, scale=1e-3), [[2e-3, 1.5e-3],
+                                                                       [4.25e-3, -3e-3]])
+    with pytest.raises(ValueError, match="no column 'z'"):
+        load_trajectory_csv(path, columns=("x", "z"))
+    path.write_text("x,y\n1,oops\n")
+    with pytest.raises(ValueError, match="line 2"):
+        load_trajectory_csv(path)
+
+
+def test_work_of_forces_closed_forms():
+    # Constant force along a straight path: W = F . (d_end - d_start), in steps.
+    d = np.linspace([0, 0, 0], [0.03, 0.0, 0.04], 7)
+    f = np.tile([[0.2, 0.0, 0.0], [0.0, 0.0, -0.1], [0.0, 0.0, 0.0], [0.1, 0.0, 0.0]], (7, 1, 1))
+    out = work_of_forces(d, f)
+    np.testing.assert_allclose(out["equivalent_force"][0], [0.3, 0.0, -0.1])
+    np.testing.assert_allclose(out["total_work"], 0.3 * 0.03 - 0.1 * 0.04, rtol=1e-14)
+    # A force growing linearly along x: the trapezoid rule is exact, W = k x^2 / 2.
+    x = np.linspace(0.0, 0.05, 11)
+    d = np.stack([x, 0 * x, 0 * x], 1)
+    F = np.stack([4.0 * x, 0 * x, 0 * x], 1)
+    np.testing.assert_allclose(work_of_forces(d, F, rule="trapezoid")["total_work"],
+                               2.0 * 0.05**2, rtol=1e-13)
+    back = work_of_forces(d[::-1], F[::-1], rule="trapezoid")
+    assert back["energy"] == pytest.approx(2.0 * 0.05**2) and back["total_work"] < 0
+    with pytest.raises(ValueError, match="rule"):
+        work_of_forces(d, F, rule="simpson")
+
+
+def tip_xy(outputs):
+    return outputs.tip_position[:2]
+
+
+def test_bad_optimiser_inputs():
+    with pytest.raises(ValueError, match="lower bound 0"):
+        optimise_trajectory(jc.presets.snake(), np.zeros((1, 2)), VertebraLoads, tip_xy,
+                            num_actuators=4, upper=2.5, lower=0.1, pairs=PAIRS)
+    with pytest.raises(ValueError, match="upper > lower"):
+        optimise_trajectory(jc.presets.snake(), np.zeros((1, 2)), VertebraLoads, tip_xy,
+                            num_actuators=4, upper=0.0, pairs=PAIRS)
+    with pytest.raises(ValueError, match="NaN"):
+        optimise_trajectory(jc.presets.snake(), np.array([[np.nan, 0.0]]), VertebraLoads,
+                            tip_xy, num_actuators=4, upper=2.5, pairs=PAIRS)
+    with pytest.raises(ValueError, match="distinct"):
+        optimise_trajectory(jc.presets.snake(), np.zeros((1, 2)), VertebraLoads, tip_xy,
+                            num_actuators=4, upper=2.5, pairs=((0, 3), (3, 2)))
