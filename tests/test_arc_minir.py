@@ -370,3 +370,10 @@ def test_radius_and_bending_plane_from_rx_rz():
     np.testing.assert_allclose(float(out.bending_angles[0]), S / (2 * R), rtol=1e-10)
     np.testing.assert_allclose(float(out.bending_planes[0]), np.arctan(Rx / Rz), rtol=1e-10)
     np.testing.assert_allclose(out.arc_angles[1:], 0.0, atol=1e-15)
+
+
+def test_preset_actuation_is_traceable_for_the_cli_jacobian():
+    # The command line differentiates through `actuation` (--jacobian): traced input
+    # passes through unchanged.
+    J = jax.jacfwd(lambda x: MINIR2.actuation(MODEL, {"tendon_displacements": x[None]})[0])(jnp.zeros(12))
+    np.testing.assert_array_equal(J, np.eye(12))

@@ -69,7 +69,14 @@ def minir2(flexural_rigidity: str | float = "seed", kinematics: str = "poe", r1:
 
 
 def minir2_actuation(model, cases):
-    d = np.asarray(cases["tendon_displacements"], dtype=float)
+    import jax
+
+    raw = cases["tendon_displacements"]
+    if isinstance(raw, jax.core.Tracer):
+        # Traced (the command line differentiates through this map for --jacobian): the
+        # values were checked when the cases were read.
+        return jnp.asarray(raw)
+    d = np.asarray(raw, dtype=float)
     if d.ndim != 2 or d.shape[1] != model.num_tendons:
         raise ValueError(f"tendon_displacements must have {model.num_tendons} entries per case.")
     if not np.all(np.isfinite(d)):
