@@ -1,6 +1,7 @@
 """MINIR-II: central routing (eqs. 1-2), joints (5-7), PoE (8-16), spatial Jacobian
 (17-22), force model (23-24), the equilibrium model on the shared layer, the preset."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -377,3 +378,17 @@ def test_preset_actuation_is_traceable_for_the_cli_jacobian():
     # passes through unchanged.
     J = jax.jacfwd(lambda x: MINIR2.actuation(MODEL, {"tendon_displacements": x[None]})[0])(jnp.zeros(12))
     np.testing.assert_array_equal(J, np.eye(12))
+
+
+def test_one_trace_across_parameter_values():
+    # Geometry and stiffness are traced arrays: new values reuse the compiled function.
+    @eqx.debug.assert_max_traces(max_traces=1)
+    def f(model, phi, v):
+        return model.residual(v, phi), model.outputs(v, phi).tip_position
+
+    f = eqx.filter_jit(f)
+    v = jnp.full(6, 0.3)
+    phi = jnp.zeros(12).at[0].set(1e-3)
+    a = f(minir2(r1=1.0e-3, r2=2.0e-3), phi, v)
+    b = f(minir2(r1=1.5e-3, r2=3.0e-3, flexural_rigidity=2e-5), phi, v)
+    assert not np.allclose(a[0], b[0])
