@@ -11,7 +11,7 @@ import pytest
 import scipy.optimize
 
 import jaxcontinuum as jc
-from jaxcontinuum.vertebra import arc_transform, VertebraLoads, VertebraRobot
+from jaxcontinuum.vertebra import arc_jacobians, arc_transform, VertebraLoads, VertebraRobot
 
 from helpers import central_difference
 
@@ -53,6 +53,20 @@ def test_arc_matches_seed_eqs_1_to_4(u):
     # The closed form itself loses digits as theta -> 0 (1 - cos t); 1e-12 m covers it.
     np.testing.assert_allclose(R, R_ref, atol=1e-12)
     np.testing.assert_allclose(d, d_ref, atol=1e-12)
+
+
+@pytest.mark.parametrize("u", [(0.3, -0.2), (1e-4, -3e-4), (0.0, 0.0), (0.2, 0.5, 0.3)])
+def test_arc_jacobians_match_autodiff(u):
+    u = jnp.asarray(u)
+    dd, jw = arc_jacobians(u, 0.02)
+    dd_ad = jax.jacfwd(lambda x: arc_transform(x, 0.02)[1])(u)
+    dR = jax.jacfwd(lambda x: arc_transform(x, 0.02)[0])(u)
+    R = arc_transform(u, 0.02)[0]
+    Om = jnp.einsum("ijk,lj->kil", dR, R)
+    jw_ad = jnp.stack([Om[:, 2, 1], Om[:, 0, 2], Om[:, 1, 0]])
+    np.testing.assert_allclose(dd, dd_ad, atol=1e-15)
+    np.testing.assert_allclose(jw, jw_ad, atol=1e-13)
+    np.testing.assert_allclose(Om + jnp.swapaxes(Om, 1, 2), 0.0, atol=1e-13)  # skew
 
 
 def test_energy_gradient_is_the_virtual_work_balance():

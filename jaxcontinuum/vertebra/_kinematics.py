@@ -74,3 +74,53 @@ def arc_transform(
 def arc_point(u: Float[Array, " k"], length: Float[Array, ""], s: float) -> Float[Array, "3"]:
     """The backbone point at the fraction `s` in [0, 1] of a vertebra's arc [m]."""
     return arc_transform(u[:2] * s, length * s)[1]
+
+
+def _derivatives(theta2):
+    """d/d(theta^2) of `sin(t)/t` and `(1 - cos t)/t^2`, smooth at 0."""
+    small = theta2 < _SMALL
+    safe = jnp.where(small, 1.0, theta2)
+    t = jnp.sqrt(safe)
+    s, c = jnp.sin(t), jnp.cos(t)
+    da = jnp.where(small, -1.0 / 6.0 + theta2 / 60.0, (t * c - s) / (2.0 * safe * t))
+    db = jnp.where(small, -1.0 / 24.0 + theta2 / 360.0,
+                   (t * s - 2.0 * (1.0 - c)) / (2.0 * safe * safe))
+    return da, db
+
+
+def arc_jacobians(u: Float[Array, " k"], length: Float[Array, ""]):
+    """Closed-form Jacobians of `arc_transform` with respect to `u`.
+
+    **Returns:** `(dd (3, k) [m/rad], jw (3, k))`: the derivative of the disk centre and
+    the angular-velocity Jacobian, `dR/du_k R^T = hat(jw[:, k])`, both in the proximal
+    frame. For the bending part `jw` is the left Jacobian of SO(3),
+    `J_l(w) = I + b hat(w) + c hat(w)^2` with `b = (1 - cos t)/t^2`,
+    `c = (t - sin t)/t^3 = (1 - a)/t^2`; a twist `eps` turns about the distal disk's
+    axis, `Exp(w) e3`. (Hand-written because nested forward-mode Jacobians made the
+    compiled Newton solve several times larger; `tests/test_snake_model.py` checks these
+    against `jax.jacfwd`.)
+    """
+    ux, uy = u[0], u[1]
+    theta2 = ux * ux + uy * uy
+    a, b = _sinc_and_versine(theta2)
+    da, db = _derivatives(theta2)
+    # c = (1 - a) / theta^2 = 1/6 - theta^2/120 + ..., smooth at 0.
+    small = theta2 < _SMALL
+    c = jnp.where(small, 1.0 / 6.0 - theta2 / 120.0 + theta2**2 / 5040.0,
+                  (1.0 - a) / jnp.where(small, 1.0, theta2))
+    w = jnp.stack([ux, uy, jnp.zeros_like(ux)])
+    W = hat(w)
+    Jl = jnp.eye(3, dtype=u.dtype) + b * W + c * (W @ W)
+    # d = l (b uy, -b ux, a); d(theta^2)/du = 2 (ux, uy).
+    g = 2.0 * jnp.stack([ux, uy])
+    dd = length * jnp.stack([
+        db * uy * g + jnp.stack([jnp.zeros_like(b), b]),
+        -db * ux * g - jnp.stack([b, jnp.zeros_like(b)]),
+        da * g,
+    ])  # (3, 2)
+    jw = Jl[:, :2]
+    if u.shape[0] == 3:
+        R = jnp.eye(3, dtype=u.dtype) + a * W + b * (W @ W)
+        dd = jnp.concatenate([dd, jnp.zeros((3, 1), u.dtype)], axis=1)
+        jw = jnp.concatenate([jw, R[:, 2:3]], axis=1)
+    return dd, jw

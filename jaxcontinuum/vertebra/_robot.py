@@ -47,7 +47,7 @@ from jaxtyping import Array, Bool, Float
 
 from .._equilibrium import AbstractEquilibriumModel
 from ._friction import friction_coefficient, next_tension
-from ._kinematics import arc_point, arc_transform
+from ._kinematics import arc_jacobians, arc_point, arc_transform
 
 
 def _concrete(x):
@@ -385,13 +385,11 @@ class VertebraRobot(AbstractEquilibriumModel):
             return Q[:, : self.dof]
 
         def jacobians(uu, ll):
-            dd = jax.jacfwd(lambda x: arc_transform(x, ll)[1])(uu)
-            dm = jax.jacfwd(lambda x: arc_point(x, ll, 0.5))(uu)
-            # Angular velocity Jacobian: dR/du_k R^T = hat(jw[:, k]).
-            dRk = jax.jacfwd(lambda x: arc_transform(x, ll)[0])(uu)  # (3, 3, k)
-            Rl = arc_transform(uu, ll)[0]
-            Om = jnp.einsum("ijk,lj->kil", dRk, Rl)  # dR R^T per k: skew
-            jw = jnp.stack([Om[:, 2, 1], Om[:, 0, 2], Om[:, 1, 0]], axis=0)  # (3, k)
+            dd, jw = arc_jacobians(uu, ll)
+            # The joint's midpoint is the arc of half the angles and half the length.
+            dm = 0.5 * arc_jacobians(uu * 0.5, ll * 0.5)[0]
+            if uu.shape[0] == 3:
+                dm = dm.at[:, 2].set(0.0)
             return dd, dm, jw
 
         dd, dm, jw = jax.vmap(jacobians)(u, self.lengths)
