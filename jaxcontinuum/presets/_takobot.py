@@ -98,7 +98,8 @@ def takobot(
 
 
 def takobot_actuation(model, cases):
-    return np.asarray(cases["motor_angles"], dtype=np.float64)
+    # jnp, not np: the command line traces this function for `--jacobian`.
+    return jnp.asarray(cases["motor_angles"])
 
 
 def takobot_report(model, outputs):
