@@ -289,7 +289,8 @@ def optimise_trajectory(
         if real < chunk_size:
             chunk = jnp.concatenate([chunk, jnp.repeat(chunk[-1:], chunk_size - real, 0)])
         out = jax.device_get(_run(model, problem, make_actuation, output, chunk, x0, v0,
-                                  jnp.asarray(xs), jnp.sqrt(w), tol, max_iterations,
+                                  jnp.asarray(xs), jnp.sqrt(w), jnp.asarray(tol, float),
+                                  max_iterations,
                                   max_steps))
         out = [np.asarray(o)[:real] for o in out]
         pieces.append(out)

@@ -41,9 +41,8 @@ def test_reaches_goals_within_bounds_and_the_antagonistic_rule():
     for i, j in PAIRS:
         assert np.all((t[:, i] == 0) | (t[:, j] == 0))
     # Independent check: a fresh solve at the returned tensions lands on the goal.
-    sol = jc.solve_batch(robot(), VertebraLoads(t, np.zeros((len(t), 3)), np.zeros((len(t), 3)),
-                                                np.ones(len(t))))
-    np.testing.assert_allclose(sol.outputs.tip_position[:, :2], goals, atol=2e-6)
+    tips = np.stack([jc.solve(robot(), VertebraLoads(tk)).outputs.tip_position for tk in t])
+    np.testing.assert_allclose(tips[:, :2], goals, atol=2e-6)
     # The 2-position problem pulls tendon 1 then tendon 4 by symmetry.
     np.testing.assert_allclose(t[0, 0], t[1, 3], rtol=1e-5)
 
