@@ -392,3 +392,17 @@ def test_one_trace_across_parameter_values():
     a = f(minir2(r1=1.0e-3, r2=2.0e-3), phi, v)
     b = f(minir2(r1=1.5e-3, r2=3.0e-3, flexural_rigidity=2e-5), phi, v)
     assert not np.allclose(a[0], b[0])
+
+
+def test_jacobian_at_the_straight_robot_is_that_of_pulling():
+    # d alpha_x / d Delta_0 at 0 = -1 / (dl/dalpha) = 2 l0 / (S (r1 + r2)) (see
+    # test_straight_chord_and_small_bend_slope). Disk 3 (end of segment 2) then moves by
+    # (S/2 + S) d alpha in x (the chord of segment 1 at alpha/2, segment 2 tilted by
+    # alpha), so d x_3 / d Delta_0 = 3 l0 / (r1 + r2); released tendons do nothing.
+    l0 = float(arc.straight_chord_length(S, R1, R2))
+    J = np.asarray(_jac_tip_and_disk2(jnp.zeros(12)))  # rows: tip (0-2), disk 3 (3-5)
+    np.testing.assert_allclose(J[3, 0], 3 * l0 / (R1 + R2), rtol=1e-10)
+    np.testing.assert_allclose(J[:, 2], 0.0, atol=1e-15)  # the antagonist at 180 deg
+    phi = -1e-3 * jnp.ones(12)
+    Jr = np.asarray(jc.actuation_jacobian(MODEL, _solve(MODEL, phi), phi, lambda o: o.tip_position))
+    np.testing.assert_array_equal(Jr, 0.0)

@@ -13,9 +13,12 @@ likewise 90/270 deg), the available lengths are `l_0 - Delta_+-` and the path le
 `l(+alpha_x)`, `l(-alpha_x)` (decreasing in the arc angle towards the tendon). The spring
 backbone takes the least bent arc that stretches no tendon, which is:
 
-- `Delta_+ >= Delta_-`, `Delta_+ > 0`: the `+` tendon is taut, `l(alpha_x) = l_0 - Delta_+`;
-- `Delta_- > Delta_+`, `Delta_- > 0`: the `-` tendon is taut, `l(-alpha_x) = l_0 - Delta_-`;
-- both `<= 0` (released): straight, `alpha_x = 0`.
+- `Delta_+ >= Delta_-`, `Delta_+ >= 0`: the `+` tendon is taut, `l(alpha_x) = l_0 - Delta_+`;
+- `Delta_- > Delta_+`, `Delta_- >= 0`: the `-` tendon is taut, `l(-alpha_x) = l_0 - Delta_-`;
+- both `< 0` (released): straight, `alpha_x = 0`.
+
+At zero displacement the robot is at a kink (pulling bends it, releasing does not): the
+derivatives there are those of pulling the tendon at 0 (90) deg.
 
 The other tendon must then be long enough: its *slack* `(l_0 - Delta) - l` [m] is in the
 outputs, and `feasible` is false where a tendon would be stretched (e.g. both tendons of
@@ -153,13 +156,16 @@ class MinirII(AbstractEquilibriumModel):
         plus = d[:, 0:2]  # tendons at 0 and 90 deg
         minus = d[:, 2:4]  # at 180 and 270 deg
         pos = plus >= minus
-        active = jnp.maximum(plus, minus)
+        # Not `maximum`: at a tie its derivative is split half and half between the two.
+        active = jnp.where(pos, plus, minus)
         sign = jnp.where(pos, 1.0, -1.0)
         # Scaled by r1 + r2, the slope of the chord in alpha at 0: an O(1) Jacobian.
         w_taut = (chord_length(sign * alpha, S, self.r1, self.r2) - (l0 - active)) / (
             self.r1 + self.r2
         )
-        return jnp.where(active > 0, w_taut, alpha).reshape(-1)
+        # `>= 0`: a tendon at exactly zero displacement is (just) taut, so derivatives at
+        # the straight robot are those of pulling it (one-sided: releasing does nothing).
+        return jnp.where(active >= 0, w_taut, alpha).reshape(-1)
 
     def frames(self, alpha: Float[Array, "segments 2"]) -> Float[Array, "disks 4 4"]:
         """Disk frames from the arc angles, by the model's `kinematics`."""
