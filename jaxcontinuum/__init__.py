@@ -16,6 +16,7 @@ from ._bigsweep import auto_chunk_size as auto_chunk_size, load_sweep as load_sw
 from ._ik import line_targets as line_targets, PathResult as PathResult, resolved_rate_step as resolved_rate_step, track_path as track_path
 from ._jacobian import actuation_jacobian as actuation_jacobian
 from ._sweep import sample_tensions as sample_tensions, solve_batch as solve_batch
+from ._trajectory import optimise_trajectory as optimise_trajectory, TrajectoryResult as TrajectoryResult
 from .rod import RodLoads as RodLoads, TendonRobot as TendonRobot
 
 __version__ = "0.1.0"
