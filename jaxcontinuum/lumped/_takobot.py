@@ -46,7 +46,10 @@ force on disc `k` and its moment about the origin (springs, wires, weight, paylo
 - joint `i`: the moment of everything distal, `M_i = sum_{k>=i} (N_k + c_k x W_k) -
   u_i x sum_{k>=i} (F_k + W_k)` (reverse cumulative sums), projected on the joint's two
   axes `R_{i-1} R_y e_x` and `R_{i-1} e_y` (the third component is carried by the
-  universal joint; the seed's 3-vector balance is only right for discs, see below);
+  universal joint as torsion). The seed's eq. 9 balances only the spring forces on disc
+  `i` about `u_i`: it omits the wire loads `f (t_{i+1} - t_i)` on the eyelets a wire
+  passes and the loads on the discs beyond, which a free body of everything distal of
+  the joint must include (and which the energy gradient confirms);
 - disc twist: the moment on disc `i` about its own centre along `R_i e_z`;
 - disc slide: the force on disc `i` along `R_i e_z` (eq. 11).
 
@@ -56,16 +59,19 @@ stiffness, `L` the joint spacing), and the slides are the unknowns `(l - l_ref) 
 that `residual = -grad V / (k L^2)` exactly.
 
 **Unknowns.** `theta_x, theta_y` of every joint, then `psi_i` of every disc that turns and
-`(l_i - l_ref) / L` of every disc that slides. By default (hardware of sec. 2.1,
-assumption 3.1 (2): "all discs do not rotate about a backbone shaft") the base, tip and
-section-boundary discs do not slide and no disc turns: `3n - 2` unknowns.
+`(l_i - l_ref) / L` of every disc that slides. The base and tip discs never slide. By
+default (the real robot, sec. 2.1, and assumption 3.1 (2): "all discs do not rotate about
+a backbone shaft") the section-boundary disc does not slide either and no disc turns:
+`3n - 2` unknowns; `fixed_boundary=False` is the seed's simulation, `3n - 1` (sec. 4: 20
+equations for n = 7; the `takobot` preset's default).
 `twisting=True` adds the disc turns: the seed's springs push along their chord only, so a
 turned disc between compressed springs is pushed further round, and without
 `twist_stiffness` the distal discs' twist is *unstable* (a negative eigenvalue of the
 energy Hessian, see `stability`); that is why the seed assumes it away.
-`twisting=True, fixed_boundary=False, tip_twists=True` is the seed's count `4n - 1`; the
-proximal wires ending on the boundary disc then drag it towards the base (reported by
-`status` when it leaves its rod). `sliding=False` (the prototype) has `2n`.
+`twisting=True, fixed_boundary=False, tip_twists=True` is the seed's count `4n - 1` of
+sec. 3.3. With the boundary disc free, the proximal wires ending on it drag it towards
+the base (by 14 mm in the preset; `status` reports a disc that leaves its rod).
+`sliding=False` (the prototype) has `2n`.
 """
 
 import equinox as eqx
