@@ -39,10 +39,6 @@ SEED_HOURS = {"2 positions (N 1)": 30.0, "241 positions (N 2)": 50.0,
               "241 positions, buoyancy (N 3)": 90.0}
 
 
-def tip_xy(outputs):
-    return outputs.tip_position[:2]
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="smoke run (small DE budget)")
@@ -55,7 +51,7 @@ def main(argv=None):
     import jaxcontinuum as jc
     from jaxcontinuum._trajectory import optimise_trajectory
     from jaxcontinuum.presets._snake import PAIRS
-    from jaxcontinuum.vertebra import head_trajectory_3d, lateral_undulation, VertebraLoads
+    from jaxcontinuum.vertebra import head_trajectory_3d, lateral_undulation, tip_xy, VertebraLoads
 
     sys.path.insert(0, str(HERE))
     import snake_scipy_baseline as sb

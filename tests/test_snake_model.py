@@ -288,18 +288,23 @@ def test_gradient_matches_central_differences():
 
 @pytest.mark.slow  # a second model structure: compiles its own solve
 def test_twist_term_available_and_inactive_without_torque():
-    """With the torsional term on, a load with no moment about the backbone twists
-    nothing and reproduces the twist-free robot; a tip moment about z0 twists every
-    vertebra by M / (G I0 / l) (eq. 33) when the robot is straight."""
+    """With the torsional term on (eq. 33): planar bending twists nothing (symmetry) and
+    reproduces the twist-free robot; bending in both planes twists only slightly (the
+    tendons' off-axis pulls have a small torque about the bent backbone); a tip moment
+    about z0 twists the straight robot's vertebrae by exactly M / (G I0 / l)."""
     plain = snake(friction=False, stops=False)
     twisted = _variant(plain, twist=True, gravity=(0.0, 0.0, 0.0))
     plain = _variant(plain, gravity=(0.0, 0.0, 0.0))
-    t = loads([0.6, 0.2, 0, 0])
+    t = loads([0.6, 0.0, 0, 0])
     a = jc.solve(twisted, t)
     b = jc.solve(plain, t)
     assert a.converged and b.converged
-    np.testing.assert_allclose(a.outputs.tip_position, b.outputs.tip_position, atol=1e-12)
-    np.testing.assert_allclose(a.outputs.twist, 0.0, atol=1e-12)
+    np.testing.assert_allclose(a.outputs.tip_position, b.outputs.tip_position, atol=1e-14)
+    np.testing.assert_allclose(a.outputs.twist, 0.0, atol=1e-14)
+    both = jc.solve(twisted, loads([0.6, 0.2, 0, 0]))
+    assert both.converged
+    tw = np.abs(np.asarray(both.outputs.twist))
+    assert 0 < tw.max() < 1e-3  # rad; the torsional stiffness is 10x the bending one
     M = 0.01
     c = jc.solve(twisted, loads(np.zeros(4), tip_moment=jnp.array([0.0, 0.0, M])))
     np.testing.assert_allclose(c.outputs.twist, M / twisted.torsional_stiffness, rtol=1e-10)

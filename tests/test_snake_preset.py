@@ -14,6 +14,7 @@ from jaxcontinuum.vertebra import (
     head_trajectory_3d,
     lateral_undulation,
     load_trajectory_csv,
+    tip_xy,
     VertebraLoads,
     VertebraRobot,
     work_of_forces,
@@ -125,10 +126,6 @@ def test_work_of_forces_closed_forms():
     assert back["energy"] == pytest.approx(2.0 * 0.05**2) and back["total_work"] < 0
     with pytest.raises(ValueError, match="rule"):
         work_of_forces(d, F, rule="simpson")
-
-
-def tip_xy(outputs):
-    return outputs.tip_position[:2]
 
 
 def test_bad_optimiser_inputs():

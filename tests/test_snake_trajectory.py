@@ -12,13 +12,9 @@ import pytest
 import jaxcontinuum as jc
 from jaxcontinuum._trajectory import optimise_trajectory
 from jaxcontinuum.presets._snake import PAIRS
-from jaxcontinuum.vertebra import head_trajectory_3d, lateral_undulation, VertebraLoads
+from jaxcontinuum.vertebra import head_trajectory_3d, lateral_undulation, tip_xy, VertebraLoads
 
 pytestmark = pytest.mark.slow
-
-
-def tip_xy(outputs):
-    return outputs.tip_position[:2]
 
 
 @functools.cache

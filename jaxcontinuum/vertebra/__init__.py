@@ -16,5 +16,6 @@ from ._trajectories import (
     head_trajectory_3d as head_trajectory_3d,
     lateral_undulation as lateral_undulation,
     load_trajectory_csv as load_trajectory_csv,
+    tip_xy as tip_xy,
 )
 from ._work import work_of_forces as work_of_forces

@@ -100,3 +100,10 @@ def load_trajectory_csv(path, columns=("x", "y"), scale: float = 1.0):
     if not np.all(np.isfinite(out)):
         raise ValueError(f"{path}: the trajectory contains NaN or inf.")
     return out
+
+
+def tip_xy(outputs):
+    """The tip's `(x0, y0)` [m]: the coordinates the seed's criterion compares (eqs.
+    46-48). A module-level function, so that every caller of `optimise_trajectory` with
+    it shares one compilation."""
+    return outputs.tip_position[:2]
