@@ -94,8 +94,9 @@ def scale(model, phi, sol):
 def test_global_equilibrium(robot, name):
     # Every external load on the robot balances, to the truncation error of RK4 at these
     # 7 mm steps: measured 6e-7 (unactuated) and 3.4e-6 (in-plane drive) of the force scale
-    # (tensions + weight), falling 4^4 = 256-fold with 4x the steps (slow test
-    # `test_global_equilibrium_converges`). A missing load would show at its own size: the
+    # (tensions + weight), falling 223- and 250-fold with 4x the steps (measured with
+    # steps_per_disk=8: 9.3e-10 N and 4.2e-7 N; 4^4 = 256 for RK4), so it is the
+    # integration error, not a missing load. A missing load would show at its own size: the
     # lightest, one disk, is 3.6e-2 of the unactuated scale. Moments: also the Simpson rule
     # over the nodes for the distributed weight, O(h^4) as well.
     phi = loads(*CASES[name])
