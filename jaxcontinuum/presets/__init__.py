@@ -5,6 +5,7 @@ it); `get(name)` builds the robot with its default options.
 """
 
 from ._dong2025 import DONG2025, dong2025 as dong2025
+from ._ftdcr_v4 import FTDCR_V4, ftdcr_v4 as ftdcr_v4, ftdcr_v4_calibration as ftdcr_v4_calibration
 from ._rao2021 import RAO2021, RAO2021_SMALL, rao2021 as rao2021, rao2021_small as rao2021_small
 from ._minir2 import MINIR2, minir2 as minir2
 from ._registry import CaseKey as CaseKey, Preset as Preset
@@ -21,6 +22,7 @@ PRESETS: dict[str, Preset] = {
         MINIR2,
         DONG2025,
         SNAKE,
+        FTDCR_V4,
     )
 }
 

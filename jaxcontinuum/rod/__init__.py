@@ -14,3 +14,8 @@ from ._shaft_robot import (
     ShaftRobotOutputs as ShaftRobotOutputs,
 )
 from ._wrist import RigidWrist as RigidWrist
+from ._displacement import (
+    DisplacementControlledRobot as DisplacementControlledRobot,
+    DisplacementLoads as DisplacementLoads,
+    DisplacementOutputs as DisplacementOutputs,
+)

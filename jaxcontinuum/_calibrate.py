@@ -1,0 +1,579 @@
+"""Calibration of any equilibrium model's parameters from measured points.
+
+The data are `N` actuations `phi_i` (a batched actuation pytree) and measured points
+`y_i` (N, 3) [m] of a marker on the robot. The prediction of sample `i` is
+
+    p_i(theta) = R(b) (tip_i(theta) + R_tip,i(theta) m) + t                         (1)
+
+with `tip_i, R_tip,i` the tip frame of the equilibrium `w(v_i, phi_i; theta) = 0`, `m` the
+marker offset in the tip frame, `R(b)` the base rotation (rotation vector `b`) and `t` the
+base translation of the motion-capture frame: `MountedModel` holds `(model, b, t, m)` and
+calibration treats its geometry like any parameter of the model.
+
+The parameters to fit are chosen by name: `params = {"E": where_fn, ...}` where
+`where_fn(system)` returns the array to fit, or a list of arrays tied to one value (e.g.
+the modulus of every segment). Each is fitted through a reparametrisation `x = T(z)`:
+`"positive"` `x = x0 exp(z)`; `(lo, hi)` `x = lo + (hi - lo) sigmoid(z)`; `None`
+`x = x0 + s z` (`s` = `scales[name]`, default `max(|x0|, 1e-3)`), so that bounds hold
+without constraints. The least-squares problem `min_z sum_i rho(|p_i(z) - y_i|^2)` is
+solved by
+
+- `method="lm"` (default): Levenberg-Marquardt with Marquardt scaling on the host: each
+  iteration solves every sample (vmapped, warm-started from the previous iteration's
+  equilibria, which makes the per-sample Newton solves two or three iterations) and
+  takes the Jacobian `dp/dz` by forward mode through the implicit function theorem of
+  `jaxcontinuum.solve` (no unrolled solver); progress printed per iteration;
+- `method="optimistix"`: `optx.least_squares` with `optx.LevenbergMarquardt` (warm
+  starts fixed at the initial equilibria);
+- `method="optax"`: any optax optimizer on the mean loss, by reverse mode through the IFT.
+
+A robust loss (`loss="huber"` or `"cauchy"` with `loss_scale` [m]) reweights samples by
+iteratively reweighted least squares.
+
+Standard errors: at the optimum, `cov_z = s^2 (J^T J)^-1` with `s^2 = SSR / (3N - p)`,
+mapped to `x` by the delta method, `se_x = |dx/dz| sqrt(diag cov_z)`.
+
+Identifiability: before fitting, parameters whose Jacobian column is (relatively) zero
+have no effect on the data, and among the rest a near-singular `J` (singular value ratio
+below `rcond`) marks the parameter loading most on the null direction; both are reported
+in `CalibrationResult.unidentifiable` with the reason, kept at their prior, and not fitted,
+instead of returning noise for them.
+"""
+
+import dataclasses
+import time
+from collections.abc import Callable
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import jax.tree_util as jtu
+import numpy as np
+from jaxtyping import Array, Float
+
+from ._equilibrium import AbstractEquilibriumModel, solve
+
+
+def rotation_vector_to_matrix(b: Float[Array, "3"]) -> Float[Array, "3 3"]:
+    """Rodrigues' formula `exp(hat(b))`, with a series near zero (smooth at `b = 0`)."""
+    th2 = jnp.sum(b * b)
+    small = th2 < 1e-8
+    th2s = jnp.where(small, 1.0, th2)
+    th = jnp.sqrt(th2s)
+    a = jnp.where(small, 1.0 - th2 / 6.0, jnp.sin(th) / th)
+    c = jnp.where(small, 0.5 - th2 / 24.0, (1.0 - jnp.cos(th)) / th2s)
+    k = jnp.array([[0.0, -b[2], b[1]], [b[2], 0.0, -b[0]], [-b[1], b[0], 0.0]], dtype=b.dtype)
+    return jnp.eye(3, dtype=b.dtype) + a * k + c * (k @ k)
+
+
+class MountedModel(eqx.Module):
+    """A model placed in the measurement frame, with a marker on its tip (eq. 1).
+
+    **Arguments:**
+
+    - `model`: the `AbstractEquilibriumModel` (its outputs need `tip_position` and
+      `tip_rotation`, or give `point`).
+    - `base_rotation`: (3,) rotation vector of the robot's base in the measurement frame
+      [rad].
+    - `base_translation`: (3,) position of the base in the measurement frame [m].
+    - `marker_offset`: (3,) marker position in the tip frame [m].
+    - `point`: static `point(outputs) -> (position (3,), rotation (3, 3))` of the body
+      carrying the marker (default: the tip frame).
+    """
+
+    model: AbstractEquilibriumModel
+    base_rotation: Float[Array, "3"] = eqx.field(
+        default_factory=lambda: np.zeros(3), converter=jnp.asarray
+    )
+    base_translation: Float[Array, "3"] = eqx.field(
+        default_factory=lambda: np.zeros(3), converter=jnp.asarray
+    )
+    marker_offset: Float[Array, "3"] = eqx.field(
+        default_factory=lambda: np.zeros(3), converter=jnp.asarray
+    )
+    point: Callable | None = eqx.field(default=None, static=True)
+
+    def predict(self, outputs) -> Float[Array, "3"]:
+        if self.point is None:
+            p, R = outputs.tip_position, outputs.tip_rotation
+        else:
+            p, R = self.point(outputs)
+        Rb = rotation_vector_to_matrix(self.base_rotation)
+        return Rb @ (p + R @ self.marker_offset) + self.base_translation
+
+
+def aligned_rmse(predicted, measured) -> float:
+    """Euclidean RMSE after removing the mean offset between prediction and measurement
+    (the metric of opencr-mujoco), in the units of the inputs."""
+    d = np.asarray(predicted) - np.asarray(measured)
+    d = d - d.mean(axis=0)
+    return float(np.sqrt(np.mean(np.sum(d * d, axis=-1))))
+
+
+def rmse(predicted, measured) -> float:
+    d = np.asarray(predicted) - np.asarray(measured)
+    return float(np.sqrt(np.mean(np.sum(d * d, axis=-1))))
+
+
+@dataclasses.dataclass
+class CalibrationResult:
+    """What `calibrate` returns. Lengths in m unless the name says mm.
+
+    - `system`: the fitted `MountedModel` (its `.model` is the fitted robot).
+    - `values`, `initial`, `std_errors`: fitted values, priors and standard errors per
+      parameter name (NumPy arrays in the parameter's SI units).
+    - `unidentifiable`: `{name: reason}` of parameters left at their prior.
+    - `train_rmse_mm`, `val_rmse_mm`: mean-offset-aligned tip RMSE [mm] (`None` without
+      validation data); `train_rmse_raw_mm`: without alignment.
+    - `per_pattern_mm`: `{"train": {pattern: rmse}, "val": {...}}` (aligned per pattern).
+    - `predicted_train`, `predicted_val`: (N, 3) predictions [m].
+    - `converged_train`, `converged_val`: per-sample equilibrium convergence.
+    - `history`: per iteration `(iteration, cost, lambda, seconds)`.
+    - `seconds`: wall time of the fit; `num_iterations`.
+    """
+
+    system: Any
+    values: dict
+    initial: dict
+    std_errors: dict
+    unidentifiable: dict
+    train_rmse_mm: float
+    train_rmse_raw_mm: float
+    val_rmse_mm: float | None
+    per_pattern_mm: dict
+    predicted_train: np.ndarray
+    predicted_val: np.ndarray | None
+    converged_train: np.ndarray
+    converged_val: np.ndarray | None
+    history: list
+    seconds: float
+    num_iterations: int
+
+    def summary(self) -> str:
+        lines = [
+            f"train RMSE (mean-offset aligned): {self.train_rmse_mm:.3f} mm"
+            + (f"; val: {self.val_rmse_mm:.3f} mm" if self.val_rmse_mm is not None else ""),
+            f"{self.num_iterations} iterations, {self.seconds:.1f} s",
+        ]
+        for name, value in self.values.items():
+            se = self.std_errors[name]
+            lines.append(f"  {name} = {np.array2string(np.asarray(value), precision=5)} "
+                         f"+- {np.array2string(np.asarray(se), precision=3)}")
+        for name, why in self.unidentifiable.items():
+            lines.append(f"  {name}: unidentifiable ({why}); kept at its prior")
+        return "\n".join(lines)
+
+
+# ---- parameter handling ----------------------------------------------------------------
+
+
+def _leaves(where, system):
+    got = where(system)
+    return list(got) if isinstance(got, (list, tuple)) else [got]
+
+
+class _Param(eqx.Module):
+    name: str = eqx.field(static=True)
+    where: Callable = eqx.field(static=True)
+    count: int = eqx.field(static=True)  # number of tied leaves
+    shape: tuple = eqx.field(static=True)
+    kind: str = eqx.field(static=True)  # "positive", "bounded", "free"
+    x0: Array
+    lo: Array
+    hi: Array
+    scale: Array
+
+    def value(self, z):
+        z = z.reshape(self.shape)
+        if self.kind == "positive":
+            return self.x0 * jnp.exp(z)
+        if self.kind == "bounded":
+            return self.lo + (self.hi - self.lo) * jax.nn.sigmoid(z)
+        return self.x0 + self.scale * z
+
+    def z0(self):
+        if self.kind == "bounded":
+            u = (np.asarray(self.x0) - np.asarray(self.lo)) / (np.asarray(self.hi) - np.asarray(self.lo))
+            return np.log(u / (1 - u)).ravel()
+        return np.zeros(int(np.prod(self.shape)))
+
+
+def _make_params(system, params, bounds, scales):
+    out = []
+    for name, where in params.items():
+        leaves = _leaves(where, system)
+        x0 = np.asarray(leaves[0], dtype=float)
+        b = bounds.get(name)
+        lo = hi = np.zeros_like(x0)
+        if b == "positive":
+            kind = "positive"
+            if np.any(x0 <= 0):
+                raise ValueError(f"parameter {name!r} is 'positive' but its prior is {x0}.")
+        elif b is None:
+            kind = "free"
+        else:
+            kind = "bounded"
+            lo = np.broadcast_to(np.asarray(b[0], float), x0.shape).copy()
+            hi = np.broadcast_to(np.asarray(b[1], float), x0.shape).copy()
+            if np.any(~((lo < x0) & (x0 < hi))):
+                raise ValueError(f"parameter {name!r}: prior {x0} is not inside bounds {b}.")
+        s = scales.get(name)
+        s = np.maximum(np.abs(x0), 1e-3) if s is None else np.broadcast_to(np.asarray(s, float), x0.shape)
+        out.append(_Param(name, where, len(leaves), x0.shape, kind, x0, lo, hi, np.asarray(s)))
+    return out
+
+
+def _apply(system, plist, z, keep):
+    """`system` with the kept parameters set from the flat vector `z` (over kept ones)."""
+    i = 0
+    for p, k in zip(plist, keep):
+        if not k:
+            continue
+        n = int(np.prod(p.shape))
+        x = p.value(z[i : i + n])
+        i += n
+        system = eqx.tree_at(
+            lambda s, p=p: tuple(_leaves(p.where, s)), system, tuple(x for _ in range(p.count))
+        )
+    return system
+
+
+# ---- the batched prediction ------------------------------------------------------------
+
+
+def _predict_all(system, phi, guess, max_steps, max_continuation_steps):
+    def one(phi_i, g):
+        sol = solve(
+            system.model, phi_i, guess=g, max_steps=max_steps,
+            max_continuation_steps=max_continuation_steps,
+        )
+        return system.predict(sol.outputs), jax.lax.stop_gradient(sol.value), sol.converged
+
+    return jax.vmap(one)(phi, guess)
+
+
+@eqx.filter_jit
+def _residuals(system, plist, keep, z, phi, guess, measured, weights, steps):
+    s = _apply(system, plist, z, keep)
+    pred, values, ok = _predict_all(s, phi, guess, *steps)
+    r = (pred - measured) * weights[:, None]
+    return r.ravel(), pred, values, ok
+
+
+@eqx.filter_jit
+def _jacobian(system, plist, keep, z, phi, guess, measured, weights, steps):
+    def f(z):
+        r, pred, values, ok = _residuals(system, plist, keep, z, phi, guess, measured, weights, steps)
+        return r, (r, pred, values, ok)
+
+    jac, aux = jax.jacfwd(f, has_aux=True)(z)
+    return jac, aux
+
+
+def _batch_size(phi):
+    return int(jtu.tree_leaves(phi)[0].shape[0])
+
+
+def _initial_guess(model, phi):
+    return jax.vmap(model.initial_guess)(phi)
+
+
+def _per_pattern(pred, meas, patterns):
+    if patterns is None:
+        return {}
+    patterns = np.asarray(patterns)
+    out = {}
+    for name in sorted(set(patterns.tolist())):
+        m = patterns == name
+        out[str(name)] = 1e3 * aligned_rmse(pred[m], meas[m])
+    return out
+
+
+def _robust_weights(r, loss, c):
+    e = np.linalg.norm(r.reshape(-1, 3), axis=-1)
+    if loss == "linear":
+        return np.ones_like(e)
+    if loss == "huber":
+        return np.where(e <= c, 1.0, np.sqrt(c / np.maximum(e, 1e-300)))
+    if loss == "cauchy":
+        return 1.0 / np.sqrt(1.0 + (e / c) ** 2)
+    raise ValueError(f"loss must be 'linear', 'huber' or 'cauchy', got {loss!r}.")
+
+
+def calibrate(
+    system,
+    inputs,
+    measured,
+    params: dict,
+    *,
+    bounds: dict | None = None,
+    scales: dict | None = None,
+    val: tuple | None = None,
+    patterns=None,
+    val_patterns=None,
+    method: str = "lm",
+    loss: str = "linear",
+    loss_scale: float = 1e-3,
+    max_iterations: int = 30,
+    ftol: float = 1e-6,
+    rcond: float = 1e-7,
+    effect_tol: float = 1e-9,
+    optimizer=None,
+    max_steps: int = 16,
+    max_continuation_steps: int = 8,
+    time_limit: float | None = None,
+    verbose: bool = True,
+) -> CalibrationResult:
+    """Fit parameters of `system` to measured marker positions (module docstring).
+
+    **Arguments:**
+
+    - `system`: a `MountedModel`, or a bare model (then mounted at the origin, marker at
+      the tip).
+    - `inputs`: the actuation pytree of the model with a leading batch axis `N`.
+    - `measured`: (N, 3) measured marker positions [m], measurement frame.
+    - `params`: `{name: where}`; `where(system)` returns the array (or list of tied
+      arrays) to fit, e.g. `lambda s: s.model.stiffness`.
+    - `bounds`: `{name: "positive" | (lo, hi) | None}` (default None: unbounded).
+    - `scales`: `{name: typical step}` for unbounded parameters.
+    - `val`: optional `(inputs, measured)` of validation data, never fitted.
+    - `patterns`, `val_patterns`: optional (N,) labels for per-pattern errors.
+    - `method`: `"lm"`, `"optimistix"` or `"optax"` (with `optimizer`, default
+      `optax.adam(0.05)`, `max_iterations` steps).
+    - `loss`, `loss_scale` [m]: `"linear"`, `"huber"`, `"cauchy"`.
+    - `max_iterations`, `ftol`: LM stops after that many iterations or when the cost
+      falls by less than `ftol` relative.
+    - `rcond`, `effect_tol`: identifiability thresholds (relative singular value; column
+      norm relative to the largest).
+    - `max_steps`, `max_continuation_steps`: per-sample solve budgets.
+    - `time_limit`: stop iterating after this many seconds.
+    - `verbose`: print progress.
+
+    **Returns:** a `CalibrationResult`.
+    """
+    t_start = time.perf_counter()
+    if not isinstance(system, MountedModel):
+        system = MountedModel(system)
+    bounds = dict(bounds or {})
+    scales = dict(scales or {})
+    unknown = set(bounds) - set(params) | set(scales) - set(params)
+    if unknown:
+        raise ValueError(f"bounds/scales name parameters not in params: {sorted(unknown)}.")
+    measured = np.asarray(measured, dtype=float)
+    n = _batch_size(inputs)
+    if measured.shape != (n, 3):
+        raise ValueError(f"measured must have shape ({n}, 3) for {n} inputs, got {measured.shape}.")
+    if not np.all(np.isfinite(measured)):
+        raise ValueError("measured holds NaN or inf; drop those rows first (jaxcontinuum.load_motion_csv skips and reports them).")
+    plist = _make_params(system, params, bounds, scales)
+    sizes = [int(np.prod(p.shape)) for p in plist]
+    total = sum(sizes)
+    if 3 * n <= total:
+        raise ValueError(
+            f"{n} samples give {3 * n} measured coordinates for {total} parameters: fewer "
+            "measurements than parameters (plus one), so the fit is underdetermined; "
+            "add samples or fit fewer parameters."
+        )
+    steps = (max_steps, max_continuation_steps)
+    log = print if verbose else (lambda *a, **k: None)
+
+    keep = tuple(True for _ in plist)
+    z = jnp.asarray(np.concatenate([p.z0() for p in plist]))
+    weights = np.ones(n)
+    guess = _initial_guess(system.model, inputs)
+
+    # Identifiability at the prior: columns without effect, then near-null directions.
+    jac, (r, pred, guess, ok) = _jacobian(system, plist, keep, z, inputs, guess, measured, weights, steps)
+    jac = np.asarray(jac)
+    ok = np.asarray(ok)
+    log(f"calibrate: {n} samples, {total} parameter entries; prior cost "
+        f"{0.5 * float(np.sum(np.asarray(r) ** 2)):.4e} m^2, {int(ok.sum())}/{n} solves converged")
+    if not ok.all():
+        weights = weights * ok
+    unidentifiable = {}
+    owner = np.repeat(np.arange(len(plist)), sizes)
+    cols = np.linalg.norm(jac * weights.repeat(3)[:, None], axis=0)
+    ref = cols.max() if cols.size else 0.0
+    keep = [True] * len(plist)
+    for j, p in enumerate(plist):
+        cj = cols[owner == j]
+        if ref == 0 or np.all(cj <= effect_tol * ref):
+            keep[j] = False
+            unidentifiable[p.name] = "no effect on the measured points"
+    while True:
+        sel = np.array([keep[o] for o in owner])
+        if not sel.any():
+            break
+        jk = jac[:, sel] / np.maximum(cols[sel], 1e-300)
+        _, sv, vt = np.linalg.svd(jk, full_matrices=False)
+        if sv[-1] >= rcond * sv[0]:
+            break
+        worst = np.argmax(np.abs(vt[-1]))
+        j = owner[np.nonzero(sel)[0][worst]]
+        keep[j] = False
+        unidentifiable[plist[j].name] = (
+            f"not separable from the other parameters (singular value ratio {sv[-1] / sv[0]:.1e})"
+        )
+    for name in unidentifiable:
+        log(f"  {name}: unidentifiable ({unidentifiable[name]}); kept at its prior")
+    keep = tuple(keep)
+    sel = np.array([keep[o] for o in owner])
+    if not sel.any():
+        raise ValueError("no parameter has an identifiable effect on the data.")
+    z = z[sel]
+    jac = jac[:, sel]
+    r = np.asarray(r)
+
+    history = []
+    iterations = 0
+    if method == "lm":
+        lam = 1e-3
+        cost = 0.5 * float(np.sum(r**2))
+        for it in range(max_iterations):
+            if loss != "linear":
+                w_new = _robust_weights(r / np.repeat(weights, 3), loss, loss_scale) * (weights > 0)
+                r = r / np.repeat(np.where(weights > 0, weights, 1), 3) * np.repeat(w_new, 3)
+                jac = jac / np.repeat(np.where(weights > 0, weights, 1), 3)[:, None] * np.repeat(w_new, 3)[:, None]
+                weights = w_new
+                cost = 0.5 * float(np.sum(r**2))
+            a = jac.T @ jac
+            g = jac.T @ r
+            d = np.maximum(np.diag(a), 1e-12 * max(np.diag(a).max(), 1e-300))
+            improved = False
+            for _ in range(10):
+                dz = -np.linalg.solve(a + lam * np.diag(d), g)
+                z_try = z + dz
+                r_try, _, g_try, ok_try = _residuals(
+                    system, plist, keep, z_try, inputs, guess, measured, weights, steps
+                )
+                ok_try = np.asarray(ok_try)
+                r_try = np.asarray(r_try)
+                cost_try = 0.5 * float(np.sum(r_try**2)) if np.all(ok_try | (weights == 0)) else np.inf
+                if np.isfinite(cost_try) and cost_try < cost:
+                    improved = True
+                    break
+                lam *= 4.0
+            iterations = it + 1
+            if not improved:
+                log(f"  iter {it + 1}: no decrease (lambda {lam:.1e}); stopping")
+                break
+            rel = (cost - cost_try) / max(cost, 1e-300)
+            z = z_try
+            jac, (r, pred, guess, ok) = _jacobian(
+                system, plist, keep, z, inputs, g_try, measured, weights, steps
+            )
+            jac, r = np.asarray(jac), np.asarray(r)
+            cost = 0.5 * float(np.sum(r**2))
+            lam = max(lam / 3.0, 1e-9)
+            elapsed = time.perf_counter() - t_start
+            history.append((it + 1, cost, lam, elapsed))
+            rms = np.sqrt(2 * cost / max(weights.astype(bool).sum(), 1)) * 1e3
+            log(f"  iter {it + 1}: cost {cost:.4e} m^2 (rms {rms:.3f} mm), lambda {lam:.1e}, {elapsed:.1f} s")
+            if rel < ftol or (time_limit is not None and elapsed > time_limit):
+                break
+    elif method == "optimistix":
+        import optimistix as optx
+
+        def fn(zz, args):
+            return _residuals(system, plist, keep, zz, inputs, args, measured, weights, steps)[0]
+
+        sol = optx.least_squares(
+            fn, optx.LevenbergMarquardt(rtol=ftol, atol=1e-12), z, args=guess,
+            max_steps=max_iterations, throw=False,
+        )
+        z = sol.value
+        iterations = int(sol.stats["num_steps"])
+        jac, (r, pred, guess, ok) = _jacobian(system, plist, keep, z, inputs, guess, measured, weights, steps)
+        jac, r = np.asarray(jac), np.asarray(r)
+        log(f"  optimistix LM: {iterations} steps, cost {0.5 * float(np.sum(r ** 2)):.4e}")
+    elif method == "optax":
+        import optax
+
+        opt = optimizer if optimizer is not None else optax.adam(0.05)
+        state = opt.init(z)
+
+        @eqx.filter_jit
+        def loss_grad(zz, gs):
+            def f(zz):
+                r, _, vals, _ = _residuals(system, plist, keep, zz, inputs, gs, measured, weights, steps)
+                return 0.5 * jnp.sum(r**2) / n, vals
+
+            return jax.value_and_grad(f, has_aux=True)(zz)
+
+        for it in range(max_iterations):
+            (val_, guess), gz = loss_grad(z, guess)
+            upd, state = opt.update(gz, state, z)
+            z = z + upd
+            iterations = it + 1
+            elapsed = time.perf_counter() - t_start
+            history.append((it + 1, float(val_) * n, 0.0, elapsed))
+            if it % 5 == 0:
+                log(f"  step {it + 1}: cost {float(val_) * n:.4e} m^2, {elapsed:.1f} s")
+            if time_limit is not None and elapsed > time_limit:
+                break
+        jac, (r, pred, guess, ok) = _jacobian(system, plist, keep, z, inputs, guess, measured, weights, steps)
+        jac, r = np.asarray(jac), np.asarray(r)
+    else:
+        raise ValueError(f"method must be 'lm', 'optimistix' or 'optax', got {method!r}.")
+
+    # Standard errors by the delta method.
+    m_eff = 3 * int((weights > 0).sum())
+    dof = max(m_eff - jac.shape[1], 1)
+    s2 = float(np.sum(r**2)) / dof
+    cov = s2 * np.linalg.pinv(jac.T @ jac)
+    sd_z = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    fitted = _apply(system, plist, jnp.asarray(z), keep)
+    values, initial, std = {}, {}, {}
+    i = 0
+    for p, k in zip(plist, keep):
+        initial[p.name] = np.asarray(p.x0)
+        if not k:
+            values[p.name] = np.asarray(p.x0)
+            std[p.name] = np.full(p.shape, np.nan)
+            continue
+        nn = int(np.prod(p.shape))
+        zz = jnp.asarray(z[i : i + nn])
+        x = p.value(zz)
+        dxdz = jax.jacfwd(lambda q: p.value(q).ravel())(zz)
+        values[p.name] = np.asarray(x)
+        std[p.name] = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", np.asarray(dxdz), cov[i : i + nn, i : i + nn], np.asarray(dxdz)), 0.0)).reshape(p.shape)
+        i += nn
+    pred = np.asarray(pred)
+    ok = np.asarray(ok)
+    result_val = None
+    pred_val = ok_val = None
+    per = {"train": _per_pattern(pred, measured, patterns)}
+    if val is not None:
+        vin, vmeas = val
+        vmeas = np.asarray(vmeas, float)
+        vguess = _initial_guess(fitted.model, vin)
+        nv = _batch_size(vin)
+        _, pred_val, _, ok_val = _residuals(
+            fitted, plist, tuple(False for _ in plist), jnp.zeros(0), vin, vguess, vmeas,
+            np.ones(nv), steps,
+        )
+        pred_val, ok_val = np.asarray(pred_val), np.asarray(ok_val)
+        result_val = 1e3 * aligned_rmse(pred_val[ok_val], vmeas[ok_val])
+        per["val"] = _per_pattern(pred_val, vmeas, val_patterns)
+    good = ok & (weights > 0) if loss == "linear" else ok
+    res = CalibrationResult(
+        system=fitted,
+        values=values,
+        initial=initial,
+        std_errors=std,
+        unidentifiable=unidentifiable,
+        train_rmse_mm=1e3 * aligned_rmse(pred[good], measured[good]),
+        train_rmse_raw_mm=1e3 * rmse(pred[good], measured[good]),
+        val_rmse_mm=result_val,
+        per_pattern_mm=per,
+        predicted_train=pred,
+        predicted_val=pred_val,
+        converged_train=ok,
+        converged_val=ok_val,
+        history=history,
+        seconds=time.perf_counter() - t_start,
+        num_iterations=iterations,
+    )
+    log(res.summary())
+    return res

@@ -1,0 +1,193 @@
+"""FTDCR v4: the physical 3-segment, 9-tendon robot of the opencr-mujoco sysid data
+(Continuum Robotics Lab, Toronto; `../shared/data/opencr-ftdcr-v4/README.md`, "What is
+known of the robot"), with displacement-controlled tendons.
+
+Every number below cites that README. What it leaves unknown is a calibration parameter
+with a prior (`ftdcr_v4_calibration`): tendon stiffness, zero offsets (pretension), friction,
+the twist of each segment's tendon pattern, base pose and marker offset.
+
+Assumptions (each with its reason):
+- Parallel routing: tendon k (segment k // 3, position k % 3) keeps its angle
+  `twist[k // 3] + 2 pi (k % 3) / 3` along the whole robot (README: "parallel routing 120
+  degrees apart").
+- No gravity (README: the source's simulation runs without gravity; the disks' mass is
+  unknown). Hence `disk_gravity="averaged"` and one integration piece per segment.
+- 4 fixed RK4 steps per segment: the segments bend nearly at constant curvature; 4 steps
+  keep the tip within ~1 um of 16 steps at 90 degrees of bending per segment, far below
+  the motion-capture noise, and make calibration affordable.
+- E = 50 GPa and Poisson 0.3 are the source's values, kept fixed: the shape depends on the
+  tendon stiffness and EI only through `EI / k` (see `DisplacementControlledRobot`: the
+  tension bends the rod by `tau r / EI` while `tau = k (d + d0 - L r^2 tau / EI)`), so E
+  and k are not separately identifiable from tip data; k is fitted.
+"""
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ..rod import (
+    DisplacementControlledRobot,
+    DisplacementLoads,
+    FlexibleSegment,
+    TendonRobot,
+)
+from ..rod._routing import AbstractRouting
+
+SEGMENT_LENGTHS = (60.0e-3, 62.5e-3, 64.0e-3)  # README: 60.0, 62.5, 64.0 mm, base to tip
+BACKBONE_RADIUS = 0.5e-3  # README: "solid rod, radius 0.5 mm"
+YOUNGS_MODULUS = 50e9  # README: "source config uses E = 50 GPa"
+POISSON = 0.3  # README: "Poisson 0.3"
+PITCH_RADIUS = 4.5e-3  # README: "tendon offset 4.5 mm from the backbone"
+TWIST = (-3.034, -2.518, -2.011)  # README: per-segment twist offsets (source calibration) [rad]
+MARKER = 8e-3  # README: "tip marker about 8 mm above the last disk along the tip axis"
+LENGTH = sum(SEGMENT_LENGTHS)  # 186.5 mm
+# Priors of the unknowns (README: "Unknown: ... tendon material and stiffness, friction").
+STIFFNESS = 3000.0  # N/m: a polymer braid of ~0.3 m between servo and tip (our guess)
+OFFSET = 0.5e-3  # m: the session starts pretensioned (source fits 1.7-7.3 N of pretension)
+FRICTION = 0.05  # lumped capstan exponent mu * wrap angle, small prior
+
+
+class PatternRouting(AbstractRouting):
+    """Straight tendons in groups of `per_group` equally spaced holes; group `g` turned by
+    `twist[g]` [rad]; all at `radius` [m]. Tendon `k` is in group `k // per_group`."""
+
+    radius: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    twist: Float[Array, " groups"] = eqx.field(converter=jnp.asarray)
+    per_group: int = eqx.field(default=3, static=True)
+
+    @property
+    def num_tendons(self):
+        return self.twist.shape[0] * self.per_group
+
+    def offsets(self, s):
+        g = np.repeat(np.arange(self.twist.shape[0]), self.per_group)
+        j = np.tile(np.arange(self.per_group), self.twist.shape[0])
+        a = self.twist[g] + 2 * np.pi * j / self.per_group
+        return jnp.stack([self.radius * jnp.cos(a), self.radius * jnp.sin(a), jnp.zeros_like(a)], -1)
+
+    def derivatives(self, s):
+        r = self.offsets(s)
+        return r, jnp.zeros_like(r), jnp.zeros_like(r)
+
+
+def ftdcr_v4(steps_per_segment: int = 4) -> DisplacementControlledRobot:
+    """The FTDCR v4 robot (module docstring) at the priors of its unknowns; tendon
+    displacements [m] (positive = pulled) in the data's column order (tendon k: segment
+    k // 3)."""
+    segments = tuple(
+        FlexibleSegment(
+            length=length,
+            youngs_modulus=YOUNGS_MODULUS,
+            shear_modulus=YOUNGS_MODULUS / (2 * (1 + POISSON)),
+            outer_radius=BACKBONE_RADIUS,
+            routing=PatternRouting(np.asarray(PITCH_RADIUS), np.array(TWIST)),
+            num_disks=1,
+            steps_per_disk=steps_per_segment,
+        )
+        for length in SEGMENT_LENGTHS
+    )
+    rod = TendonRobot(
+        segments=segments,
+        termination=(0, 0, 0, 1, 1, 1, 2, 2, 2),
+        gravity=np.zeros(3),
+        disk_gravity="averaged",
+    )
+    return DisplacementControlledRobot(
+        rod,
+        stiffness=np.full(9, STIFFNESS),
+        offset=np.full(9, OFFSET),
+        friction=np.full(9, FRICTION),
+    )
+
+
+def ftdcr_v4_calibration(friction: bool = True, steps_per_segment: int = 4):
+    """`(system, params, bounds, scales)` for `jaxcontinuum.calibrate` on FTDCR v4 data:
+    the robot mounted in the motion-capture frame with the marker 8 mm above the last disk
+    (README), and every unknown as a parameter:
+
+    - `stiffness` (9,) [N/m] (positive, log-parametrised),
+    - `offset` (9,) [m] zero offsets / pretension (free, scale 1 mm),
+    - `friction` (9,) [-] in (0, 1) (only if `friction`),
+    - `twist` (3,) [rad] per segment group (tied over the 3 segments' routings),
+    - `base_rotation` (3,) [rad], `base_translation` (3,) [m], `marker_offset` (3,) [m].
+    """
+    from .._calibrate import MountedModel
+
+    model = ftdcr_v4(steps_per_segment)
+    if not friction:
+        model = eqx.tree_at(lambda m: m.friction, model, jnp.zeros(9))
+    system = MountedModel(model, marker_offset=np.array([0.0, 0.0, MARKER]))
+    # Per-tendon stiffness (a (9,) leaf; parts of one leaf cannot be tied).
+    params = {
+        "stiffness": lambda s: s.model.stiffness,
+        "offset": lambda s: s.model.offset,
+        "twist": lambda s: [seg.routing.twist for seg in s.model.robot.segments],
+        "base_rotation": lambda s: s.base_rotation,
+        "base_translation": lambda s: s.base_translation,
+        "marker_offset": lambda s: s.marker_offset,
+    }
+    bounds = {"stiffness": "positive"}
+    scales = {"offset": 1e-3, "twist": 0.1, "base_rotation": 0.05, "base_translation": 1e-3,
+              "marker_offset": 1e-3}
+    if friction:
+        params["friction"] = lambda s: s.model.friction
+        bounds["friction"] = (0.0, 1.0)
+    return system, params, bounds, scales
+
+
+def actuation(model, cases):
+    d = np.asarray(cases["tendon_displacements"], float)
+    s = np.asarray(cases.get("direction", np.zeros_like(d)), float)
+    if np.any(np.abs(s) > 1):
+        raise ValueError("case key 'direction' must lie in [-1, 1] (+1 pulling, -1 releasing).")
+    z = np.zeros_like(d)
+    n = d.shape[0]
+    return DisplacementLoads(d, z, s, np.zeros((n, 3)), np.zeros((n, 3)))
+
+
+def report(model, outputs):
+    return {
+        "tip_position": np.asarray(outputs.rod.tip_position),
+        "tip_rotation": np.asarray(outputs.rod.tip_rotation),
+        "disk_positions": np.asarray(outputs.rod.disk_frames[:, :, :3, 3]),
+        "tensions": np.asarray(outputs.tensions),
+    }
+
+
+def sample(model, n, seed):
+    rng = np.random.default_rng(seed)
+    # The recorded commands span about -10 mm (released) to +5 mm (pulled).
+    return {"tendon_displacements": rng.uniform(-2e-3, 4e-3, (n, 9)), "direction": np.zeros((n, 9))}
+
+
+def _preset():
+    from ._registry import CaseKey, Preset
+
+    return Preset(
+        name="ftdcr_v4",
+        summary="FTDCR v4 (opencr-mujoco data): 3 x 3 displacement-controlled tendons, 186.5 mm",
+        build=ftdcr_v4,
+        case_keys=(
+            CaseKey("tendon_displacements", 9, "m",
+                    "tendon k of segment k // 3, positive = pulled (the data's servo column order)"),
+            CaseKey("direction", 9, "-", "last motion of each tendon: +1 pull, -1 release, 0 none",
+                    default=0.0),
+        ),
+        actuation=actuation,
+        report=report,
+        report_help=(
+            '"tip_position": [x, y, z] [m]\n"tip_rotation": 3x3\n'
+            '"disk_positions": [[x, y, z], ...] [m]\n"tensions": per tendon [N]'
+        ),
+        tip_position=lambda outputs: outputs.rod.tip_position,
+        jacobian_key="tendon_displacements",
+        sample=sample,
+        sample_help="tendon displacements uniform in [-2, 4] mm, no friction direction",
+        shape=lambda outputs, i: (np.asarray(outputs.rod.node_positions[i]),
+                                  np.asarray(outputs.rod.disk_frames[i, :, :3, 3])),
+        model_type=DisplacementControlledRobot,
+    )
+
+
+FTDCR_V4 = _preset()
