@@ -224,9 +224,9 @@ def test_solid_spring_is_reported():
 
 
 def test_disc_past_rod_end_is_reported():
-    """With 24 N per wire the proximal wires drag the boundary disc below its slide
-    range (5 mm from its joint)."""
-    model = eqx.tree_at(lambda m: m.pretension_compression, SLIDING, jnp.asarray(0.030))
+    """With 32 N per wire the proximal wires drag the boundary disc below its slide
+    range (5 mm from its joint; 24 N brings it to 5.0 mm)."""
+    model = eqx.tree_at(lambda m: m.pretension_compression, SLIDING, jnp.asarray(0.040))
     s = solve(model, jnp.zeros(4))
     assert s.converged
     assert s.outputs.status & STATUS_DISC_PAST_ROD_END

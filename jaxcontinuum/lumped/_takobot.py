@@ -292,6 +292,23 @@ class TakoBot(AbstractEquilibriumModel):
         j = np.arange(1, self.num_units + 1)[:, None]
         return np.where(j <= self.num_proximal, np.arange(4, 8)[None], np.arange(4)[None])
 
+    @property
+    def _spring_mask(self) -> np.ndarray:
+        """(n, 8): whether a spring is fitted round eyelet column w in gap j. Dense masks
+        rather than gathers/scatters: under `jacfwd` (Newton's Jacobian) batched
+        scatters cost ~100x the residual on the CPU."""
+        mask = np.zeros((self.num_units, 8), bool)
+        np.put_along_axis(mask, self._spring_wire, True, axis=1)
+        return mask
+
+    def _selection(self, free: np.ndarray) -> np.ndarray:
+        """(n, k) 0/1 matrix placing k free unknowns into an n-vector (a matmul, not a
+        scatter, for the same reason)."""
+        idx = np.nonzero(free)[0]
+        e = np.zeros((self.num_units, idx.size))
+        e[idx, np.arange(idx.size)] = 1.0
+        return e
+
     # ---- scales and unknowns -------------------------------------------------------
 
     def _force_scale(self):
@@ -303,10 +320,10 @@ class TakoBot(AbstractEquilibriumModel):
         nt = int(self._twist_free.sum())
         tw = v[2 * n : 2 * n + nt]
         sl = v[2 * n + nt :]
-        twists = jnp.zeros(n, v.dtype).at[np.nonzero(self._twist_free)[0]].set(tw)
-        slides = jnp.full(n, self.reference_slide, v.dtype)
-        slides = slides.at[np.nonzero(self._slide_free)[0]].add(self.segment_length * sl)
-        slides = slides.at[n - 1].set(self.tip_offset)
+        twists = jnp.asarray(self._selection(self._twist_free), v.dtype) @ tw
+        fixed = jnp.where(np.arange(n) == n - 1, self.tip_offset, self.reference_slide)
+        slides = fixed.astype(v.dtype) + self.segment_length * (
+            jnp.asarray(self._selection(self._slide_free), v.dtype) @ sl)
         return tx, ty, twists, slides
 
     def _state(self, v) -> _State:
@@ -314,7 +331,8 @@ class TakoBot(AbstractEquilibriumModel):
         tx, ty, twists, slides = self._unpack(v)
         ry = _rot_y(ty)
         local = ry @ _rot_x(tx)  # eq. 1-3: R_y(theta_y) R_x(theta_x)
-        rods = jax.lax.associative_scan(jnp.matmul, local)
+        # A sequential scan: under `jacfwd` it is ~4x cheaper than `associative_scan`.
+        rods = jax.lax.scan(lambda r, q: (r @ q, r @ q), jnp.eye(3, dtype=v.dtype), local)[1]
         eye = jnp.eye(3, dtype=v.dtype)
         prev = jnp.concatenate([eye[None], rods[:-1]], 0)
         axis = rods[:, :, 2]
@@ -352,15 +370,18 @@ class TakoBot(AbstractEquilibriumModel):
         tension = 0.5 * self.pretension_stiffness * compression  # eq. 13
         return tension, compression, paths, lengths
 
-    def _spring_chords(self, st: _State):
-        idx = self._spring_wire
-        return jnp.take_along_axis(st.chords, jnp.asarray(idx)[..., None], axis=1)  # (n, 4, 3)
+    def _spring_lengths(self, lengths):
+        """(n, 4) spring lengths from the (n, 8) chord lengths: the proximal wires'
+        eyelets in the proximal section, the distal wires' in the distal one (static
+        slices, no gather)."""
+        proximal = (np.arange(1, self.num_units + 1) <= self.num_proximal)[:, None]
+        return jnp.where(proximal, lengths[:, 4:], lengths[:, :4])
 
     def energy(self, v: Float[Array, " v"], phi: Float[Array, "4"]) -> Float[Array, ""]:
         """Potential energy [J]: springs, pretension springs, gravity. Its gradient with
         respect to the unknowns is `-residual * k L^2` (see the module docstring)."""
         st = self._state(v)
-        g = jnp.linalg.norm(self._spring_chords(st), axis=-1)
+        g = self._spring_lengths(jnp.linalg.norm(st.chords, axis=-1))
         e_spring = 0.5 * self.spring_stiffness * jnp.sum((self.spring_free_length - g) ** 2)
         _, compression, _, _ = self._wire_forces(st, phi)
         e_wire = 0.5 * self.pretension_stiffness * jnp.sum(compression**2)
@@ -380,17 +401,12 @@ class TakoBot(AbstractEquilibriumModel):
         t = st.chords / lengths[..., None]
         # Wire w pulls eyelet (k, w) towards both neighbours: f (t_{k+1} - t_k); where it
         # ends only the incoming strand pulls (eq. 8); the base disc's load is not used.
-        tw = jnp.where(present[..., None], t, 0.0) * tension[None, :, None]
-        zero = jnp.zeros((1, 8, 3), dtype)
-        eyelet_force = jnp.concatenate([tw, zero], 0) - jnp.concatenate([zero, tw], 0)
         # Springs (eq. 10) push the two discs of their gap apart along the chord.
-        sc = self._spring_chords(st)
-        sg = jnp.linalg.norm(sc, axis=-1)
-        push = (self.spring_stiffness * (self.spring_free_length - sg))[..., None] * sc / sg[..., None]
-        idx = jnp.asarray(self._spring_wire)
-        rows = jnp.arange(n)[:, None]
-        eyelet_force = eyelet_force.at[rows + 1, idx].add(push)
-        eyelet_force = eyelet_force.at[rows, idx].add(-push)
+        push = jnp.where(self._spring_mask, self.spring_stiffness * (self.spring_free_length - lengths), 0.0)
+        # Per gap: the pull on its lower eyelet (the upper one gets the opposite).
+        pull = (jnp.where(present, tension[None, :], 0.0) - push)[..., None] * t
+        zero = jnp.zeros((1, 8, 3), dtype)
+        eyelet_force = jnp.concatenate([pull, zero], 0) - jnp.concatenate([zero, pull], 0)
         weight = self.disc_mass * self.gravity
         weights = jnp.broadcast_to(weight, (n + 1, 3)).at[-1].add(self.payload * self.gravity)
         force = eyelet_force.sum(1) + weights
@@ -410,8 +426,10 @@ class TakoBot(AbstractEquilibriumModel):
         f_tot = force + w_rod
         m_tot = moment + jnp.cross(mids, w_rod)
         # Reverse cumulative sums: the loads of everything distal to joint i.
-        f_dist = jnp.flip(jnp.cumsum(jnp.flip(f_tot, 0), 0), 0)
-        m_dist = jnp.flip(jnp.cumsum(jnp.flip(m_tot, 0), 0), 0)
+        # (as a product with the upper-triangular ones matrix: BLAS, fast under jacfwd).
+        upper = jnp.asarray(np.triu(np.ones((self.num_units, self.num_units))), v.dtype)
+        f_dist = upper @ f_tot
+        m_dist = upper @ m_tot
         m_joint = m_dist - jnp.cross(st.joints, f_dist)
         axis_y = st.prev[:, :, 1]  # R_{i-1} e_y
         axis_x = (st.prev @ _rot_y(st.theta_y))[:, :, 0]  # R_{i-1} R_y e_x
@@ -429,8 +447,9 @@ class TakoBot(AbstractEquilibriumModel):
         q_x, q_y, q_twist, q_slide = self._generalised_forces(v, phi)
         fs = self._force_scale()
         ms = fs * self.segment_length
-        parts = [q_x / ms, q_y / ms, q_twist[np.nonzero(self._twist_free)[0]] / ms,
-                 q_slide[np.nonzero(self._slide_free)[0]] / fs]
+        et = jnp.asarray(self._selection(self._twist_free), v.dtype)
+        es = jnp.asarray(self._selection(self._slide_free), v.dtype)
+        parts = [q_x / ms, q_y / ms, (q_twist @ et) / ms, (q_slide @ es) / fs]
         return jnp.concatenate(parts)
 
     def initial_guess(self, phi):
@@ -448,7 +467,7 @@ class TakoBot(AbstractEquilibriumModel):
     def outputs(self, v, phi) -> TakoBotOutputs:
         st = self._state(v)
         tension, _, paths, _ = self._wire_forces(st, phi)
-        sg = jnp.linalg.norm(self._spring_chords(st), axis=-1)
+        sg = self._spring_lengths(jnp.linalg.norm(st.chords, axis=-1))
         spring = self.spring_stiffness * (self.spring_free_length - sg)
         torque = jnp.zeros(4, v.dtype).at[WIRE_MOTOR].add(WIRE_SIGN * tension) * self.lead / (2 * jnp.pi)
         free = jnp.asarray(self._slide_free)
