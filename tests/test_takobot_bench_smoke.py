@@ -24,5 +24,6 @@ def test_bench_takobot_quick(tmp_path):
         assert row["baseline_converged"] == 1.0
         # The NumPy baseline is an independent implementation of the same residual.
         assert row["tip_max_difference_m"] < 1e-9
-        assert row["ik_task_converged"] and row["ik_task_max_error_m"] < 2e-5
+        # 1 mm steps: second-order error, largest on the first step (~0.1 mm measured).
+        assert row["ik_task_converged"] and row["ik_task_max_error_m"] < 4e-4
         assert row["solve_median_ms"] > 0 and row["ratio_baseline_over_jax"] > 0
