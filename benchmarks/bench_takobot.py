@@ -141,7 +141,8 @@ def main(argv=None):
             row["ik_task_converged"] = bool(path.converged.all())
         # Compiled temporaries of the solve (XLA's own accounting), if available.
         try:
-            mem = solve.lower(model, phi0, guess).compile().memory_analysis()
+            lowered = jax.jit(lambda f, g: jc.solve(model, f, guess=g)).lower(phi0, guess)
+            mem = lowered.compile().memory_analysis()
             row["solve_temp_bytes"] = int(mem.temp_size_in_bytes)
         except Exception as e:  # noqa: BLE001 - best effort, backend dependent
             row["solve_temp_bytes"] = None
