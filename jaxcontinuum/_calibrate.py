@@ -279,6 +279,26 @@ def _initial_guess(model, phi):
     return jax.vmap(model.initial_guess)(phi)
 
 
+def predict_chunked(system, plist, keep, z, phi, chunk, steps):
+    """Predictions and convergence flags of every sample of `phi` with the parameters `z`,
+    in chunks of `chunk` samples (the last one padded by repetition) so that the compiled
+    function of the fit (same shapes and static arguments) is reused."""
+    m = _batch_size(phi)
+    preds, oks = [], []
+    for a in range(0, m, chunk):
+        idx = np.arange(a, a + chunk) % m
+        part = jtu.tree_map(lambda x: jnp.asarray(x)[idx], phi)
+        guess = _initial_guess(system.model, part)
+        _, pred, _, ok = _residuals(
+            system, plist, keep, jnp.asarray(z), part, guess, np.zeros((chunk, 3)),
+            np.ones(chunk), steps,
+        )
+        take = min(chunk, m - a)
+        preds.append(np.asarray(pred)[:take])
+        oks.append(np.asarray(ok)[:take])
+    return np.concatenate(preds), np.concatenate(oks)
+
+
 def _per_pattern(pred, meas, patterns):
     if patterns is None:
         return {}
@@ -547,12 +567,7 @@ def calibrate(
     if val is not None:
         vin, vmeas = val
         vmeas = np.asarray(vmeas, float)
-        vguess = _initial_guess(fitted.model, vin)
-        nv = _batch_size(vin)
-        _, pred_val, _, ok_val = _residuals(
-            fitted, plist, tuple(False for _ in plist), jnp.zeros(0), vin, vguess, vmeas,
-            np.ones(nv), steps,
-        )
+        pred_val, ok_val = predict_chunked(system, plist, keep, z, vin, n, steps)
         pred_val, ok_val = np.asarray(pred_val), np.asarray(ok_val)
         result_val = 1e3 * aligned_rmse(pred_val[ok_val], vmeas[ok_val])
         per["val"] = _per_pattern(pred_val, vmeas, val_patterns)

@@ -191,3 +191,18 @@ def _preset():
 
 
 FTDCR_V4 = _preset()
+
+
+def ftdcr_v4_loads(data, friction: bool = True) -> DisplacementLoads:
+    """The batched actuation of a `MotionData` recording of this robot: its tendon
+    displacements [m] and, for the friction law, the direction of each tendon's last
+    motion from the previous row (`jaxcontinuum._data.motion_direction`; rows must be in
+    recorded order; zero if `friction` is False)."""
+    from .._data import motion_direction
+
+    d = np.asarray(data.inputs, float)
+    if d.ndim != 2 or d.shape[1] != 9:
+        raise ValueError(f"FTDCR v4 needs 9 tendon displacements per sample, got shape {d.shape}.")
+    s = motion_direction(d) if friction else np.zeros_like(d)
+    n = d.shape[0]
+    return DisplacementLoads(d, np.zeros_like(d), s, np.zeros((n, 3)), np.zeros((n, 3)))

@@ -1,0 +1,27 @@
+"""Smoke run of `benchmarks/bench_calibration.py --quick` (slow: compiles the 3-segment
+FTDCR v4 solve and its parameter Jacobian; needs ../shared/data)."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+BENCH = Path(__file__).resolve().parent.parent / "benchmarks" / "bench_calibration.py"
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "opencr-ftdcr-v4"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not DATA.exists(), reason=f"opencr-ftdcr-v4 data not found at {DATA}")
+def test_bench_calibration_quick(tmp_path):
+    spec = importlib.util.spec_from_file_location("bench_calibration", BENCH)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = tmp_path / "bench.json"
+    mod.main(["--quick", "--out", str(out)])
+    data = json.loads(out.read_text())
+    assert data["config"]["quick"]
+    lm, powell = data["lm"], data["powell"]
+    # Even two LM iterations on 12 samples beat the prior (tens of mm) on train.
+    assert 0 < lm["train_rmse_mm"] < 20.0
+    assert lm["val_rmse_mm"] > 0 and powell["val_rmse_mm"] > 0 and powell["evaluations"] > 1
