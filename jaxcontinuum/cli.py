@@ -27,6 +27,7 @@ import jax.tree_util as jtu
 import numpy as np
 
 from . import __version__, presets
+from ._bigsweep import _Sharded
 from ._equilibrium import solve
 from ._sweep import compiled_chunk_size, host_arrays, iter_solve, solve_batch
 from .io import load_robot
@@ -82,7 +83,10 @@ def _format_seconds(seconds: float) -> str:
 def _json_array(x) -> list:
     """A nested list of floats, with `null` for non-finite entries: strict JSON has no
     NaN or Infinity, and a failed solve may leave some (e.g. an infinite residual)."""
-    x = np.asarray(x, dtype=float)
+    x = np.asarray(x)
+    if x.dtype == bool:
+        return x.tolist()  # true / false, not 1.0 / 0.0
+    x = x.astype(float)
     obj = x.astype(object)
     obj[~np.isfinite(x)] = None
     return obj.tolist()
@@ -429,7 +433,9 @@ def _cmd_workspace(args) -> int:
     with _AtomicFile(out_dir / "workspace.npz", "wb") as npz, _AtomicFile(out_dir / "workspace.png", "wb") as png:
         start = time.perf_counter()
         progress = _Progress(n)
-        for lo, hi, sol in iter_solve(robot, phi, args.chunk_size):
+        # Every chunk is split over all local devices (one on a plain CPU machine).
+        place = _Sharded(jax.local_devices())
+        for lo, hi, sol in iter_solve(robot, phi, size, pad_to=size, place=place):
             tips[lo:hi] = preset.report(robot, sol.outputs)["tip_position"]
             converged[lo:hi] = np.asarray(sol.converged)
             residual[lo:hi] = sol.residual
@@ -476,6 +482,44 @@ def _cmd_presets(args) -> int:
     width = max(map(len, presets.PRESETS))
     for name in sorted(presets.PRESETS):
         print(f"{name:<{width}}  {presets.PRESETS[name].summary}")
+    return 0
+
+
+# ---- draw ----------------------------------------------------------------------------
+
+
+def _cmd_draw(args) -> int:
+    from .plot import draw_robots, robot_drawing
+
+    robot, preset, label = _robot(args.robot)
+    num, cases = _read_cases(args.input, robot, preset, label)
+    if num == 0:
+        raise _UsageError(f"{str(args.input)!r} has no cases to draw.")
+    if num > 20:
+        raise _UsageError(f"{num} cases: draw at most 20 shapes in one picture.")
+    if preset.drawing is None and preset.shape is None:
+        raise _UsageError(f"{label} cannot be drawn yet.")
+    phi = _actuation(robot, preset, cases, label)
+    with _AtomicFile(args.output, "wb") as png:
+        print(f"Solving {num} case(s) of {label} to draw them (compiles first)...", flush=True)
+        sol = solve_batch(robot, phi, chunk_size=8)
+        converged = np.asarray(sol.converged)
+        shapes = []
+        for i in range(num):
+            if not converged[i]:
+                continue
+            if preset.drawing is not None:
+                shape = preset.drawing(robot, sol.outputs, i)
+            else:
+                backbone, _ = preset.shape(sol.outputs, i)
+                shape = robot_drawing(backbone)
+            shape["label"] = f"case {i}"
+            shapes.append(shape)
+        if not shapes:
+            raise _UsageError("no case converged; nothing to draw.")
+        draw_robots(shapes, png, title=args.title or f"{label}: {len(shapes)} of {num} case(s)")
+    skipped = num - len(shapes)
+    print(f"drew {len(shapes)} shape(s) of {label} to {args.output}" + (f" ({skipped} not converged, left out)" if skipped else ""))
     return 0
 
 
@@ -658,6 +702,23 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--shapes", type=_positive_int, default=5, metavar="K",
                    help="robot shapes drawn in the picture (default: %(default)s)")
     p.set_defaults(run=_cmd_workspace)
+
+    p = sub.add_parser(
+        "draw",
+        help="solve a few load cases and draw the robot shapes to a PNG",
+        description=_fill(
+            "Solve the cases of CASES.json (the keys of `solve`) and draw every converged "
+            "shape in one 3D picture: backbone, disks as discs, tendons through their "
+            "eyelets; axes in mm, equal scales."
+        ),
+        epilog=_UNITS,
+        formatter_class=fmt,
+    )
+    p.add_argument("robot", metavar="ROBOT", help=_ROBOT_HELP)
+    p.add_argument("--input", "-i", required=True, metavar="CASES.json", help="the cases (at most 20)")
+    p.add_argument("--output", "-o", required=True, metavar="PICTURE.png", help="the PNG to write")
+    p.add_argument("--title", default=None, help="the picture's title")
+    p.set_defaults(run=_cmd_draw)
 
     p = sub.add_parser(
         "robot",

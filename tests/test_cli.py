@@ -330,3 +330,26 @@ def test_robot_file_errors(tmp_path, capsys):
     assert main(["robot", ROBOT, "-o", str(tmp_path / "robot.yaml")]) == 2
     assert "give a .toml or .json" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_draw_command(tmp_path, robot, capsys):
+    cases = _write_cases(tmp_path / "cases.json", GOOD_CASES[:2] + [FAILING_CASE])
+    png = tmp_path / "shapes.png"
+    assert main(["draw", ROBOT, "-i", str(cases), "-o", str(png)]) == 0
+    assert png.read_bytes().startswith(b"\x89PNG\r\n\x1a\n")
+    assert "drew 2 shape(s)" in capsys.readouterr().out  # the failing case is left out
+    # The drawing's eyelets: tendon 1 (at +y, 10 mm) on the base disk; tendons 1-3 end
+    # at the end of segment 1, so they are absent (NaN) on the tip disk.
+    from jaxcontinuum.presets._rao2021 import rod_drawing
+
+    sol = jc.solve_batch(robot, _loads_batch(GOOD_CASES[:1]), chunk_size=8)
+    d = rod_drawing(robot, sol.outputs, 0)
+    np.testing.assert_allclose(d["eyelets"][0, 0], [0.0, 0.01, 0.0], atol=1e-15)
+    assert np.isnan(d["eyelets"][-1, :3]).all() and np.isfinite(d["eyelets"][-1, 3:]).all()
+    assert d["frames"].shape == (robot.num_disks, 4, 4)
+
+
+def _loads_batch(cases):
+    loads = [_loads(c) for c in cases]
+    return jc.RodLoads(*(np.stack([np.asarray(getattr(x, k)) for x in loads])
+                         for k in ("tensions", "tip_force", "tip_moment")))

@@ -135,6 +135,31 @@ def rod_shape(outputs, i):
     return outputs.node_positions[i], outputs.disk_frames[i, :, :3, 3]
 
 
+def rod_drawing(robot, outputs, i):
+    """Backbone, disks and tendon eyelets of case `i` of a `TendonRobot`'s outputs."""
+    from ..plot import robot_drawing
+    from ..rod import FlexibleSegment
+
+    frames = np.asarray(outputs.disk_frames[i])
+    # Disk k sits in flexible segment j at local arc length s (the base disk: j = 0, s = 0).
+    where = [(0, robot.segments[0], 0.0)]
+    radii = [robot.segments[0].disk_radius]
+    for j, seg in enumerate(robot.segments):
+        if isinstance(seg, FlexibleSegment):
+            for k in range(seg.num_disks):
+                where.append((j, seg, float(seg.length) * (k + 1) / seg.num_disks))
+                radii.append(seg.disk_radius)
+    termination = np.asarray(robot.termination)
+    eyelets = np.full((len(where), robot.num_tendons, 3), np.nan)
+    for k, (j, seg, s) in enumerate(where):
+        offsets = np.asarray(seg.routing.offsets(jnp.asarray(s)))
+        present = j <= termination
+        world = offsets @ frames[k, :3, :3].T + frames[k, :3, 3]
+        eyelets[k, present] = world[present]
+    radius = None if any(r is None for r in radii) else np.asarray([float(r) for r in radii])
+    return robot_drawing(np.asarray(outputs.node_positions[i]), frames, radius, eyelets)
+
+
 def _rod_preset(name, summary, build):
     from ._registry import Preset
 
@@ -154,6 +179,7 @@ def _rod_preset(name, summary, build):
             "in [0, max_tension] of the robot; no tip load"
         ),
         shape=rod_shape,
+        drawing=rod_drawing,
         model_type=TendonRobot,
     )
 

@@ -51,7 +51,9 @@ class Preset:
       a float64 NumPy array of shape `(batch, size)` (`(batch,)` for scalar keys), with
       defaults filled in and `minimum` checked; returns the model's actuation pytree with
       a leading batch axis on every array leaf. May raise `ValueError` with a message
-      naming the case and key for inputs the model rejects.
+      naming the case and key for inputs the model rejects. Write it with `jax.numpy`:
+      `--jacobian` also calls it on *traced* arrays (batch 1) to differentiate through it,
+      so NumPy-only checks must be skipped for tracers.
     - `report`: `report(model, outputs) -> dict[str, np.ndarray]`, from the *batched*
       outputs (NumPy, batch axis first) to the arrays written per case, each with the
       batch axis first, in SI units.
@@ -62,6 +64,9 @@ class Preset:
     - `sample`: `sample(model, n, seed) -> cases` (the same dict as `actuation` takes) of
       reproducible random actuations for `workspace`, or `None`.
     - `sample_help`: one line on how `sample` draws.
+    - `drawing`: `drawing(model, outputs, i) -> dict` (see `plot.robot_drawing`: backbone,
+      disk frames, disk radius, tendon eyelets) of case `i` of batched outputs, for
+      `jaxcontinuum draw`; `None` to draw `shape` only.
     - `model_type`: the model class this preset drives (robot files of that class use
       this preset's load cases by default), or `None`.
     - `shape`: `shape(outputs, i) -> (backbone (k, 3), disks (d, 3))` of batched outputs,
@@ -80,4 +85,5 @@ class Preset:
     sample: Callable[[Any, int, int], dict[str, np.ndarray]] | None = None
     sample_help: str = ""
     shape: Callable[[Any, int], tuple[np.ndarray, np.ndarray]] | None = None
+    drawing: Callable[[Any, Any, int], dict] | None = None
     model_type: type | None = None
