@@ -193,10 +193,11 @@ class _Param(eqx.Module):
         return self.x0 + self.scale * z
 
     def z0(self):
+        """The unconstrained coordinates of the prior (works traced and eager)."""
         if self.kind == "bounded":
-            u = (np.asarray(self.x0) - np.asarray(self.lo)) / (np.asarray(self.hi) - np.asarray(self.lo))
-            return np.log(u / (1 - u)).ravel()
-        return np.zeros(int(np.prod(self.shape)))
+            u = (jnp.asarray(self.x0) - self.lo) / (self.hi - self.lo)
+            return jnp.log(u / (1 - u)).ravel()
+        return jnp.zeros(int(np.prod(self.shape)), jnp.result_type(float))
 
 
 def _make_params(system, params, bounds, scales):
@@ -225,14 +226,17 @@ def _make_params(system, params, bounds, scales):
 
 
 def _apply(system, plist, z, keep):
-    """`system` with the kept parameters set from the flat vector `z` (over kept ones)."""
+    """`system` with the kept parameter entries set from the flat vector `z` (over kept
+    entries; `keep[j]` is a static tuple of booleans per entry of parameter `j`; entries
+    not kept stay at their prior)."""
     i = 0
     for p, k in zip(plist, keep):
-        if not k:
+        kidx = np.nonzero(np.asarray(k, bool))[0]
+        if kidx.size == 0:
             continue
-        n = int(np.prod(p.shape))
-        x = p.value(z[i : i + n])
-        i += n
+        zp = p.z0().at[kidx].set(z[i : i + kidx.size])
+        x = p.value(zp)
+        i += kidx.size
         system = eqx.tree_at(
             lambda s, p=p: tuple(_leaves(p.where, s)), system, tuple(x for _ in range(p.count))
         )
@@ -398,8 +402,8 @@ def calibrate(
     steps = (max_steps, max_continuation_steps)
     log = print if verbose else (lambda *a, **k: None)
 
-    keep = tuple(True for _ in plist)
-    z = jnp.asarray(np.concatenate([p.z0() for p in plist]))
+    keep = tuple((True,) * n_ for n_ in sizes)
+    z = jnp.asarray(np.concatenate([np.asarray(p.z0()) for p in plist]))
     weights = np.ones(n)
     guess = _initial_guess(system.model, inputs)
 
@@ -413,36 +417,38 @@ def calibrate(
         weights = weights * ok
     unidentifiable = {}
     owner = np.repeat(np.arange(len(plist)), sizes)
+    entry = np.concatenate([np.arange(n_) for n_ in sizes])
+
+    def label(c):
+        p = plist[owner[c]]
+        return p.name if sizes[owner[c]] == 1 else f"{p.name}[{entry[c]}]"
+
     cols = np.linalg.norm(jac * weights.repeat(3)[:, None], axis=0)
     ref = cols.max() if cols.size else 0.0
-    keep = [True] * len(plist)
-    for j, p in enumerate(plist):
-        cj = cols[owner == j]
-        if ref == 0 or np.all(cj <= effect_tol * ref):
-            keep[j] = False
-            unidentifiable[p.name] = "no effect on the measured points"
-    while True:
-        sel = np.array([keep[o] for o in owner])
-        if not sel.any():
-            break
-        jk = jac[:, sel] / np.maximum(cols[sel], 1e-300)
+    sel = np.ones(total, bool)
+    for c in range(total):
+        if ref == 0 or cols[c] <= effect_tol * ref:
+            sel[c] = False
+            unidentifiable[label(c)] = "no effect on the measured points"
+    while sel.any():
+        cidx = np.nonzero(sel)[0]
+        jk = jac[:, cidx] / np.maximum(cols[cidx], 1e-300)
         _, sv, vt = np.linalg.svd(jk, full_matrices=False)
         if sv[-1] >= rcond * sv[0]:
             break
-        worst = np.argmax(np.abs(vt[-1]))
-        j = owner[np.nonzero(sel)[0][worst]]
-        keep[j] = False
-        unidentifiable[plist[j].name] = (
+        worst = cidx[np.argmax(np.abs(vt[-1]))]
+        sel[worst] = False
+        unidentifiable[label(worst)] = (
             f"not separable from the other parameters (singular value ratio {sv[-1] / sv[0]:.1e})"
         )
     for name in unidentifiable:
         log(f"  {name}: unidentifiable ({unidentifiable[name]}); kept at its prior")
-    keep = tuple(keep)
-    sel = np.array([keep[o] for o in owner])
+    # Entries left out are held at their prior by the host-side step (the compiled
+    # functions keep every entry, so nothing recompiles).
     if not sel.any():
         raise ValueError("no parameter has an identifiable effect on the data.")
-    z = z[sel]
-    jac = jac[:, sel]
+    sidx = np.nonzero(sel)[0]
+    z = np.asarray(z, float)
     r = np.asarray(r)
 
     history = []
@@ -452,20 +458,22 @@ def calibrate(
         cost = 0.5 * float(np.sum(r**2))
         for it in range(max_iterations):
             if loss != "linear":
-                w_new = _robust_weights(r / np.repeat(weights, 3), loss, loss_scale) * (weights > 0)
-                r = r / np.repeat(np.where(weights > 0, weights, 1), 3) * np.repeat(w_new, 3)
-                jac = jac / np.repeat(np.where(weights > 0, weights, 1), 3)[:, None] * np.repeat(w_new, 3)[:, None]
+                safe = np.repeat(np.where(weights > 0, weights, 1.0), 3)
+                w_new = _robust_weights(r / safe, loss, loss_scale) * (weights > 0)
+                r = r / safe * np.repeat(w_new, 3)
+                jac = jac / safe[:, None] * np.repeat(w_new, 3)[:, None]
                 weights = w_new
                 cost = 0.5 * float(np.sum(r**2))
-            a = jac.T @ jac
-            g = jac.T @ r
+            js = jac[:, sidx]
+            a = js.T @ js
+            g = js.T @ r
             d = np.maximum(np.diag(a), 1e-12 * max(np.diag(a).max(), 1e-300))
             improved = False
             for _ in range(10):
-                dz = -np.linalg.solve(a + lam * np.diag(d), g)
-                z_try = z + dz
+                z_try = z.copy()
+                z_try[sidx] += -np.linalg.solve(a + lam * np.diag(d), g)
                 r_try, _, g_try, ok_try = _residuals(
-                    system, plist, keep, z_try, inputs, guess, measured, weights, steps
+                    system, plist, keep, jnp.asarray(z_try), inputs, guess, measured, weights, steps
                 )
                 ok_try = np.asarray(ok_try)
                 r_try = np.asarray(r_try)
@@ -481,7 +489,7 @@ def calibrate(
             rel = (cost - cost_try) / max(cost, 1e-300)
             z = z_try
             jac, (r, pred, guess, ok) = _jacobian(
-                system, plist, keep, z, inputs, g_try, measured, weights, steps
+                system, plist, keep, jnp.asarray(z), inputs, g_try, measured, weights, steps
             )
             jac, r = np.asarray(jac), np.asarray(r)
             cost = 0.5 * float(np.sum(r**2))
@@ -495,23 +503,28 @@ def calibrate(
     elif method == "optimistix":
         import optimistix as optx
 
-        def fn(zz, args):
-            return _residuals(system, plist, keep, zz, inputs, args, measured, weights, steps)[0]
+        z_all = jnp.asarray(z)
+
+        def fn(zk, args):
+            zf = z_all.at[sidx].set(zk)
+            return _residuals(system, plist, keep, zf, inputs, args, measured, weights, steps)[0]
 
         sol = optx.least_squares(
-            fn, optx.LevenbergMarquardt(rtol=ftol, atol=1e-12), z, args=guess,
+            fn, optx.LevenbergMarquardt(rtol=ftol, atol=1e-12), z_all[sidx], args=guess,
             max_steps=max_iterations, throw=False,
         )
-        z = sol.value
+        z = np.asarray(z_all.at[sidx].set(sol.value))
         iterations = int(sol.stats["num_steps"])
-        jac, (r, pred, guess, ok) = _jacobian(system, plist, keep, z, inputs, guess, measured, weights, steps)
+        jac, (r, pred, guess, ok) = _jacobian(system, plist, keep, jnp.asarray(z), inputs, guess, measured, weights, steps)
         jac, r = np.asarray(jac), np.asarray(r)
         log(f"  optimistix LM: {iterations} steps, cost {0.5 * float(np.sum(r ** 2)):.4e}")
     elif method == "optax":
         import optax
 
         opt = optimizer if optimizer is not None else optax.adam(0.05)
-        state = opt.init(z)
+        zj = jnp.asarray(z)
+        state = opt.init(zj)
+        mask = jnp.asarray(sel, zj.dtype)
 
         @eqx.filter_jit
         def loss_grad(zz, gs):
@@ -522,9 +535,9 @@ def calibrate(
             return jax.value_and_grad(f, has_aux=True)(zz)
 
         for it in range(max_iterations):
-            (val_, guess), gz = loss_grad(z, guess)
-            upd, state = opt.update(gz, state, z)
-            z = z + upd
+            (val_, guess), gz = loss_grad(zj, guess)
+            upd, state = opt.update(gz * mask, state, zj)
+            zj = zj + upd * mask
             iterations = it + 1
             elapsed = time.perf_counter() - t_start
             history.append((it + 1, float(val_) * n, 0.0, elapsed))
@@ -532,32 +545,33 @@ def calibrate(
                 log(f"  step {it + 1}: cost {float(val_) * n:.4e} m^2, {elapsed:.1f} s")
             if time_limit is not None and elapsed > time_limit:
                 break
-        jac, (r, pred, guess, ok) = _jacobian(system, plist, keep, z, inputs, guess, measured, weights, steps)
+        z = np.asarray(zj)
+        jac, (r, pred, guess, ok) = _jacobian(system, plist, keep, zj, inputs, guess, measured, weights, steps)
         jac, r = np.asarray(jac), np.asarray(r)
     else:
         raise ValueError(f"method must be 'lm', 'optimistix' or 'optax', got {method!r}.")
 
-    # Standard errors by the delta method.
+    # Standard errors by the delta method, over the fitted entries.
+    js = jac[:, sidx]
     m_eff = 3 * int((weights > 0).sum())
-    dof = max(m_eff - jac.shape[1], 1)
+    dof = max(m_eff - sidx.size, 1)
     s2 = float(np.sum(r**2)) / dof
-    cov = s2 * np.linalg.pinv(jac.T @ jac)
-    sd_z = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    cov_s = s2 * np.linalg.pinv(js.T @ js)
+    cov = np.zeros((total, total))
+    cov[np.ix_(sidx, sidx)] = cov_s
     fitted = _apply(system, plist, jnp.asarray(z), keep)
     values, initial, std = {}, {}, {}
     i = 0
-    for p, k in zip(plist, keep):
+    for j, p in enumerate(plist):
+        nn = sizes[j]
         initial[p.name] = np.asarray(p.x0)
-        if not k:
-            values[p.name] = np.asarray(p.x0)
-            std[p.name] = np.full(p.shape, np.nan)
-            continue
-        nn = int(np.prod(p.shape))
         zz = jnp.asarray(z[i : i + nn])
-        x = p.value(zz)
-        dxdz = jax.jacfwd(lambda q: p.value(q).ravel())(zz)
-        values[p.name] = np.asarray(x)
-        std[p.name] = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", np.asarray(dxdz), cov[i : i + nn, i : i + nn], np.asarray(dxdz)), 0.0)).reshape(p.shape)
+        dxdz = np.asarray(jax.jacfwd(lambda q, p=p: p.value(q).ravel())(zz))
+        values[p.name] = np.asarray(p.value(zz))
+        var = np.einsum("ij,jk,ik->i", dxdz, cov[i : i + nn, i : i + nn], dxdz)
+        se = np.sqrt(np.maximum(var, 0.0))
+        se[~sel[i : i + nn]] = np.nan
+        std[p.name] = se.reshape(p.shape)
         i += nn
     pred = np.asarray(pred)
     ok = np.asarray(ok)

@@ -90,7 +90,7 @@ def test_rod_recovery_within_standard_errors(rod_fit):
 def test_loss_gradient_vs_central_differences(rod_fit):
     _, start, phi, meas, _ = rod_fit
     plist = _make_params(start, ROD_PARAMS, ROD_BOUNDS, ROD_SCALES)
-    keep = (True,) * len(plist)
+    keep = tuple((True,) * int(np.prod(p.shape)) for p in plist)  # as calibrate passes it
     z = jnp.asarray(0.1 * np.random.default_rng(3).standard_normal(9))
     guess = jax.vmap(start.model.initial_guess)(phi)
     w = np.ones(meas.shape[0])
@@ -101,7 +101,11 @@ def test_loss_gradient_vs_central_differences(rod_fit):
         rr = _residuals(start, plist, keep, jnp.asarray(zz), phi, guess, meas, w, (16, 8))[0]
         return 0.5 * float(np.sum(np.asarray(rr) ** 2))
 
-    h = 1e-5  # z is dimensionless (log / scaled); truncation ~h^2, rounding ~1e-16/h
+    # z is dimensionless (log / scaled by 1 mm). h = 1e-4: truncation ~h^2 ~ 1e-8 relative;
+    # the loss is evaluated at equilibria solved to a 1e-9 dimensionless residual, which
+    # perturbs it by ~|r| 1e-9 L and its difference quotient by ~1e-10 / h, below 1e-5 of
+    # the gradient here.
+    h = 1e-4
     for i in range(9):
         e = np.zeros(9)
         e[i] = h
@@ -115,7 +119,8 @@ def test_unidentifiable_parameter_is_reported(rod_fit):
     params = dict(ROD_PARAMS, friction=lambda s: s.model.friction)
     res = calibrate(start, phi, meas, params, bounds=dict(ROD_BOUNDS, friction=(-1.0, 1.0)),
                     scales=ROD_SCALES, max_iterations=1, verbose=False)
-    assert "friction" in res.unidentifiable
+    assert {"friction[0]", "friction[1]", "friction[2]"} <= set(res.unidentifiable)
+    assert all("no effect" in res.unidentifiable[f"friction[{i}]"] for i in range(3))
     assert np.all(np.isnan(res.std_errors["friction"]))
     np.testing.assert_array_equal(res.values["friction"], 0.0)
 
