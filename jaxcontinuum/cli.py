@@ -523,6 +523,122 @@ def _cmd_draw(args) -> int:
     return 0
 
 
+# ---- ik / optimise-trajectory --------------------------------------------------------
+
+
+def _read_targets_json(path):
+    try:
+        doc = json.loads(Path(path).read_text())
+    except OSError as e:
+        raise _UsageError(f"cannot read {str(path)!r}: {e.strerror}.") from None
+    except json.JSONDecodeError as e:
+        raise _UsageError(f"{str(path)!r} is not valid JSON: {e}.") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("targets"), list):
+        raise _UsageError(f'{str(path)!r} must hold {{"targets": [[x, y, z], ...]}} [m].')
+    try:
+        targets = np.asarray(doc["targets"], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise _UsageError(f"{str(path)!r}: targets must be a list of [x, y, z] (or [x, y]) numbers [m].") from None
+    return targets
+
+
+def _read_targets_csv(path):
+    try:
+        lines = Path(path).read_text().splitlines()
+    except OSError as e:
+        raise _UsageError(f"cannot read {str(path)!r}: {e.strerror}.") from None
+    if not lines:
+        raise _UsageError(f"{str(path)!r} is empty.")
+    header = [h.strip() for h in lines[0].split(",")]
+    if header not in (["x_m", "y_m"], ["x_m", "y_m", "z_m"]):
+        raise _UsageError(f"{str(path)!r}: the header must be x_m,y_m or x_m,y_m,z_m; got {lines[0]!r}.")
+    rows = []
+    for k, line in enumerate(lines[1:], start=2):
+        if not line.strip():
+            continue
+        try:
+            row = [float(x) for x in line.split(",")]
+        except ValueError:
+            raise _UsageError(f"{str(path)!r} line {k}: not numbers: {line!r}.") from None
+        if len(row) != len(header):
+            raise _UsageError(f"{str(path)!r} line {k}: {len(row)} values, expected {len(header)}.")
+        rows.append(row)
+    return np.asarray(rows, dtype=np.float64).reshape(-1, len(header))
+
+
+def _run_targets(args, targets, what):
+    from ._trajectory import optimise_trajectory
+
+    robot, preset, label = _robot(args.robot)
+    if preset.ik_bounds is None or preset.jacobian_key is None or preset.tip_position is None:
+        known = sorted(n for n, p in presets.PRESETS.items() if p.ik_bounds is not None)
+        raise _UsageError(f"{label} does not support {what}; robots that do: {', '.join(known)}.")
+    if targets.ndim != 2 or targets.shape[0] == 0 or targets.shape[1] not in (2, 3):
+        raise _UsageError(f"targets must be (n, 2) or (n, 3) tip positions [m], n >= 1; got shape {targets.shape}.")
+    if not np.all(np.isfinite(targets)):
+        bad = int(np.flatnonzero(~np.isfinite(targets).all(axis=1))[0])
+        raise _UsageError(f"target {bad} is not finite.")
+    keys = {k.name: k for k in preset.case_keys}
+    key = keys[preset.jacobian_key]
+    size = key.length(robot)
+    lower, upper = preset.ik_bounds(robot)
+    others = {k.name: np.full((1, k.length(robot)), k.default) for k in preset.case_keys
+              if k.name != key.name}
+    for name, k in keys.items():
+        if name != key.name and k.default is None:
+            raise _UsageError(f"{label}: case key {name!r} has no default; {what} cannot fill it.")
+        if k.scalar and name in others:
+            others[name] = others[name][:, 0]
+    m = targets.shape[1]
+
+    def make_actuation(x):
+        phi = preset.actuation(robot, {**others, key.name: x[None]})
+        return jtu.tree_map(lambda a: a[0], phi)
+
+    def output(outputs):
+        return preset.tip_position(outputs)[:m]
+
+    print(f"{what}: {targets.shape[0]} target(s) for {label} ({key.name}, {size} values "
+          f"[{key.unit}]); compiles first...", flush=True)
+    with _AtomicFile(args.output) as out:
+        res = optimise_trajectory(robot, targets, make_actuation, output, num_actuators=size,
+                                  lower=lower, upper=upper, pairs=preset.ik_pairs, tol=args.tol)
+        doc = {
+            "robot": label,
+            "actuation_key": key.name,
+            "unit": key.unit,
+            "tol_m": args.tol,
+            "results": [
+                {
+                    key.name: _json_array(res.actuation[i]),
+                    "target": _json_array(targets[i]),
+                    "achieved": _json_array(res.achieved[i]),
+                    "error": _json_float(res.error[i]),
+                    "reachable": bool(res.reachable[i]),
+                    "converged": bool(res.converged[i]),
+                }
+                for i in range(targets.shape[0])
+            ],
+        }
+        json.dump(doc, out, indent=2, allow_nan=False)
+        out.write("\n")
+    reached = int(np.sum(res.reachable))
+    print(f"{label}: {reached}/{targets.shape[0]} target(s) reached within {args.tol:g} m "
+          f"(max error {np.max(res.error):.3g} m); wrote {args.output}")
+    if reached < targets.shape[0]:
+        print(f"{_PROG} {args.command}: warning: {targets.shape[0] - reached} target(s) not reached; "
+              '"achieved" is the closest point found.', file=sys.stderr)
+    return 0
+
+
+def _cmd_ik(args) -> int:
+    return _run_targets(args, _read_targets_json(args.targets), "ik")
+
+
+def _cmd_trajectory(args) -> int:
+    return _run_targets(args, _read_targets_csv(args.trajectory), "optimise-trajectory")
+
+
 # ---- robot files ---------------------------------------------------------------------
 
 
@@ -719,6 +835,49 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--output", "-o", required=True, metavar="PICTURE.png", help="the PNG to write")
     p.add_argument("--title", default=None, help="the picture's title")
     p.set_defaults(run=_cmd_draw)
+
+    targets_help = (
+        "Each target is solved by projected Levenberg-Marquardt on the robot's actuation "
+        "(within its bounds; antagonistic pairs never pull together) with the Jacobian "
+        "through the equilibrium by the implicit function theorem, warm-started from the "
+        "previous target and restarted where a target is hard. Targets with 2 components "
+        "constrain the tip's x and y only. Unreachable targets are reported with the "
+        "closest point found, never silently."
+    )
+    targets_epilog = """\
+OUT.json: {"robot", "actuation_key", "unit", "tol_m",
+           "results": [{<actuation_key>: [...] [unit], "target": [m], "achieved": [m],
+                        "error": [m], "reachable": bool, "converged": bool}, ...]}
+
+""" + _UNITS
+    p = sub.add_parser(
+        "ik",
+        help="inverse kinematics: tip targets in, actuations out",
+        description=_fill("Find the actuation that puts the tip at each target of TARGETS.json "
+                          '({"targets": [[x, y, z], ...]} [m], in order). ' + targets_help),
+        epilog=targets_epilog,
+        formatter_class=fmt,
+    )
+    p.add_argument("robot", metavar="ROBOT", help=_ROBOT_HELP)
+    p.add_argument("--targets", "-t", required=True, metavar="TARGETS.json", help="tip targets [m]")
+    p.add_argument("--output", "-o", required=True, metavar="OUT.json", help="where to write the actuations")
+    p.add_argument("--tol", type=float, default=1e-6, metavar="M", help="tip error counted as reached [m] (default: %(default)s)")
+    p.set_defaults(run=_cmd_ik)
+
+    p = sub.add_parser(
+        "optimise-trajectory",
+        help="actuations along a tip trajectory from a CSV file",
+        description=_fill("Optimise the actuation at every point of a tip trajectory "
+                          "(TRAJ.csv with header x_m,y_m or x_m,y_m,z_m, one point per row, "
+                          "in order) [m]. " + targets_help),
+        epilog=targets_epilog,
+        formatter_class=fmt,
+    )
+    p.add_argument("robot", metavar="ROBOT", help=_ROBOT_HELP)
+    p.add_argument("--trajectory", "-t", required=True, metavar="TRAJ.csv", help="tip trajectory [m]")
+    p.add_argument("--output", "-o", required=True, metavar="OUT.json", help="where to write the actuations")
+    p.add_argument("--tol", type=float, default=1e-6, metavar="M", help="tip error counted as reached [m] (default: %(default)s)")
+    p.set_defaults(run=_cmd_trajectory)
 
     p = sub.add_parser(
         "robot",

@@ -180,6 +180,7 @@ def _rod_preset(name, summary, build):
         ),
         shape=rod_shape,
         drawing=rod_drawing,
+        ik_bounds=lambda robot: (0.0, np.asarray(robot.max_tension)),
         model_type=TendonRobot,
     )
 

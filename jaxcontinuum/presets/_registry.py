@@ -67,6 +67,10 @@ class Preset:
     - `drawing`: `drawing(model, outputs, i) -> dict` (see `plot.robot_drawing`: backbone,
       disk frames, disk radius, tendon eyelets) of case `i` of batched outputs, for
       `jaxcontinuum draw`; `None` to draw `shape` only.
+    - `ik_bounds`: `ik_bounds(model) -> (lower, upper)` bounds of the `jacobian_key`
+      entries for `jaxcontinuum ik` / `optimise-trajectory` (scalars or `(size,)`), or
+      `None` if those commands do not apply; `ik_pairs`: antagonistic pairs of entries
+      that never pull together (seed 003 eqs. 49-50).
     - `model_type`: the model class this preset drives (robot files of that class use
       this preset's load cases by default), or `None`.
     - `shape`: `shape(outputs, i) -> (backbone (k, 3), disks (d, 3))` of batched outputs,
@@ -86,4 +90,6 @@ class Preset:
     sample_help: str = ""
     shape: Callable[[Any, int], tuple[np.ndarray, np.ndarray]] | None = None
     drawing: Callable[[Any, Any, int], dict] | None = None
+    ik_bounds: Callable[[Any], tuple] | None = None
+    ik_pairs: tuple = ()
     model_type: type | None = None

@@ -12,6 +12,8 @@ Tendons are numbered as in the seed's eqs. 49-50: 1 and 4 are one antagonistic p
 2 at +y, 3 at -y (the dorsal/ventral pair, bending in y0-z0).
 """
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 # Materials.
@@ -149,17 +151,25 @@ def snake(
 def snake_actuation(robot, cases):
     from ..vertebra import VertebraLoads
 
-    t = np.asarray(cases["tensions"], dtype=float)
-    if np.any(t < 0):
-        bad = np.argwhere(t < 0)[0]
-        raise ValueError(
-            f"case {bad[0]}: tensions[{bad[1]}] = {t[tuple(bad)]} N; tendon tensions must be "
-            ">= 0 (a tendon cannot push)."
-        )
-    s = np.asarray(cases.get("friction_sign", np.ones(len(t))), dtype=float).reshape(-1)
-    if np.any(np.abs(s) > 1):
-        raise ValueError("friction_sign must be in [-1, 1] (+1 pulled, -1 released).")
-    return VertebraLoads(t, cases["tip_force"], cases["tip_moment"], s)
+    t = cases["tensions"]
+    s = cases.get("friction_sign")
+    if s is None:
+        s = jnp.ones(jnp.shape(t)[0])
+    # The command line also calls this on traced arrays (`--jacobian`, `ik`): the checks
+    # of concrete input are skipped for tracers.
+    if not isinstance(t, jax.core.Tracer):
+        t = np.asarray(t, dtype=float)
+        if np.any(t < 0):
+            bad = np.argwhere(t < 0)[0]
+            raise ValueError(
+                f"case {bad[0]}: tensions[{bad[1]}] = {t[tuple(bad)]} N; tendon tensions must be "
+                ">= 0 (a tendon cannot push)."
+            )
+    if not isinstance(s, jax.core.Tracer):
+        s = np.asarray(s, dtype=float).reshape(-1)
+        if np.any(np.abs(s) > 1):
+            raise ValueError("friction_sign must be in [-1, 1] (+1 pulled, -1 released).")
+    return VertebraLoads(t, cases["tip_force"], cases["tip_moment"], jnp.reshape(s, (-1,)))
 
 
 def snake_report(robot, outputs):
@@ -226,6 +236,9 @@ def _preset():
         report_help=_REPORT_HELP,
         tip_position=lambda outputs: outputs.tip_position,
         jacobian_key="tensions",
+        # The seed's optimisation bounds (eq. 54) and antagonistic pairs 1-4, 2-3 (eqs. 49-50).
+        ik_bounds=lambda robot: (0.0, MAX_TENSION),
+        ik_pairs=((0, 3), (1, 2)),
         sample=snake_sample,
         sample_help=(
             "per antagonistic pair, one tendon (at random) uniform in [0, 1.2] N, the other "

@@ -164,6 +164,8 @@ TAKOBOT = Preset(
     report_help=_REPORT_HELP,
     tip_position=lambda outputs: outputs.tip_position,
     jacobian_key="motor_angles",
+    # IK over the workspace-sampling range: every motor within +-6 revolutions.
+    ik_bounds=lambda model: (-SAMPLE_RANGE, SAMPLE_RANGE),
     sample=takobot_sample,
     sample_help="each motor uniform in [-6, 6] revolutions",
     shape=takobot_shape,
