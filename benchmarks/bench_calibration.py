@@ -10,7 +10,8 @@ In one process (float64, default JAX device):
 2. the gradient-free baseline the way opencr-mujoco calibrates: SciPy Powell on the same
    model and the same loss (our compiled batched prediction, so the model evaluation is
    identical), restarted from several starts (the prior, then priors perturbed by 20 %),
-   given the same wall time as the LM fit;
+   given the LM fit's wall time after its first iteration (both exclude compilation;
+   `--powell-time` overrides);
 3. both evaluated with the source's metric (tip RMSE after removing the mean offset, mm
    and % of 186.5 mm) on the training subset and on the whole validation file.
 
@@ -46,6 +47,9 @@ def main(argv=None):
     ap.add_argument("--iterations", type=int, default=None)
     ap.add_argument("--time-limit", type=float, default=None, help="seconds for the LM fit")
     ap.add_argument("--no-friction", action="store_true")
+    ap.add_argument("--powell-time", type=float, default=None,
+                    help="seconds for Powell (default: the LM fit's time after its first "
+                         "iteration, i.e. without compilation; 30 s with --quick)")
     ap.add_argument("--out", default=str(DEFAULT_OUT))
     args = ap.parse_args(argv)
 
@@ -108,7 +112,12 @@ def main(argv=None):
     best = (loss(z0), z0)
     start_t = time.perf_counter()
     starts = 0
-    budget = lm_seconds
+    if args.powell_time is not None:
+        budget = args.powell_time
+    elif quick:
+        budget = 30.0
+    else:
+        budget = max(lm_seconds - (first or 0.0), 30.0)
     while time.perf_counter() - start_t < budget:
         zs = z0 if starts == 0 else z0 + 0.2 * rng.standard_normal(z0.shape)
         starts += 1
