@@ -114,6 +114,7 @@ def test_pretension_offset(cases):
     assert abs(tau[2]) < 1e-12
 
 
+@pytest.mark.slow  # compiles forward mode through the vmapped IFT solve (~5 min loaded)
 def test_gradient_wrt_stiffness_and_displacement_vs_closed_form():
     """IFT gradients through the complementarity solve against the closed form's
     derivative (central differences of the closed form, step 1e-4 relative: error ~1e-8)."""
