@@ -66,7 +66,7 @@ def main(argv=None):
     from jaxcontinuum.presets._ftdcr_v4 import LENGTH, ftdcr_v4_calibration, ftdcr_v4_loads
 
     quick = args.quick
-    n = args.samples or (12 if quick else 96)
+    n = args.samples or (16 if quick else 96)
     iters = args.iterations or (2 if quick else 25)
     limit = args.time_limit or (60.0 if quick else 540.0)
     friction = not args.no_friction
@@ -107,7 +107,9 @@ def main(argv=None):
             return 1e3
         return float(np.sum(np.asarray(r) ** 2))
 
-    loss(z0)  # compile outside the budget (the LM's compile is inside its time: generous)
+    loss(z0)  # compile outside the budget
+    _, pred0, _, _ = _residuals(system, plist, keep, jnp.asarray(z0), phi_tr, guess, meas_tr, w, steps)
+    prior_train = 1e3 * aligned_rmse(np.asarray(pred0), meas_tr)
     rng = np.random.default_rng(0)
     best = (loss(z0), z0)
     start_t = time.perf_counter()
@@ -148,6 +150,7 @@ def main(argv=None):
                    "friction": friction, "device": str(jax.devices()[0]), "python": sys.version.split()[0],
                    "jax": jax.__version__, "machine": platform.machine(),
                    "note": "2 shared CPU cores under heavy load from other sessions"},
+        "prior": {"train_rmse_mm": prior_train},
         "lm": {"seconds_total": lm_seconds, "first_iteration_s_incl_compile": first,
                "seconds_per_iteration": per_iter, "iterations": res.num_iterations,
                "train_rmse_mm": res.train_rmse_mm, "val_rmse_mm": res.val_rmse_mm,
