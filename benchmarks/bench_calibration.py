@@ -93,7 +93,7 @@ def main(argv=None):
 
     # ---- SciPy Powell on the same model and loss, the same wall time --------------------
     plist = _make_params(system, params, bounds, scales)
-    keep = (True,) * len(plist)
+    keep = tuple((True,) * int(np.prod(p.shape)) for p in plist)
     steps = (16, 8)
     guess = jax.vmap(system.model.initial_guess)(phi_tr)
     w = np.ones(n)
