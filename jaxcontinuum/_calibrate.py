@@ -124,8 +124,9 @@ class CalibrationResult:
     - `values`, `initial`, `std_errors`: fitted values, priors and standard errors per
       parameter name (NumPy arrays in the parameter's SI units).
     - `unidentifiable`: `{name: reason}` of parameters left at their prior.
-    - `train_rmse_mm`, `val_rmse_mm`: mean-offset-aligned tip RMSE [mm] (`None` without
-      validation data); `train_rmse_raw_mm`: without alignment.
+    - `train_rmse_mm`, `val_rmse_mm`: mean-offset-aligned tip RMSE [mm] over the samples
+      whose equilibrium solve converged (`converged_*`; failed solves are excluded, count
+      them) (`None` without validation data); `train_rmse_raw_mm`: without alignment.
     - `per_pattern_mm`: `{"train": {pattern: rmse}, "val": {...}}` (aligned per pattern).
     - `predicted_train`, `predicted_val`: (N, 3) predictions [m].
     - `converged_train`, `converged_val`: per-sample equilibrium convergence.
@@ -152,8 +153,11 @@ class CalibrationResult:
 
     def summary(self) -> str:
         lines = [
-            f"train RMSE (mean-offset aligned): {self.train_rmse_mm:.3f} mm"
-            + (f"; val: {self.val_rmse_mm:.3f} mm" if self.val_rmse_mm is not None else ""),
+            f"train RMSE (mean-offset aligned): {self.train_rmse_mm:.3f} mm over "
+            f"{int(np.sum(self.converged_train))}/{len(self.converged_train)} converged solves"
+            + (f"; val: {self.val_rmse_mm:.3f} mm over {int(np.sum(self.converged_val))}/"
+               f"{len(self.converged_val)} converged solves (failed solves excluded)"
+               if self.val_rmse_mm is not None else ""),
             f"{self.num_iterations} iterations, {self.seconds:.1f} s",
         ]
         for name, value in self.values.items():
@@ -303,13 +307,17 @@ def predict_chunked(system, plist, keep, z, phi, chunk, steps):
     return np.concatenate(preds), np.concatenate(oks)
 
 
-def _per_pattern(pred, meas, patterns):
+def _per_pattern(pred, meas, patterns, ok):
+    """Aligned RMSE [mm] per pattern over the converged samples (NaN if none)."""
     if patterns is None:
         return {}
     patterns = np.asarray(patterns)
     out = {}
     for name in sorted(set(patterns.tolist())):
-        m = patterns == name
+        m = (patterns == name) & ok
+        if not m.any():
+            out[str(name)] = float("nan")
+            continue
         out[str(name)] = 1e3 * aligned_rmse(pred[m], meas[m])
     return out
 
@@ -577,14 +585,14 @@ def calibrate(
     ok = np.asarray(ok)
     result_val = None
     pred_val = ok_val = None
-    per = {"train": _per_pattern(pred, measured, patterns)}
+    per = {"train": _per_pattern(pred, measured, patterns, ok)}
     if val is not None:
         vin, vmeas = val
         vmeas = np.asarray(vmeas, float)
         pred_val, ok_val = predict_chunked(system, plist, keep, z, vin, n, steps)
         pred_val, ok_val = np.asarray(pred_val), np.asarray(ok_val)
         result_val = 1e3 * aligned_rmse(pred_val[ok_val], vmeas[ok_val])
-        per["val"] = _per_pattern(pred_val, vmeas, val_patterns)
+        per["val"] = _per_pattern(pred_val, vmeas, val_patterns, ok_val)
     good = ok & (weights > 0) if loss == "linear" else ok
     res = CalibrationResult(
         system=fitted,
