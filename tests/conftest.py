@@ -10,3 +10,23 @@ jax.config.update("jax_enable_x64", True)
 # off here, so no test depends on, or leaves behind, state in ~/.cache. Subprocesses
 # inherit this; the test of the cache sets its own directory.
 os.environ["JAXCONTINUUM_CACHE_DIR"] = ""
+
+
+import gc  # noqa: E402
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _free_compiled_code():
+    """Drop every compiled executable after each test module.
+
+    One pytest process compiles a few hundred solver programs across the suite; kept
+    alive together they grew the process past 6 GB and twice crashed XLA's compiler
+    (a segmentation fault late in the run, in a different test each time). Tests share
+    compilations within their module (fixtures, module-level jitted functions), never
+    across modules, so clearing here costs nothing.
+    """
+    yield
+    jax.clear_caches()
+    gc.collect()
