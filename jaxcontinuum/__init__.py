@@ -14,6 +14,13 @@ from ._equilibrium import (
 )
 from ._bigsweep import auto_chunk_size as auto_chunk_size, load_sweep as load_sweep, sweep as sweep
 from ._ik import line_targets as line_targets, PathResult as PathResult, resolved_rate_step as resolved_rate_step, track_path as track_path
+from ._calibrate import (
+    aligned_rmse as aligned_rmse,
+    calibrate as calibrate,
+    CalibrationResult as CalibrationResult,
+    MountedModel as MountedModel,
+)
+from ._data import load_motion_csv as load_motion_csv, motion_direction as motion_direction
 from ._jacobian import actuation_jacobian as actuation_jacobian
 from ._sweep import sample_tensions as sample_tensions, solve_batch as solve_batch
 from ._trajectory import optimise_trajectory as optimise_trajectory, TrajectoryResult as TrajectoryResult
