@@ -58,17 +58,7 @@ def draw_workspace(
     ax.scatter([0.0], [0.0], [0.0], color="k", marker="s", s=20, label="base")
 
     # Equal aspect: a cube of limits around all the data, and a cubic box.
-    allp = np.concatenate(points + [np.zeros((1, 3))]) * _MM
-    lo, hi = allp.min(axis=0), allp.max(axis=0)
-    centre = 0.5 * (lo + hi)
-    half = max(0.5 * float(np.max(hi - lo)), 1.0)  # >= 1 mm, for a single point
-    ax.set_xlim(centre[0] - half, centre[0] + half)
-    ax.set_ylim(centre[1] - half, centre[1] + half)
-    ax.set_zlim(centre[2] - half, centre[2] + half)
-    ax.set_box_aspect((1.0, 1.0, 1.0))
-    ax.set_xlabel("x [mm]")
-    ax.set_ylabel("y [mm]")
-    ax.set_zlabel("z [mm]")
+    _equal_axes(ax, [p * _MM for p in points])
     ax.legend(loc="upper left", fontsize="small")
     if title:
         ax.set_title(title)
@@ -122,6 +112,7 @@ def _draw_one(ax, shape, color):
 
 
 def _equal_axes(ax, points):
+    """A cube of limits around `points` (mm) and the base, >= 1 mm; a cubic box."""
     allp = np.concatenate([p.reshape(-1, 3) for p in points] + [np.zeros((1, 3))])
     allp = allp[np.isfinite(allp).all(-1)]
     lo, hi = allp.min(axis=0), allp.max(axis=0)
