@@ -54,9 +54,10 @@ def test_preset_solves_through_the_cli(name, tmp_path):
     path = tmp_path / "cases.json"
     path.write_text(json.dumps(doc))
     out = tmp_path / "results.json"
+    # Without --jacobian: its compilation per robot would double this test's time; the
+    # IFT Jacobian through the CLI is checked against finite differences on rao2021
+    # (tests/test_cli.py) and each model's actuation Jacobian in its own tests.
     args = ["solve", name, "-i", str(path), "-o", str(out)]
-    if preset.jacobian_key is not None and preset.tip_position is not None:
-        args.append("--jacobian")
     assert main(args) == 0
     results = json.loads(out.read_text())["results"]
     assert len(results) == 2
@@ -68,6 +69,3 @@ def test_preset_solves_through_the_cli(name, tmp_path):
         assert r["converged"] is True, (name, r["residual"])
         R = np.asarray(r["tip_rotation"])
         np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-9)
-        if "--jacobian" in args:
-            size = next(k.length(robot) for k in preset.case_keys if k.name == preset.jacobian_key)
-            assert np.shape(r["jacobian"]) == (3, size)
