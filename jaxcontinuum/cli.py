@@ -850,34 +850,24 @@ OUT.json: {"robot", "actuation_key", "unit", "tol_m",
                         "error": [m], "reachable": bool, "converged": bool}, ...]}
 
 """ + _UNITS
-    p = sub.add_parser(
-        "ik",
-        help="inverse kinematics: tip targets in, actuations out",
-        description=_fill("Find the actuation that puts the tip at each target of TARGETS.json "
-                          '({"targets": [[x, y, z], ...]} [m], in order). ' + targets_help),
-        epilog=targets_epilog,
-        formatter_class=fmt,
-    )
-    p.add_argument("robot", metavar="ROBOT", help=_ROBOT_HELP)
-    p.add_argument("--targets", "-t", required=True, metavar="TARGETS.json", help="tip targets [m]")
-    p.add_argument("--output", "-o", required=True, metavar="OUT.json", help="where to write the actuations")
-    p.add_argument("--tol", type=float, default=1e-6, metavar="M", help="tip error counted as reached [m] (default: %(default)s)")
-    p.set_defaults(run=_cmd_ik)
-
-    p = sub.add_parser(
-        "optimise-trajectory",
-        help="actuations along a tip trajectory from a CSV file",
-        description=_fill("Optimise the actuation at every point of a tip trajectory "
-                          "(TRAJ.csv with header x_m,y_m or x_m,y_m,z_m, one point per row, "
-                          "in order) [m]. " + targets_help),
-        epilog=targets_epilog,
-        formatter_class=fmt,
-    )
-    p.add_argument("robot", metavar="ROBOT", help=_ROBOT_HELP)
-    p.add_argument("--trajectory", "-t", required=True, metavar="TRAJ.csv", help="tip trajectory [m]")
-    p.add_argument("--output", "-o", required=True, metavar="OUT.json", help="where to write the actuations")
-    p.add_argument("--tol", type=float, default=1e-6, metavar="M", help="tip error counted as reached [m] (default: %(default)s)")
-    p.set_defaults(run=_cmd_trajectory)
+    for name, short, what, flag, metavar, file_help, run in (
+        ("ik", "inverse kinematics: tip targets in, actuations out",
+         "Find the actuation that puts the tip at each target of TARGETS.json "
+         '({"targets": [[x, y, z], ...]} [m], in order). ',
+         "--targets", "TARGETS.json", "tip targets [m]", _cmd_ik),
+        ("optimise-trajectory", "actuations along a tip trajectory from a CSV file",
+         "Optimise the actuation at every point of a tip trajectory (TRAJ.csv with header "
+         "x_m,y_m or x_m,y_m,z_m, one point per row, in order) [m]. ",
+         "--trajectory", "TRAJ.csv", "tip trajectory [m]", _cmd_trajectory),
+    ):
+        p = sub.add_parser(name, help=short, description=_fill(what + targets_help),
+                           epilog=targets_epilog, formatter_class=fmt)
+        p.add_argument("robot", metavar="ROBOT", help=_ROBOT_HELP)
+        p.add_argument(flag, "-t", required=True, metavar=metavar, help=file_help)
+        p.add_argument("--output", "-o", required=True, metavar="OUT.json", help="where to write the actuations")
+        p.add_argument("--tol", type=float, default=1e-6, metavar="M",
+                       help="tip error counted as reached [m] (default: %(default)s)")
+        p.set_defaults(run=run)
 
     p = sub.add_parser(
         "robot",
