@@ -38,7 +38,7 @@ def test_ik_and_trajectory_commands(tmp_path, capsys):
     assert "not reached" in capsys.readouterr().err
 
     traj = tmp_path / "traj.csv"
-    traj.write_text("x_m,y_m\n" + "".join(f"{t[0]!r},{t[1]!r}\n" for t in tips))
+    traj.write_text("x_m,y_m\n" + "".join(f"{float(t[0])!r},{float(t[1])!r}\n" for t in tips))
     out2 = tmp_path / "traj.json"
     assert main(["optimise-trajectory", "snake", "-t", str(traj), "-o", str(out2)]) == 0
     r2 = json.loads(out2.read_text())["results"]

@@ -30,6 +30,6 @@ def test_bench_dong2025_quick(tmp_path):
     # The implicit-function gradient matches the baseline's central differences in sign
     # and size (the baseline's RK45 tolerance limits its differences to ~1e-2 relative).
     fd = np.array(list(data["baseline"]["fd_gradient_flexible_tip_height"].values()))
-    ift = np.array(data["gradient"]["ift_gradient_same_params"])
+    ift = np.array(data["baseline"]["ift_gradient_same_params"])
     np.testing.assert_allclose(ift, fd, rtol=5e-2, atol=1e-6)
     assert all(v > 0 for v in data["ratios"].values())
