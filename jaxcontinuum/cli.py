@@ -660,6 +660,64 @@ def _cmd_robot(args) -> int:
     return 0
 
 
+# ---- calibration ---------------------------------------------------------------------
+
+
+def _cmd_calibrate(args) -> int:
+    from . import _calibrate_cli
+    from ._data import load_motion_csv
+
+    if args.robot not in _calibrate_cli.CALIBRATIONS:
+        raise _UsageError(
+            f"no calibration description for {args.robot!r}; calibratable robots: "
+            f"{', '.join(_calibrate_cli.CALIBRATIONS)}."
+        )
+    # Every input is read and checked before the (long) fit: a bad file fails in a second.
+    num_inputs = _calibrate_cli._calibrations()[args.robot][2]
+    for path in (args.train, args.val):
+        if path is None:
+            continue
+        try:
+            load_motion_csv(path, num_inputs=num_inputs, verbose=False)
+        except ValueError as e:
+            raise _UsageError(str(e)) from None
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise _UsageError(f"cannot write to {args.out!r}: it is a file, not a directory.")
+    parent = out.resolve().parent
+    if not parent.is_dir():
+        raise _UsageError(f"cannot write to {args.out!r}: directory {str(parent)!r} does not exist.")
+    # The results go to a temporary directory beside DIR and are moved into DIR only when
+    # all of them are written: an interrupted or failed fit leaves nothing half-written.
+    try:
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=parent))
+    except OSError as e:
+        raise _UsageError(f"cannot write to {args.out!r}: {e.strerror}.") from None
+    try:
+        try:
+            report = _calibrate_cli.calibrate_command(
+                args.robot, args.train, tmp, args.val, friction=not args.no_friction,
+                max_samples=args.samples, max_iterations=args.iterations,
+                time_limit=args.time_limit, loss=args.loss, verbose=True,
+            )
+        except ValueError as e:
+            raise _UsageError(str(e)) from None
+        out.mkdir(exist_ok=True)
+        for f in sorted(tmp.iterdir()):
+            os.replace(f, out / f.name)
+    finally:
+        for f in tmp.iterdir():
+            f.unlink()
+        tmp.rmdir()
+    val = report.get("val_rmse_mm")
+    print(
+        f"train RMSE {report['train_rmse_mm']:.2f} mm"
+        + ("" if val is None else f", validation RMSE {val:.2f} mm")
+        + f" (after removing the mean offset); wrote {', '.join(sorted(p.name for p in out.iterdir()))} to {args.out}"
+    )
+    return 0
+
+
 # ---- parser --------------------------------------------------------------------------
 
 
@@ -678,6 +736,16 @@ def _int_at_least(minimum: int, what: str):
 
 _positive_int = _int_at_least(1, "a positive integer")
 _seed = _int_at_least(0, "an integer >= 0")
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not (value > 0 and np.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
 
 
 _ROBOT_HELP = (
@@ -868,6 +936,50 @@ OUT.json: {"robot", "actuation_key", "unit", "tol_m",
         p.add_argument("--tol", type=float, default=1e-6, metavar="M",
                        help="tip error counted as reached [m] (default: %(default)s)")
         p.set_defaults(run=run)
+
+    p = sub.add_parser(
+        "calibrate",
+        help="fit a robot's parameters to motion-capture data",
+        description=_fill(
+            "Fit the stiffness, friction, pretension and geometry parameters of ROBOT to a "
+            "motion-capture recording (TRAIN.csv) by Levenberg-Marquardt through the "
+            "equilibrium (implicit function theorem), evaluate on VAL.csv, and write to DIR: "
+            "robot.toml (the fitted robot, usable as ROBOT elsewhere), report.json "
+            "(train_rmse_mm, val_rmse_mm after removing the mean offset, fitted values and "
+            "their standard errors, unidentifiable parameters, per-pattern errors) and PNG "
+            "plots (measured against predicted tip, error histogram)."
+        ),
+        epilog="""\
+ROBOT: a robot with a calibration description (its parameters, priors and bounds):
+  ftdcr_v4  the 3-segment, 9-tendon FTDCR v4 of the opencr data set
+
+CSV formats (the format is told by the header):
+  opencr:  servo_<id>_mm columns (tendon displacements [mm], in tendon order),
+           tip_x, tip_y, tip_z [mm], optional timestamp and pattern_label
+  generic: input_0 ... input_<k-1> (displacements [m]), x, y, z [m], optional
+           time [s] and pattern
+Rows with NaN are skipped and reported; missing or extra columns and positions that look
+1000 times off (a unit mistake) are refused.
+
+""" + _UNITS,
+        formatter_class=fmt,
+    )
+    p.add_argument("robot", metavar="ROBOT", help="a calibratable preset (see below)")
+    p.add_argument("--train", required=True, metavar="TRAIN.csv", help="the recording to fit")
+    p.add_argument("--val", default=None, metavar="VAL.csv", help="a recording to evaluate on (optional)")
+    p.add_argument("--out", "-o", required=True, metavar="DIR", help="output directory (created if missing)")
+    p.add_argument("--samples", type=_positive_int, default=None, metavar="N",
+                   help="fit on at most N training samples, evenly spaced along the recording "
+                   "(default: all)")
+    p.add_argument("--iterations", type=_positive_int, default=30, metavar="K",
+                   help="Levenberg-Marquardt iterations at most (default: %(default)s)")
+    p.add_argument("--time-limit", type=_positive_float, default=540.0, metavar="SECONDS",
+                   help="stop the fit after this wall time [s] (default: %(default)s)")
+    p.add_argument("--loss", choices=("linear", "huber", "cauchy"), default="linear",
+                   help="least-squares loss; huber and cauchy down-weight outliers (default: %(default)s)")
+    p.add_argument("--no-friction", action="store_true",
+                   help="fit without the tendon friction-hysteresis model (friction 0)")
+    p.set_defaults(run=_cmd_calibrate)
 
     p = sub.add_parser(
         "robot",
