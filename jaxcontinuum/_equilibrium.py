@@ -48,7 +48,17 @@ class AbstractEquilibriumModel(eqx.Module):
     - `outputs(v, phi)`: any pytree of outputs (tip pose, node frames, ...);
     - optionally `homotopy(phi, lam)`: the load at continuation parameter `lam` in [0, 1]
       (default: every array leaf of `phi` times `lam`);
-    - optionally `check_actuation(phi)`: validation of the actuation, returning `phi`.
+    - optionally `check_actuation(phi)`: validation of the actuation, returning `phi`;
+    - optionally `residual_jacobian(v, phi)`: the `(n, n)` matrix `dw/dv` (dimensionless,
+      same scaling as `residual`), e.g. hand-derived or assembled from a banded/block
+      structure. Only define it where it is cheaper than forward mode and exact: when it
+      exists, `solve`'s Newton iteration (the default solver, or any `optx.Newton` with
+      Cauchy termination) uses it instead of `jax.linearize` + materialising the
+      Jacobian, the implicit-function-theorem tangents of `solve` use it for `dw/dv`, and
+      so does `residual_jacobians` (hence `actuation_jacobian`, IK, trajectories). Result
+      codes, continuation, `max_steps` and tolerances are unchanged; other solvers
+      (Levenberg-Marquardt, ...) still run through optimistix. Models without it are
+      solved exactly as before. Check it against `jax.jacfwd(residual)` in a test.
     """
 
     @abc.abstractmethod
@@ -112,23 +122,62 @@ def _residual_norm(model, v, phi):
     return jnp.where(jnp.all(jnp.isfinite(w)), jnp.max(jnp.abs(w)), jnp.inf)
 
 
+def has_residual_jacobian(model) -> bool:
+    """Whether `model` supplies the optional `residual_jacobian(v, phi)` hook."""
+    return callable(getattr(model, "residual_jacobian", None))
+
+
+def _uses_hook(model, solver) -> bool:
+    return (has_residual_jacobian(model) and isinstance(solver, optx.Newton)
+            and solver.cauchy_termination)
+
+
+def _newton_supplied(model, phi, y0, solver: optx.Newton, max_steps):
+    """Newton with the model's own `dw/dv`: the iteration of `optx.Newton` (same step,
+    same Cauchy termination: `|dy| < atol + rtol |y|` and `|w| < atol` in
+    `solver.norm`, same `max_steps`), with `residual_jacobian` in place of
+    `jax.linearize` + materialising the Jacobian one JVP per unknown. Stops early on a
+    non-finite step (a singular Jacobian), which `_attempt` then reports as a failure."""
+    inf = jnp.full_like(y0, jnp.inf)
+
+    def cond(carry):
+        y, diff, f, step = carry
+        y_small = solver.norm(jnp.abs(diff) / (solver.atol + solver.rtol * jnp.abs(y))) < 1
+        f_small = solver.norm(jnp.abs(f) / solver.atol) < 1
+        finite = jnp.all(jnp.isfinite(diff))
+        return ~(y_small & f_small) & (step < max_steps) & ((step == 0) | finite)
+
+    def body(carry):
+        y, _, _, step = carry
+        f = model.residual(y, phi)
+        jac = lx.MatrixLinearOperator(model.residual_jacobian(y, phi))
+        diff = lx.linear_solve(jac, f, solver.linear_solver, throw=False).value
+        return y - diff, diff, f, step + 1
+
+    y, _, _, steps = lax.while_loop(cond, body, (y0, inf, inf, jnp.array(0)))
+    return y, steps
+
+
 def _attempt(model, phi, guess, solver, max_steps, tol):
     """One root find from `guess`; returns (value, ok, steps) with an honest `ok`."""
-    sol = optx.root_find(
-        _residual_fn,
-        solver,
-        guess,
-        args=(model, phi),
-        max_steps=max_steps,
-        throw=False,
-        # The primal is never differentiated (gradients come from `_rewrite`), so the
-        # adjoint here is irrelevant; the default one is cheapest to trace.
-    )
-    value = sol.value
+    if _uses_hook(model, solver):
+        value, steps = _newton_supplied(model, phi, guess, solver, max_steps)
+    else:
+        sol = optx.root_find(
+            _residual_fn,
+            solver,
+            guess,
+            args=(model, phi),
+            max_steps=max_steps,
+            throw=False,
+            # The primal is never differentiated (gradients come from `_rewrite`), so
+            # the adjoint here is irrelevant; the default one is cheapest to trace.
+        )
+        value, steps = sol.value, sol.stats["num_steps"]
     norm = _residual_norm(model, value, phi)
     ok = norm <= tol
     value = jnp.where(jnp.all(jnp.isfinite(value)), value, guess)
-    return value, ok, sol.stats["num_steps"]
+    return value, ok, steps
 
 
 def _primal(inputs):
@@ -176,6 +225,38 @@ class _Static(eqx.Module):
     value: Any = eqx.field(static=True)
 
 
+# For models with `residual_jacobian`: the implicit function theorem with the supplied
+# `dw/dv`. `optx.ImplicitAdjoint` would materialise `dw/dv` by `jacfwd` of the rewrite
+# (one JVP per unknown, or, through a supplied JVP, an n^3 product with the identity),
+# so this one rule is written out: the same tangent, `-(dw/dv)^-1 (dw/dx) dx`, with
+# `dw/dx dx` by one JVP of the residual in the model's parameters and the actuation
+# (the guess has no tangent: the root does not depend on it).
+@eqx.filter_custom_jvp
+def _solve_supplied(inputs):
+    model, phi, guess, static = inputs
+    return _primal((model, phi, guess, static, None))
+
+
+@_solve_supplied.def_jvp
+def _solve_supplied_jvp(primals, tangents):
+    (inputs,) = primals
+    (t_inputs,) = tangents
+    value, aux = _solve_supplied(inputs)
+    model, phi, _, _ = inputs
+    t_model, t_phi, _, _ = t_inputs
+    none = jtu.tree_map(lambda t: t is None, (t_model, t_phi), is_leaf=lambda t: t is None)
+    nondiff, diff = eqx.partition((model, phi), none, is_leaf=lambda t: t is None)
+
+    def w(d):
+        m, p = eqx.combine(d, nondiff)
+        return m.residual(value, p)
+
+    _, dw = jax.jvp(w, (diff,), ((t_model, t_phi),))
+    jac = lx.MatrixLinearOperator(model.residual_jacobian(value, phi))
+    t_value = -lx.linear_solve(jac, dw, lx.LU()).value
+    return (value, aux), (t_value, jtu.tree_map(lambda _: None, aux))
+
+
 @eqx.filter_jit
 def solve(
     model: AbstractEquilibriumModel,
@@ -211,7 +292,9 @@ def solve(
 
     A `Solution`. Gradients of `value` and `outputs` with respect to `phi` and to the
     model's parameters come from the implicit function theorem,
-    `dv/dx = -(dw/dv)^-1 dw/dx`, evaluated at the solution.
+    `dv/dx = -(dw/dv)^-1 dw/dx`, evaluated at the solution. A model that defines
+    `residual_jacobian(v, phi)` has it used for `dw/dv`, in Newton and in these
+    gradients (see `AbstractEquilibriumModel`).
     """
     phi = model.check_actuation(phi)
     if guess is None:
@@ -223,9 +306,12 @@ def solve(
     if solver is None:
         solver = optx.Newton(rtol=0.1 * tol, atol=0.1 * tol)
     static = _Static((solver, max_steps, max_continuation_steps, tol))
-    value, (converged, steps, used) = optx.ImplicitAdjoint(
-        linear_solver=lx.LU()
-    ).apply(_primal, _rewrite, (model, phi, guess, static), frozenset())
+    if has_residual_jacobian(model):
+        value, (converged, steps, used) = _solve_supplied((model, phi, guess, static))
+    else:
+        value, (converged, steps, used) = optx.ImplicitAdjoint(
+            linear_solver=lx.LU()
+        ).apply(_primal, _rewrite, (model, phi, guess, static), frozenset())
     norm = _residual_norm(model, lax.stop_gradient(value), phi)
     result = RESULTS.where(converged, RESULTS.successful, RESULTS.continuation_failed)
     if throw:
@@ -242,8 +328,12 @@ def solve(
 
 
 def residual_jacobians(model: AbstractEquilibriumModel, v, phi):
-    """`(dw/dv, dw/dphi)` at `(v, phi)`, with `phi` flattened to a vector."""
+    """`(dw/dv, dw/dphi)` at `(v, phi)`, with `phi` flattened to a vector; `dw/dv` from
+    the model's `residual_jacobian` where it has one, else by forward mode."""
     flat, unravel = jax.flatten_util.ravel_pytree(phi)
-    dw_dv = jax.jacfwd(model.residual, argnums=0)(v, phi)
+    if has_residual_jacobian(model):
+        dw_dv = model.residual_jacobian(v, phi)
+    else:
+        dw_dv = jax.jacfwd(model.residual, argnums=0)(v, phi)
     dw_dphi = jax.jacfwd(lambda f: model.residual(v, unravel(f)))(flat)
     return dw_dv, dw_dphi
