@@ -125,6 +125,34 @@ def test_friction_enters_the_solve(robot):
     assert np.linalg.norm(sol_raw.outputs.rod.tip_position - sol.outputs.rod.tip_position) > 5e-3
 
 
+def test_releasing_branch_full_solve(robot):
+    # The whole robot through the releasing branch of the capstan law: shafts 2 and 5 are
+    # paid out at the motor forces of the pulled case. Friction now holds the tension
+    # *above* the motor force, (F + f_s) e^{mu phi}, instead of below it, so (1) the rod
+    # sees exactly those tensions (second formulation: the frictionless robot driven by
+    # them reaches the same shape, to the solver's tolerance, ~1e-10 m), and (2) the same
+    # motor forces give a different shape pulling and releasing (the hysteresis of the
+    # guide tubes: releasing over pulling tension is (F + f_s) / (F - f_s) e^{2 mu phi}).
+    forces, angles, mass = CASES["in-plane 5/2"]
+    releasing = jnp.array([False, True, False, False, True, False])
+    phi = ShaftLoads(jnp.asarray(forces), jnp.asarray(angles), jnp.asarray(mass), releasing)
+    sol = jc.solve(robot, phi)
+    assert sol.converged
+    f = np.asarray(forces)
+    fs, gain = np.asarray(robot.tubes.static_friction), np.asarray(robot.tubes.gain)
+    expected = np.where(np.asarray(releasing), (f + fs) * gain, np.maximum(f - fs, 0.0) / gain)
+    np.testing.assert_allclose(sol.outputs.tensions, expected, rtol=1e-14)
+    ideal = eqx.tree_at(lambda r: (r.tubes.static_friction, r.tubes.friction_coefficient), robot,
+                        (jnp.zeros(6), jnp.zeros(6)))
+    sol_ideal = jc.solve(ideal, loads(expected, angles, mass))
+    np.testing.assert_allclose(sol.outputs.rod.node_positions, sol_ideal.outputs.rod.node_positions,
+                               atol=1e-9)
+    pulled = jc.solve(robot, loads(forces, angles, mass))
+    t_release, t_pull = np.asarray(sol.outputs.tensions), np.asarray(pulled.outputs.tensions)
+    assert np.all(t_release[[1, 4]] > 1.2 * t_pull[[1, 4]])
+    assert np.linalg.norm(sol.outputs.rod.tip_position - pulled.outputs.rod.tip_position) > 1e-3
+
+
 def test_below_static_friction_no_motion(robot):
     # Forces at or below every tube's static friction: no shaft moves, no tension reaches
     # the robot, the shape is the unactuated one; the outputs say so.
