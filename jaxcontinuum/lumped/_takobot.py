@@ -452,6 +452,15 @@ class TakoBot(AbstractEquilibriumModel):
         parts = [q_x / ms, q_y / ms, (q_twist @ et) / ms, (q_slide @ es) / fs]
         return jnp.concatenate(parts)
 
+    def residual_jacobian(self, v, phi):
+        """`d residual / d v`, `(v, v)`, assembled from the energy's structure (local
+        6 x 6 blocks per gap, a rank-8 wire term and the gravity term; see
+        `_takobot_jacobian.py`) instead of forward mode: the shared solve's Newton
+        iteration and implicit differentiation use it."""
+        from ._takobot_jacobian import residual_jacobian
+
+        return residual_jacobian(self, v, phi)
+
     def initial_guess(self, phi):
         """The straight robot with every disc at `reference_slide`."""
         return jnp.zeros(self.num_unknowns, jnp.result_type(phi, float))
