@@ -70,6 +70,7 @@ def main(argv=None) -> dict:
     chunk = args.chunk_size or jc.auto_chunk_size(robot, jax.tree_util.tree_map(lambda x: x[0], loads), len(devices))
     keep = lambda o: o.tip_position  # noqa: E731
 
+    load_start = os.getloadavg()
     rss_start = _rss_mb()
     first = jax.tree_util.tree_map(lambda x: x[:chunk], loads)
     t0 = time.perf_counter()
@@ -100,7 +101,8 @@ def main(argv=None) -> dict:
     report = {
         "benchmark": "bench_sweep",
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
-                    "devices": [str(d) for d in devices], "jax": jax.__version__},
+                    "devices": [str(d) for d in devices], "jax": jax.__version__,
+                    "load_average_start": load_start, "load_average_end": os.getloadavg()},
         "n": n,
         "chunk_size": chunk,
         "compile_s": compile_and_first - steady_first,
@@ -118,7 +120,8 @@ def main(argv=None) -> dict:
         f"(chunk {chunk}, {len(devices)} device(s)), {100 * converged.mean():.2f} % converged, "
         f"{report['mean_iterations']:.2f} iterations/solve; compile {report['compile_s']:.1f} s; "
         f"peak RSS {rss_compiled:.0f} MB after compile, {rss_end:.0f} MB after the sweep; "
-        f"SciPy baseline {1.0 / baseline_per_solve:.2f} solves/s -> ratio {report['ratio_vs_baseline']:.0f}x"
+        f"SciPy baseline {1.0 / baseline_per_solve:.2f} solves/s -> ratio {report['ratio_vs_baseline']:.0f}x; "
+        f"load average {load_start[0]:.1f} at the start, {os.getloadavg()[0]:.1f} at the end"
     )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=1) + "\n")
