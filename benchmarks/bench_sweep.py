@@ -12,7 +12,10 @@ Reports, in one process (float64, every local device):
   few of the same samples, and the ratio of throughputs.
 
 Samples: `jaxcontinuum.sample_tensions(robot, N, seed)` (each tendon slack with
-probability 1/2, else uniform in [0, 5] N), no tip load.
+probability 1/2, else uniform in [0, 5] N), no tip load. Without a tip load the rod's
+initial guess (the base wrench balancing the tendon pulls, exact by global equilibrium)
+already solves the equations, so each solve is one Newton iteration: the figure measures
+one residual, its Jacobian and the outputs per sample.
 
 Usage::
 
