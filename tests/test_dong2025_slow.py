@@ -2,7 +2,9 @@
 robot (`benchmarks/dong2025_baseline.py`), the actuation Jacobian (through the guide tubes)
 and the parameter gradient (friction, stiffness) against central differences.
 
-One compiled structure: `dong2025("averaged")` (the baseline averages the disks too)."""
+One compiled structure: `dong2025("averaged")` (the baseline averages the disks too). Every
+solve passes a `guess` (the unloaded state where there is no better one), so all forward
+solves of the module share one compilation."""
 
 import sys
 
@@ -30,6 +32,11 @@ def robot():
     return dong2025("averaged", steps_per_disk=8)
 
 
+def solve(robot, phi, guess=None):
+    """`jc.solve` with an explicit guess: one compiled program for every call here."""
+    return jc.solve(robot, phi, guess=robot.initial_guess(phi) if guess is None else guess)
+
+
 def loads(forces, tip_mass=0.0, pitch=0.0):
     return ShaftLoads(jnp.asarray(forces, float), jnp.asarray([0.0, 0.0, pitch]), jnp.asarray(tip_mass))
 
@@ -49,7 +56,7 @@ def test_agrees_with_scipy_model(robot, case):
     forces, mass, pitch = case
     ref = base.solve(forces, mass, pitch, rtol=1e-9, atol=1e-12, tol=1e-12)
     assert ref["success"]
-    sol = jc.solve(robot, loads(forces, mass, pitch))
+    sol = solve(robot, loads(forces, mass, pitch))
     assert sol.converged
     disks = np.asarray(sol.outputs.rod.disk_frames[:, :3, 3])
     # The baseline records base, 5 disks, the connection end, 5 disks.
@@ -66,7 +73,7 @@ def test_actuation_jacobian_vs_finite_differences(robot):
     # largest column).
     forces = np.array([5.0, 0.0, 8.0, 16.0, 0.0, 0.0])
     phi = loads(forces, 0.02, 0.5)
-    sol = jc.solve(robot, phi)
+    sol = solve(robot, phi)
 
     def grip(o):
         return o.gripper_frame[:3, 3]
@@ -75,7 +82,7 @@ def test_actuation_jacobian_vs_finite_differences(robot):
     jac = jac[:, :6]  # shaft_forces come first in the flattened ShaftLoads
 
     def pos(f):
-        s = jc.solve(robot, loads(f, 0.02, 0.5), guess=sol.value)
+        s = solve(robot, loads(f, 0.02, 0.5), guess=sol.value)
         assert s.converged
         return np.asarray(s.outputs.gripper_frame[:3, 3])
 
@@ -94,10 +101,10 @@ def test_parameter_gradient_vs_finite_differences(robot):
     # modulus, by the implicit
     # function theorem through the solve, vs central differences (relative steps 1e-5).
     phi = loads([5.0, 0.0, 8.0, 16.0, 0.0, 0.0], 0.02, 0.5)
-    sol0 = jc.solve(robot, phi)
+    sol0 = solve(robot, phi)
 
     def height(model):
-        return jc.solve(model, phi, guess=sol0.value).outputs.gripper_frame[1, 3]
+        return solve(model, phi, guess=sol0.value).outputs.gripper_frame[1, 3]
 
     grads = eqx.filter_grad(height)(robot)
     got = np.array([float(grads.tubes.friction_coefficient[3]), float(grads.tubes.static_friction[2]),
