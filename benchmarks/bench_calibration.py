@@ -9,11 +9,15 @@ In one process (float64, default JAX device):
    the first iteration includes compilation, reported separately;
 2. the gradient-free baseline the way opencr-mujoco calibrates: SciPy Powell on the same
    model and the same loss (our compiled batched prediction, so the model evaluation is
-   identical), restarted from several starts (the prior, then priors perturbed by 20 %),
-   given the LM fit's wall time after its first iteration (both exclude compilation;
-   `--powell-time` overrides);
+   identical, over the samples LM fits), from `--powell-starts` starts (the prior, then
+   the prior perturbed by 0.2 of each coordinate's scale) sharing a budget equal to the
+   LM fit's time without compilation (its fit time minus its first iteration plus one
+   average iteration; `--powell-time` overrides). The budget is enforced per loss
+   evaluation (one Powell sweep over 39 directions is hundreds of evaluations) and the
+   best point evaluated by any start is kept;
 3. both evaluated with the source's metric (tip RMSE after removing the mean offset, mm
-   and % of 186.5 mm) on the training subset and on the whole validation file.
+   and % of 186.5 mm) on the training subset and on the whole validation file (an
+   evenly spaced subset of it with `--quick`).
 
 Usage::
 
@@ -27,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import sys
 import time
@@ -50,6 +55,8 @@ def main(argv=None):
     ap.add_argument("--powell-time", type=float, default=None,
                     help="seconds for Powell (default: the LM fit's time after its first "
                          "iteration, i.e. without compilation; 30 s with --quick)")
+    ap.add_argument("--powell-starts", type=int, default=3,
+                    help="number of Powell starts sharing the budget (the prior, then perturbed)")
     ap.add_argument("--out", default=str(DEFAULT_OUT))
     args = ap.parse_args(argv)
 
@@ -66,19 +73,23 @@ def main(argv=None):
     from jaxcontinuum.presets._ftdcr_v4 import LENGTH, ftdcr_v4_calibration, ftdcr_v4_loads
 
     quick = args.quick
+    load_start = list(os.getloadavg())
     n = args.samples or (16 if quick else 96)
     iters = args.iterations or (2 if quick else 25)
     limit = args.time_limit or (60.0 if quick else 540.0)
     friction = not args.no_friction
     tr = load_motion_csv(DATA / (PREFIX + "train.csv"), num_inputs=9)
     va = load_motion_csv(DATA / (PREFIX + "val.csv"), num_inputs=9)
-    if quick:
-        va = va.subset(np.linspace(0, len(va) - 1, n).astype(int))
     idx = np.linspace(0, len(tr) - 1, n).astype(int)
     take = lambda phi, i: jax.tree_util.tree_map(lambda x: jnp.asarray(x)[i], phi)
+    # Friction directions come from the whole recordings (previous row), then subsets.
     phi_tr = take(ftdcr_v4_loads(tr, friction), idx)
     meas_tr = tr.points[idx]
     phi_va = ftdcr_v4_loads(va, friction)
+    if quick:
+        iva = np.linspace(0, len(va) - 1, n).astype(int)
+        va = va.subset(iva)
+        phi_va = take(phi_va, iva)
     system, params, bounds, scales = ftdcr_v4_calibration(friction=friction)
 
     t0 = time.perf_counter()
@@ -95,61 +106,85 @@ def main(argv=None):
     plist = _make_params(system, params, bounds, scales)
     keep = tuple((True,) * int(np.prod(p.shape)) for p in plist)
     steps = (16, 8)
-    guess = jax.vmap(system.model.initial_guess)(phi_tr)
-    w = np.ones(n)
     z0 = np.concatenate([p.z0() for p in plist])
+    guess = jax.vmap(system.model.initial_guess)(phi_tr)
+    # The samples LM fits (those whose solve converges at the prior, as in calibrate).
+    _, pred0, guess, ok0 = _residuals(system, plist, keep, jnp.asarray(z0), phi_tr, guess, meas_tr,
+                                      np.ones(n), steps)
+    w = np.asarray(ok0, float)
+    prior_train = 1e3 * aligned_rmse(np.asarray(pred0)[w > 0], meas_tr[w > 0])
     evals = [0]
+    best = [np.inf, z0]
+    clock = {"start": None, "budget": None}
+
+    class _OutOfTime(Exception):
+        pass
 
     def loss(z):
+        # The budget is enforced per evaluation (a Powell iteration over 39 directions
+        # takes hundreds of evaluations, far longer than a callback interval).
+        if clock["start"] is not None and time.perf_counter() - clock["start"] > clock["budget"]:
+            raise _OutOfTime
         evals[0] += 1
         r, _, _, ok = _residuals(system, plist, keep, jnp.asarray(z), phi_tr, guess, meas_tr, w, steps)
-        if not np.all(np.asarray(ok)):
-            return 1e3
-        return float(np.sum(np.asarray(r) ** 2))
+        if not np.all(np.asarray(ok) | (w == 0)):
+            return 1e3  # a fitted sample's solve failed: reject (LM rejects such steps too)
+        f = float(np.sum(np.asarray(r) ** 2))
+        if f < best[0]:
+            best[0], best[1] = f, np.array(z, copy=True)
+        return f
 
-    loss(z0)  # compile outside the budget
-    _, pred0, _, _ = _residuals(system, plist, keep, jnp.asarray(z0), phi_tr, guess, meas_tr, w, steps)
-    prior_train = 1e3 * aligned_rmse(np.asarray(pred0), meas_tr)
-    rng = np.random.default_rng(0)
-    best = (loss(z0), z0)
-    start_t = time.perf_counter()
-    starts = 0
+    loss(z0)  # already compiled by the LM fit; not timed
     if args.powell_time is not None:
         budget = args.powell_time
     elif quick:
         budget = 30.0
     else:
-        budget = max(lm_seconds - (first or 0.0), 30.0)
-    while time.perf_counter() - start_t < budget:
-        zs = z0 if starts == 0 else z0 + 0.2 * rng.standard_normal(z0.shape)
-        starts += 1
-        remaining = budget - (time.perf_counter() - start_t)
-
-        def cb(xk):
-            if time.perf_counter() - start_t > budget:
-                raise StopIteration
-
-        try:
-            out = scipy.optimize.minimize(loss, zs, method="Powell", callback=cb,
-                                          options={"maxfev": 100000, "xtol": 1e-4, "ftol": 1e-8})
-            z_end, f_end = out.x, out.fun
-        except StopIteration:
-            z_end, f_end = None, None
-        if f_end is not None and f_end < best[0]:
-            best = (f_end, z_end)
-        if remaining <= 0:
+        # LM's fit time without compilation: its first iteration holds the compiles.
+        fit_s = hist[-1][3] if hist else lm_seconds
+        budget = max(fit_s - (first or 0.0) + (per_iter or 0.0), 30.0)
+    num_starts = max(args.powell_starts, 1)
+    rng = np.random.default_rng(0)
+    starts = []
+    clock["start"], clock["budget"] = time.perf_counter(), budget
+    for k in range(num_starts):
+        # Several starts the way opencr-mujoco calibrates: the prior, then the prior
+        # perturbed by 0.2 of each coordinate's scale (20 % for the log-parametrised
+        # stiffness, 0.2 mm for offsets, 0.02 rad for twists); each start gets an equal
+        # share of the remaining budget.
+        zs = z0 if k == 0 else z0 + 0.2 * rng.standard_normal(z0.shape)
+        t_k = time.perf_counter()
+        share = (budget - (t_k - clock["start"])) / (num_starts - k)
+        if share <= 0:
             break
-    powell_seconds = time.perf_counter() - start_t
-    _, pred_p, _, _ = _residuals(system, plist, keep, jnp.asarray(best[1]), phi_tr, guess, meas_tr, w, steps)
-    pred_pv, ok_pv = predict_chunked(system, plist, keep, best[1], phi_va, n, steps)
+        clock["budget"] = (t_k - clock["start"]) + share
+        best_before, e0 = best[0], evals[0]
+        best_start = [np.inf]
+        try:
+            out = scipy.optimize.minimize(loss, zs, method="Powell",
+                                          options={"maxfev": 100000, "xtol": 1e-4, "ftol": 1e-8})
+            status = "converged" if out.success else str(out.message)
+            f_end = float(out.fun)
+        except _OutOfTime:
+            status, f_end = "out of time", None
+        starts.append({"start": k, "status": status, "evaluations": evals[0] - e0,
+                       "seconds": time.perf_counter() - t_k, "final_ssr_m2": f_end,
+                       "improved_best": bool(best[0] < best_before)})
+        print(f"Powell start {k}: {status}, {evals[0] - e0} evaluations, "
+              f"{time.perf_counter() - t_k:.1f} s, best SSR so far {best[0]:.4e} m^2")
+    powell_seconds = time.perf_counter() - clock["start"]
+    z_best = best[1]
+    _, pred_p, _, _ = _residuals(system, plist, keep, jnp.asarray(z_best), phi_tr, guess, meas_tr, w, steps)
+    pred_pv, ok_pv = predict_chunked(system, plist, keep, z_best, phi_va, n, steps)
     lm = 1e3 * LENGTH
-    powell_train = 1e3 * aligned_rmse(np.asarray(pred_p), meas_tr)
+    powell_train = 1e3 * aligned_rmse(np.asarray(pred_p)[w > 0], meas_tr[w > 0])
     powell_val = 1e3 * aligned_rmse(pred_pv[ok_pv], va.points[ok_pv])
     result = {
         "config": {"quick": quick, "samples": n, "iterations": iters, "time_limit_s": limit,
                    "friction": friction, "device": str(jax.devices()[0]), "python": sys.version.split()[0],
                    "jax": jax.__version__, "machine": platform.machine(),
-                   "note": "2 shared CPU cores under heavy load from other sessions"},
+                   "load_average_start": load_start, "load_average_end": list(os.getloadavg()),
+                   "note": "2 CPU cores shared with other sessions (see the load averages)"},
         "prior": {"train_rmse_mm": prior_train},
         "lm": {"seconds_total": lm_seconds, "first_iteration_s_incl_compile": first,
                "seconds_per_iteration": per_iter, "iterations": res.num_iterations,
@@ -159,14 +194,15 @@ def main(argv=None):
                "unidentifiable": res.unidentifiable, "per_pattern_mm": res.per_pattern_mm,
                "values": {k: np.asarray(v).tolist() for k, v in res.values.items()},
                "std_errors": {k: np.asarray(v).tolist() for k, v in res.std_errors.items()}},
-        "powell": {"seconds": powell_seconds, "starts": starts, "evaluations": evals[0],
+        "powell": {"seconds": powell_seconds, "budget_s": budget, "starts": starts,
+                   "evaluations": evals[0], "converged_val": int(np.sum(ok_pv)),
                    "train_rmse_mm": powell_train, "val_rmse_mm": powell_val,
                    "val_rmse_percent_length": 100 * powell_val / lm},
     }
     result["ratio_powell_val_over_lm_val"] = powell_val / res.val_rmse_mm
     print(json.dumps({k: result[k] for k in ("lm", "powell")}, indent=1, default=float)[:3000])
     print(f"LM: val {res.val_rmse_mm:.2f} mm ({100 * res.val_rmse_mm / lm:.2f} %), "
-          f"Powell (same time, {starts} starts, {evals[0]} evaluations): val {powell_val:.2f} mm")
+          f"Powell (same time, {len(starts)} starts, {evals[0]} evaluations): val {powell_val:.2f} mm")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=1, default=float))

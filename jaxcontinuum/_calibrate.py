@@ -127,7 +127,8 @@ class CalibrationResult:
     - `train_rmse_mm`, `val_rmse_mm`: mean-offset-aligned tip RMSE [mm] over the samples
       whose equilibrium solve converged (`converged_*`; failed solves are excluded, count
       them) (`None` without validation data); `train_rmse_raw_mm`: without alignment.
-    - `per_pattern_mm`: `{"train": {pattern: rmse}, "val": {...}}` (aligned per pattern).
+    - `per_pattern_mm`: `{"train": {pattern: rmse}, "val": {...}}` (RMSE within each
+      pattern after removing the mean offset of the whole set).
     - `predicted_train`, `predicted_val`: (N, 3) predictions [m].
     - `converged_train`, `converged_val`: per-sample equilibrium convergence.
     - `history`: per iteration `(iteration, cost, lambda, seconds)`.
@@ -270,13 +271,37 @@ def _residuals(system, plist, keep, z, phi, guess, measured, weights, steps):
 
 
 @eqx.filter_jit
-def _jacobian(system, plist, keep, z, phi, guess, measured, weights, steps):
-    def f(z):
-        r, pred, values, ok = _residuals(system, plist, keep, z, phi, guess, measured, weights, steps)
-        return r, (r, pred, values, ok)
+def _ift_jacobian(system, plist, keep, z, phi, values, ok, weights):
+    """`d residual / dz` (3N, p) at solved equilibria `values`, by the implicit function
+    theorem written out: with `w(v, z) = 0` at `v*`, `dv*/dz = -(dw/dv)^-1 dw/dz`, so
+    `dp/dz = dp/dz|_v + dp/dv dv*/dz` (forward mode through one residual and one output
+    evaluation per sample; no Newton loop is compiled here). Rows of samples that did
+    not converge (or have zero weight) are zero."""
 
-    jac, aux = jax.jacfwd(f, has_aux=True)(z)
-    return jac, aux
+    def one(phi_i, v_i, ok_i, w_i):
+        def f(v, zz):
+            s = _apply(system, plist, zz, keep)
+            ph = s.model.check_actuation(phi_i)
+            return s.model.residual(v, ph), s.predict(s.model.outputs(v, ph))
+
+        (wv, wz), (pv, pz) = jax.jacfwd(f, argnums=(0, 1))(v_i, z)
+        good = ok_i & (w_i != 0)
+        wv = jnp.where(good, wv, jnp.eye(wv.shape[0], dtype=wv.dtype))
+        j = pz - pv @ jnp.linalg.solve(wv, wz)
+        return jnp.where(good, j * w_i, 0.0)
+
+    jac = jax.vmap(one)(phi, values, ok, weights)
+    return jac.reshape(-1, jac.shape[-1])
+
+
+def _jacobian(system, plist, keep, z, phi, guess, measured, weights, steps):
+    """Solve every sample (`_residuals`, warm-started from `guess`) and return the
+    residual Jacobian `(3N, p)` by the implicit function theorem (`_ift_jacobian`), with
+    `(residuals, predictions, equilibria, converged)`. Two compiled functions: the solve
+    is the one LM trial steps and validation use too, so it compiles once."""
+    r, pred, values, ok = _residuals(system, plist, keep, z, phi, guess, measured, weights, steps)
+    jac = _ift_jacobian(system, plist, keep, jnp.asarray(z), phi, values, ok, jnp.asarray(weights, float))
+    return jac, (r, pred, values, ok)
 
 
 def _batch_size(phi):
@@ -287,38 +312,87 @@ def _initial_guess(model, phi):
     return jax.vmap(model.initial_guess)(phi)
 
 
-def predict_chunked(system, plist, keep, z, phi, chunk, steps):
+def _neighbour_guesses(values, ok, guess):
+    """For every failed sample, the converged equilibrium of its nearest neighbour in
+    recorded order (the previous one if any, else the next); converged samples and
+    samples without a converged neighbour keep `guess`."""
+    ok = np.asarray(ok, bool)
+    good = np.nonzero(ok)[0]
+    if good.size == 0 or ok.all():
+        return guess, np.zeros_like(ok)
+    out = np.array(guess, copy=True)
+    vals = np.asarray(values)
+    changed = np.zeros_like(ok)
+    for i in np.nonzero(~ok)[0]:
+        j = np.searchsorted(good, i)  # good[j - 1] < i < good[j]
+        k = good[j - 1] if j > 0 else good[j]
+        out[i] = vals[k]
+        changed[i] = True
+    return out, changed
+
+
+def predict_chunked(system, plist, keep, z, phi, chunk, steps, retries: int = 2, return_values=False):
     """Predictions and convergence flags of every sample of `phi` with the parameters `z`,
     in chunks of `chunk` samples (the last one padded by repetition) so that the compiled
-    function of the fit (same shapes and static arguments) is reused."""
+    function of the fit (same shapes and static arguments) is reused.
+
+    Samples are cold-started from the model's initial guess; a sample whose solve fails
+    is then retried (up to `retries` passes) warm-started from the converged equilibrium
+    of its nearest neighbour in the order of `phi` (for a recording in time order, the
+    previous sample: a quasi-static trajectory moves little between rows), again through
+    the same compiled chunks. With `return_values`, the equilibria (N, unknowns) are
+    returned too."""
     m = _batch_size(phi)
-    preds, oks = [], []
-    for a in range(0, m, chunk):
-        idx = np.arange(a, a + chunk) % m
-        part = jtu.tree_map(lambda x: jnp.asarray(x)[idx], phi)
-        guess = _initial_guess(system.model, part)
-        _, pred, _, ok = _residuals(
-            system, plist, keep, jnp.asarray(z), part, guess, np.zeros((chunk, 3)),
-            np.ones(chunk), steps,
-        )
-        take = min(chunk, m - a)
-        preds.append(np.asarray(pred)[:take])
-        oks.append(np.asarray(ok)[:take])
-    return np.concatenate(preds), np.concatenate(oks)
+    guess = np.asarray(_initial_guess(system.model, phi))
+
+    def run(index, guess_all):
+        preds, oks, vals = [], [], []
+        for a in range(0, index.size, chunk):
+            idx = index[np.arange(a, a + chunk) % index.size]
+            part = jtu.tree_map(lambda x: jnp.asarray(x)[idx], phi)
+            _, pred, val, ok = _residuals(
+                system, plist, keep, jnp.asarray(z), part, jnp.asarray(guess_all[idx]),
+                np.zeros((chunk, 3)), np.ones(chunk), steps,
+            )
+            take = min(chunk, index.size - a)
+            preds.append(np.asarray(pred)[:take])
+            oks.append(np.asarray(ok)[:take])
+            vals.append(np.asarray(val)[:take])
+        return np.concatenate(preds), np.concatenate(oks), np.concatenate(vals)
+
+    pred, ok, vals = run(np.arange(m), guess)
+    for _ in range(retries):
+        new_guess, changed = _neighbour_guesses(vals, ok, guess)
+        redo = np.nonzero(changed)[0]
+        if redo.size == 0:
+            break
+        p2, ok2, v2 = run(redo, new_guess)
+        pred[redo[ok2]] = p2[ok2]
+        vals[redo[ok2]] = v2[ok2]
+        ok[redo[ok2]] = True
+        if not ok2.any():
+            break
+    if return_values:
+        return pred, ok, vals
+    return pred, ok
 
 
 def _per_pattern(pred, meas, patterns, ok):
-    """Aligned RMSE [mm] per pattern over the converged samples (NaN if none)."""
+    """RMSE [mm] per pattern over the converged samples (NaN if none), after removing the
+    mean offset of the *whole* set (the source's alignment; aligning each pattern on its
+    own would make a one-sample pattern's error zero)."""
     if patterns is None:
         return {}
     patterns = np.asarray(patterns)
+    ok = np.asarray(ok, bool)
+    if not ok.any():
+        return {str(name): float("nan") for name in sorted(set(patterns.tolist()))}
+    d = np.asarray(pred) - np.asarray(meas)
+    d = d - d[ok].mean(axis=0)
     out = {}
     for name in sorted(set(patterns.tolist())):
         m = (patterns == name) & ok
-        if not m.any():
-            out[str(name)] = float("nan")
-            continue
-        out[str(name)] = 1e3 * aligned_rmse(pred[m], meas[m])
+        out[str(name)] = 1e3 * float(np.sqrt(np.mean(np.sum(d[m] ** 2, axis=-1)))) if m.any() else float("nan")
     return out
 
 
@@ -419,10 +493,26 @@ def calibrate(
     jac, (r, pred, guess, ok) = _jacobian(system, plist, keep, z, inputs, guess, measured, weights, steps)
     jac = np.asarray(jac)
     ok = np.asarray(ok)
+    if not ok.all() and ok.any():
+        # Retry failed solves warm-started from their neighbour's equilibrium (inputs in
+        # recorded order); the same compiled functions, so nothing recompiles.
+        g2, changed = _neighbour_guesses(guess, ok, np.asarray(guess))
+        _, _, g3, ok2 = _residuals(system, plist, keep, z, inputs, jnp.asarray(g2), measured, weights, steps)
+        if int(np.sum(ok2)) > int(ok.sum()):
+            log(f"calibrate: {int(ok.sum())}/{n} solves converged from a cold start; retrying "
+                f"the others from their neighbours' equilibria: {int(np.sum(ok2))}/{n}")
+            g3 = jnp.where(jnp.asarray(ok2)[:, None], g3, jnp.asarray(g2))
+            jac, (r, pred, guess, ok) = _jacobian(system, plist, keep, z, inputs, g3, measured, weights, steps)
+            jac = np.asarray(jac)
+            ok = np.asarray(ok)
     log(f"calibrate: {n} samples, {total} parameter entries; prior cost "
         f"{0.5 * float(np.sum(np.asarray(r) ** 2)):.4e} m^2, {int(ok.sum())}/{n} solves converged")
     if not ok.all():
+        # Samples whose solve failed at the prior are left out of the fit (zero weight,
+        # zero residual and Jacobian rows) and counted in the result.
         weights = weights * ok
+        r = np.asarray(r) * np.repeat(ok, 3)
+        jac = jac * np.repeat(ok, 3)[:, None]
     unidentifiable = {}
     owner = np.repeat(np.arange(len(plist)), sizes)
     entry = np.concatenate([np.arange(n_) for n_ in sizes])

@@ -25,6 +25,12 @@ def _calibrations():
     return {"ftdcr_v4": (ftdcr_v4_calibration, ftdcr_v4_loads, 9, LENGTH)}
 
 
+def _mappings(robot):
+    from .presets._ftdcr_v4 import ftdcr_v4_mappings, permute_loads
+
+    return {"ftdcr_v4": (ftdcr_v4_mappings, permute_loads)}[robot]
+
+
 CALIBRATIONS = ("ftdcr_v4",)
 
 
@@ -46,6 +52,9 @@ def calibrate_command(
     time_limit: float | None = 540.0,
     loss: str = "linear",
     verbose: bool = True,
+    mapping: str = "given",
+    mapping_samples: int | None = None,
+    mapping_iterations: int = 3,
 ) -> dict:
     """Calibrate `robot` (a name in `CALIBRATIONS`) on `train`, evaluate on `val`, write
     the robot file, `report.json` and plots to `out` (module docstring).
@@ -54,7 +63,13 @@ def calibrate_command(
     `max_samples`: fit on at most this many training samples, evenly spaced along the
     recording (the friction directions are computed on the full recording first; all
     validation samples are evaluated); `max_iterations`, `time_limit` [s], `loss`: passed
-    to `calibrate`.
+    to `calibrate`. `mapping`: how the servo columns drive the model's tendons: `"given"`
+    (the data's column order), a candidate name of the robot's mappings (for ftdcr_v4:
+    `"mirrored"`, or `"mirrored_0"`, ... per segment), `"search"` (fit each of `given` and
+    `mirrored` briefly, `mapping_iterations` LM iterations on `mapping_samples` training
+    samples (default: the fit's own samples, which reuses its compiled solve), and keep the one with the lowest training error) or `"search_segments"` (the
+    same over the 8 per-segment senses); the report's `mapping` holds every candidate's
+    error.
 
     **Returns:** the report dictionary. Raises `ValueError` for an unknown robot or bad
     data (see `load_motion_csv`).
@@ -77,10 +92,39 @@ def calibrate_command(
     system, params, bounds, scales = describe(friction=friction)
     take = lambda phi, i: jax.tree_util.tree_map(lambda x: jnp.asarray(x)[i], phi)
     itr = _subsample(tr, max_samples)
-    phi_tr = take(to_loads(tr, friction), itr)
+    loads_tr = to_loads(tr, friction)
+    loads_va = to_loads(va, friction) if va is not None else None
+    candidates_fn, permute = _mappings(robot)
+    every = candidates_fn(per_segment=True)
+    mapping_report = None
+    if mapping in ("search", "search_segments"):
+        cands = candidates_fn(per_segment=mapping == "search_segments")
+        ims = itr if mapping_samples is None else _subsample(tr, mapping_samples)
+        errors = {}
+        for name, perm in cands.items():
+            r = calibrate(
+                system, take(permute(loads_tr, perm), ims), tr.points[ims], params,
+                bounds=bounds, scales=scales, max_iterations=mapping_iterations, verbose=False,
+            )
+            errors[name] = {"permutation": perm.tolist(), "train_rmse_mm": r.train_rmse_mm,
+                            "converged": int(np.sum(r.converged_train)), "samples": int(len(ims))}
+            if verbose:
+                print(f"mapping {name!r} {perm.tolist()}: train RMSE {r.train_rmse_mm:.2f} mm after "
+                      f"{r.num_iterations} iterations on {len(ims)} samples")
+        chosen = min(errors, key=lambda k: errors[k]["train_rmse_mm"])
+        mapping_report = {"chosen": chosen, "candidates": errors,
+                          "note": f"{mapping_iterations} LM iterations on {len(ims)} samples each"}
+        perm = cands[chosen]
+    elif mapping in every:
+        perm = every[mapping]
+        mapping_report = {"chosen": mapping, "candidates": {mapping: {"permutation": perm.tolist()}}}
+    else:
+        raise ValueError(f"mapping must be 'search', 'search_segments' or one of {sorted(every)}, got {mapping!r}.")
+    loads_tr = permute(loads_tr, perm)
+    phi_tr = take(loads_tr, itr)
     val_pair = None
     if va is not None:
-        val_pair = (to_loads(va, friction), va.points)
+        val_pair = (permute(loads_va, perm), va.points)
     res = calibrate(
         system, phi_tr, tr.points[itr], params, bounds=bounds, scales=scales,
         val=val_pair, patterns=[pattern_family(p) for p in tr.patterns[itr]],
@@ -111,6 +155,7 @@ def calibrate_command(
         "per_pattern_mm": res.per_pattern_mm,
         "converged_train": int(np.sum(res.converged_train)),
         "converged_val": None if res.converged_val is None else int(np.sum(res.converged_val)),
+        "mapping": mapping_report,
         "iterations": res.num_iterations,
         "seconds": res.seconds,
     }

@@ -26,3 +26,7 @@ def test_bench_calibration_quick(tmp_path):
     # LM accepts only decreasing steps, so the fit is at most the prior's error.
     assert 0 < lm["train_rmse_mm"] <= data["prior"]["train_rmse_mm"]
     assert lm["val_rmse_mm"] > 0 and powell["val_rmse_mm"] > 0 and powell["evaluations"] > 1
+    # Powell's budget (30 s with --quick) is enforced per evaluation: it may overrun by one
+    # evaluation (seconds of solves with continuation on a loaded machine), not by a sweep.
+    assert powell["seconds"] <= powell["budget_s"] + 30.0
+    assert 1 <= len(powell["starts"]) <= 3

@@ -137,3 +137,54 @@ def test_ftdcr_v4_preset_functions():
     s = FTDCR_V4.sample(robot, 4, 0)
     assert s["tendon_displacements"].shape == (4, 9)
     np.testing.assert_array_equal(FTDCR_V4.sample(robot, 4, 0)["tendon_displacements"], s["tendon_displacements"])
+
+
+def test_servo_mappings_and_permutation():
+    from jaxcontinuum.presets._ftdcr_v4 import ftdcr_v4_mappings, permute_loads
+
+    two = ftdcr_v4_mappings()
+    assert set(two) == {"given", "mirrored"}
+    np.testing.assert_array_equal(two["given"], np.arange(9))
+    # Mirrored: in every segment, position 0 stays and positions 1 and 2 swap.
+    np.testing.assert_array_equal(two["mirrored"], [0, 2, 1, 3, 5, 4, 6, 8, 7])
+    eight = ftdcr_v4_mappings(per_segment=True)
+    assert len(eight) == 8 and len({tuple(p) for p in eight.values()}) == 8
+    np.testing.assert_array_equal(eight["mirrored_1"], [0, 1, 2, 3, 5, 4, 6, 7, 8])
+    np.testing.assert_array_equal(eight["mirrored_0_1_2"], two["mirrored"])
+    # A mirror is a reflection of the pattern: model tendon j sits at twist + 2 pi j / 3,
+    # and the column driving it would sit (in the given order) at 2 pi perm[j] / 3 past
+    # the twist: the two angles are reflections of each other about the twist direction.
+    j = np.arange(3)
+    ang_tendon = 2 * np.pi * j / 3
+    ang_column = 2 * np.pi * two["mirrored"][:3] / 3
+    np.testing.assert_allclose(np.cos(ang_tendon + ang_column), 1.0, atol=1e-12)
+    np.testing.assert_allclose(np.sin(ang_tendon + ang_column), 0.0, atol=1e-12)
+    d = jnp.arange(18.0).reshape(2, 9)
+    phi = DisplacementLoads(d, 2 * d, -d, jnp.zeros((2, 3)), jnp.zeros((2, 3)))
+    q = permute_loads(phi, two["mirrored"])
+    np.testing.assert_array_equal(q.displacements[1], d[1, two["mirrored"]])
+    np.testing.assert_array_equal(q.direction[0], -d[0, two["mirrored"]])
+    with pytest.raises(ValueError, match="permutation"):
+        permute_loads(phi, np.zeros(9, int))
+
+
+def test_calibrate_command_bad_mapping(tmp_path):
+    from jaxcontinuum._calibrate_cli import calibrate_command
+
+    train = _write(tmp_path, HEADER, [_row(servo=0.1 * i) for i in range(20)])
+    with pytest.raises(ValueError, match="mapping must be"):
+        calibrate_command("ftdcr_v4", train, tmp_path / "out", mapping="sideways", verbose=False)
+
+
+def test_neighbour_guesses_follow_recorded_order():
+    from jaxcontinuum._calibrate import _neighbour_guesses
+
+    values = np.arange(5.0)[:, None] * np.ones((1, 2))
+    ok = np.array([False, True, False, False, True])
+    cold = -np.ones((5, 2))
+    g, changed = _neighbour_guesses(values, ok, cold)
+    # Sample 0 has no converged predecessor: the next one (1); 2 and 3 take 1; 1, 4 keep cold.
+    np.testing.assert_array_equal(g[:, 0], [1.0, -1.0, 1.0, 1.0, -1.0])
+    np.testing.assert_array_equal(changed, [True, False, True, True, False])
+    g, changed = _neighbour_guesses(values, np.zeros(5, bool), cold)
+    assert not changed.any() and np.all(g == cold)

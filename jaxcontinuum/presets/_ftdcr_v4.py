@@ -206,3 +206,41 @@ def ftdcr_v4_loads(data, friction: bool = True) -> DisplacementLoads:
     s = motion_direction(d) if friction else np.zeros_like(d)
     n = d.shape[0]
     return DisplacementLoads(d, np.zeros_like(d), s, np.zeros((n, 3)), np.zeros((n, 3)))
+
+
+def ftdcr_v4_mappings(per_segment: bool = False) -> dict:
+    """Candidate mappings of the data's servo columns to the model's tendons, for when the
+    wiring is not known: `{name: perm}` with `perm` (9,) integer, model tendon `t` driven by
+    data column `perm[t]` (`permute_loads`).
+
+    Within a segment, the model's tendon `j` sits at `twist + 2 pi j / 3`. A cyclic
+    relabelling of a segment's columns (`j -> j + 1`) is the same robot with its twist
+    turned by 120 degrees, which the fit already has as a parameter, so the candidates are
+    the senses of the numbering: `"given"` (the README's order) and `"mirrored"` (each
+    segment's columns in the opposite sense, `j -> -j mod 3`, a reflection that no base
+    rotation or twist can produce); with `per_segment`, every combination of the three
+    segments' senses (8 candidates, named by the mirrored segments, e.g. `"mirrored_0_2"`).
+    """
+    def perm(mirror):
+        return np.array([3 * g + ((-j) % 3 if mirror[g] else j) for g in range(3) for j in range(3)])
+
+    if not per_segment:
+        return {"given": perm((False,) * 3), "mirrored": perm((True,) * 3)}
+    out = {}
+    for bits in range(8):
+        mirror = tuple(bool(bits >> g & 1) for g in range(3))
+        name = "given" if bits == 0 else "mirrored_" + "_".join(str(g) for g in range(3) if mirror[g])
+        out[name] = perm(mirror)
+    return out
+
+
+def permute_loads(loads: DisplacementLoads, perm) -> DisplacementLoads:
+    """`loads` (batched or not) with the tendon axis (last) reordered by `perm`: model
+    tendon `t` gets column `perm[t]` of the displacements, tensions and directions."""
+    perm = np.asarray(perm)
+    if sorted(perm.tolist()) != list(range(loads.displacements.shape[-1])):
+        raise ValueError(f"perm must be a permutation of the {loads.displacements.shape[-1]} tendons, got {perm}.")
+    return DisplacementLoads(
+        loads.displacements[..., perm], loads.tensions[..., perm], loads.direction[..., perm],
+        loads.tip_force, loads.tip_moment,
+    )
