@@ -190,7 +190,12 @@ def _primal(inputs):
     start = model.initial_guess(model.homotopy(phi, zero))
     # State: (lam, step, y, done, steps, tries, accepted, direct). The first pass tries
     # the full load (lam = 1) from the guess; on failure we restart from lam = 0.
-    init = (zero, jnp.ones((), dtype), guess, jnp.array(False), jnp.array(0), jnp.array(0),
+    # A guess that already satisfies the tolerance is the solution: no iteration runs
+    # (0 steps). Under `vmap` the loop body runs while any element is not done, so a
+    # batch that is solved at its guesses (warm starts at repeated actuations, a rod
+    # with tendon loads only, whose guess is exact) costs one residual per element.
+    solved = _residual_norm(model, guess, phi) <= tol
+    init = (zero, jnp.ones((), dtype), guess, solved, jnp.array(0), jnp.array(0),
             jnp.array(0), jnp.array(True))
 
     def cond(carry):
