@@ -138,6 +138,7 @@ def sweep(
     devices=None,
     keep: Callable | None = None,
     progress: bool | Callable[[int, int], None] = False,
+    warm_start: bool = False,
 ):
     """Solve a model at every actuation of a batch, in bounded memory, on every local
     device, optionally streaming the results to a directory that a rerun resumes from.
@@ -156,6 +157,12 @@ def sweep(
       `lambda o: o.tip_position`; default all outputs.
     - `progress`: `True` to print a line per chunk with rate and time left, or a callable
       `progress(done, total)`.
+    - `warm_start`: start sample `i` of every chunk from the solution of sample `i` of
+      the chunk before (where that one converged; else from the model's own guess). Lay
+      a grid out so that this is a neighbour: for a grid of shape `(rows, cols)`
+      flattened row by row, use `chunk_size=cols`, and each sample starts from the
+      sample beside it in the previous row. A resumed sweep reads the previous chunk's
+      solutions from `out`.
 
     **Returns:**
 
@@ -192,6 +199,8 @@ def sweep(
             "model": _fingerprint(model),
             "actuations": _fingerprint(phi),
         }
+        if warm_start:
+            manifest["warm_start"] = True
         path = directory / _MANIFEST
         if path.exists():
             old = json.loads(path.read_text())
@@ -208,6 +217,9 @@ def sweep(
     shard = _Sharded(devices)
     results = []
     starts = range(0, total, chunk_size)
+    if warm_start:
+        spec = jax.eval_shape(lambda p: model.initial_guess(p), jtu.tree_map(lambda x: x[0], phi))
+        previous = {}  # chunk index -> (value, converged) of that chunk
     todo = [k for k, s in enumerate(starts) if k not in done_chunks]
     done = total - sum(min(chunk_size, total - starts[k]) for k in todo)
     if report is not None and done:
@@ -216,8 +228,24 @@ def sweep(
         lo = starts[k]
         hi = min(lo + chunk_size, total)
         part = jtu.tree_map(lambda x: x[lo:hi], phi)
+        warm = None
+        if warm_start:
+            # Always a (guesses, mask) pair, also for the first chunk (nothing to start
+            # from): one compiled program for the whole sweep.
+            guesses = np.zeros((hi - lo, *spec.shape), spec.dtype)
+            use = np.zeros(hi - lo, bool)
+            if k > 0:
+                if k - 1 not in previous and directory is not None:
+                    with np.load(directory / f"chunk_{k - 1:06d}.npz") as data:
+                        previous[k - 1] = (data["value"], data["result"] == 0)
+                value, ok = previous.pop(k - 1)
+                m = min(len(ok), hi - lo)
+                guesses[:m], use[:m] = value[:m], ok[:m]
+            warm = (guesses, use)
         # One chunk through the two-pass solve, on all devices.
-        for _, _, sol in iter_solve(model, part, chunk_size, pad_to=chunk_size, place=shard):
+        for _, _, sol in iter_solve(model, part, chunk_size, pad_to=chunk_size, place=shard, warm=warm):
+            if warm_start:
+                previous[k] = (np.asarray(sol.value), np.asarray(sol.result._value) == 0)
             arrays = {
                 "start": np.asarray(lo),
                 "stop": np.asarray(hi),

@@ -16,6 +16,7 @@ from collections.abc import Callable, Iterator
 
 import equinox as eqx
 import jax
+import jax.numpy as jnp
 import jax.tree_util as jtu
 import numpy as np
 from jaxtyping import PyTree
@@ -28,12 +29,22 @@ from ._equilibrium import AbstractEquilibriumModel, solve, Solution
 # budgets, so every call with the same kind of model and the same chunk size reuses one
 # executable, whichever instance of the model (its parameters are traced, not baked in).
 @eqx.filter_jit
-def _solve_chunk(model, phi, max_steps, max_continuation_steps):
-    return eqx.filter_vmap(
-        lambda p: solve(
-            model, p, max_steps=max_steps, max_continuation_steps=max_continuation_steps
-        )
-    )(phi)
+def _solve_chunk(model, phi, max_steps, max_continuation_steps, warm=None):
+    if warm is None:
+        return eqx.filter_vmap(
+            lambda p: solve(
+                model, p, max_steps=max_steps, max_continuation_steps=max_continuation_steps
+            )
+        )(phi)
+    guesses, use = warm
+
+    def one(p, g, u):
+        # A sample without a usable warm start begins at the model's own guess.
+        g = jnp.where(u, g, model.initial_guess(model.check_actuation(p)))
+        return solve(model, p, guess=g, max_steps=max_steps,
+                     max_continuation_steps=max_continuation_steps)
+
+    return eqx.filter_vmap(one)(phi, guesses, use)
 
 
 # Under `vmap` the solver's loops run until the *slowest* element of the chunk is done,
@@ -93,6 +104,7 @@ def iter_solve(
     *,
     pad_to: int | None = None,
     place: Callable[[PyTree], PyTree] | None = None,
+    warm: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Iterator[tuple[int, int, Solution]]:
     """Solve a batch of actuations chunk by chunk, yielding as each chunk finishes.
 
@@ -105,6 +117,8 @@ def iter_solve(
       executable between calls with batches of different sizes.
     - `place`: applied to each chunk's actuations before solving, e.g. to shard them
       over devices (`jax.device_put` with a `NamedSharding`).
+    - `warm`: `(guesses, use)`, a start `(batch, n)` per actuation and a `(batch,)` mask:
+      where `use` is False the solve starts from the model's own guess.
 
     **Yields:**
 
@@ -134,14 +148,18 @@ def iter_solve(
             return x
 
         real = stop - start
-        chunk = jax.device_get(_solve_chunk(model, place(jtu.tree_map(take, phi)), DIRECT_STEPS, 0))
+        start_at = None if warm is None else place(tuple(take(np.asarray(w)) for w in warm))
+        chunk = jax.device_get(
+            _solve_chunk(model, place(jtu.tree_map(take, phi)), DIRECT_STEPS, 0, start_at)
+        )
         chunk = jtu.tree_map(lambda x: np.array(x)[:real], chunk)
         failed = np.nonzero(~np.asarray(chunk.converged))[0]
         for k in range(0, failed.size, FALLBACK_CHUNK):
             idx = failed[k : k + FALLBACK_CHUNK]
             fill = np.concatenate([idx, np.repeat(idx[-1:], FALLBACK_CHUNK - idx.size)])
             sub = jtu.tree_map(lambda x, fill=fill: x[start + fill], phi)
-            again = jax.device_get(_solve_chunk(model, place(sub), 32, 24))
+            sub_warm = None if warm is None else place(tuple(np.asarray(w)[start + fill] for w in warm))
+            again = jax.device_get(_solve_chunk(model, place(sub), 32, 24, sub_warm))
             spent = np.asarray(chunk.num_steps)[idx]
 
             def merge(x, y, idx=idx):

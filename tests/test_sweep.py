@@ -122,3 +122,38 @@ def test_two_forced_host_devices_give_the_same_results(tmp_path):
     two, one = np.load(out)
     np.testing.assert_array_equal(two, one)
     np.testing.assert_allclose(two, _exact(FORCES), rtol=0, atol=1e-10)
+
+
+def test_warm_start_along_a_grid(tmp_path):
+    # A 10 x 10 grid of forces, flattened row by row; chunk_size = 10 columns, so each
+    # sample starts from its neighbour in the previous row. Same roots as cold starts
+    # (to the solver's tolerance), fewer Newton iterations in all (the neighbour is
+    # close), and a resumed sweep continues from the solutions on disk.
+    rows = np.linspace(0.0, 30.0, 10)
+    grid = rows[:, None, None] + np.linspace(0.0, 1.0, 10)[None, :, None] * np.array([1.0, -1.0])
+    forces = grid.reshape(100, 2)
+    cold = jc.sweep(MODEL, forces, chunk_size=10)
+    warm = jc.sweep(MODEL, forces, chunk_size=10, warm_start=True)
+    assert np.all(warm["result"] == 0)
+    np.testing.assert_allclose(warm["value"], _exact(forces), rtol=0, atol=1e-10)
+    # The first row has no neighbour: it starts cold, identically.
+    np.testing.assert_array_equal(warm["num_steps"][:10], cold["num_steps"][:10])
+    assert warm["num_steps"][10:].sum() < 0.8 * cold["num_steps"][10:].sum()
+
+    out = tmp_path / "warm"
+    calls = []
+
+    def stop_after_three(done, total):
+        calls.append(done)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        jc.sweep(MODEL, forces, out=out, chunk_size=10, warm_start=True, progress=stop_after_three)
+    resumed = jc.sweep(MODEL, forces, out=out, chunk_size=10, warm_start=True)
+    np.testing.assert_array_equal(resumed["num_steps"], warm["num_steps"])
+    np.testing.assert_array_equal(resumed["value"], warm["value"])
+    # A directory of the cold sweep is not resumed as a warm-started one.
+    jc.sweep(MODEL, forces[:20], out=tmp_path / "cold", chunk_size=10)
+    with pytest.raises(ValueError, match="warm_start"):
+        jc.sweep(MODEL, forces[:20], out=tmp_path / "cold", chunk_size=10, warm_start=True)
