@@ -5,7 +5,10 @@ distal / proximal as n - n // 2 / n // 2; n = 7 is the seed's 4 + 3):
 
 1. compile time of the single solve (first call minus a steady call);
 2. single-solve time from the straight robot (median over reproducible cases: motor
-   angles uniform in [-2, 2] rev, seed 0), iterations, convergence;
+   angles uniform in [-2, 2] rev, seed 0), Newton iterations, continuation steps,
+   convergence; the same solves through the shared solve's default path (forward-mode
+   Jacobian, i.e. TakoBot without its `residual_jacobian` hook) in the same run, and
+   the time of one Jacobian both ways;
 3. batched solves (`eqx.filter_vmap`) per item;
 4. one resolved-rate IK step (3 x 4 Jacobian by the implicit function theorem + J^+);
 5. a 50-step straight-line IK task (`track_path`, 1 mm steps along -y from motors
@@ -15,16 +18,24 @@ distal / proximal as n - n // 2 / n // 2; n = 7 is the seed's 4 + 3):
    ratio baseline / jaxcontinuum, and the tip agreement of the two implementations;
 7. memory: the dense Jacobian's size (n^2 growth) and the compiled solve's temporaries.
 
+The dense LU of every Newton step runs in LAPACK through SciPy's OpenBLAS. With its
+default thread pool (one thread per core) on a machine whose cores are busy, one
+299 x 299 factorisation took 170 ms instead of 1.3 ms (measured at load average 8 on 2
+cores): set `OPENBLAS_NUM_THREADS=1` before Python starts on a shared or loaded
+machine. The setting, and the load average, are recorded with the results.
+
 Usage::
 
     python benchmarks/bench_takobot.py            # full run
     python benchmarks/bench_takobot.py --quick    # smoke run (n = 7, 10; few cases)
+    OPENBLAS_NUM_THREADS=1 python benchmarks/bench_takobot.py --sizes 10 100
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import sys
 import time
@@ -47,6 +58,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    ap.add_argument("--sizes", type=int, nargs="+", default=None,
+                    help="numbers of units to run (default: 7 10 20 50 100; --quick: 7 10)")
     args = ap.parse_args(argv)
 
     import jax
@@ -62,7 +75,7 @@ def main(argv=None):
     sys.path.insert(0, str(HERE))
     import takobot_baseline as tb
 
-    sizes = [7, 10] if args.quick else [7, 10, 20, 50, 100]
+    sizes = args.sizes or ([7, 10] if args.quick else [7, 10, 20, 50, 100])
     num_cases = 3 if args.quick else 10
     batch = 8 if args.quick else 64
     baseline_max_n = 20 if args.quick else 100
@@ -71,6 +84,35 @@ def main(argv=None):
     @eqx.filter_jit
     def solve(model, phi, guess):
         return jc.solve(model, phi, guess=guess)
+
+    class ForwardMode(jc.AbstractEquilibriumModel):
+        """TakoBot without its Jacobian hook: the shared solve's default path."""
+
+        model: eqx.Module
+
+        def residual(self, v, phi):
+            return self.model.residual(v, phi)
+
+        def initial_guess(self, phi):
+            return self.model.initial_guess(phi)
+
+        def outputs(self, v, phi):
+            return self.model.outputs(v, phi)
+
+    @eqx.filter_jit
+    def jac_supplied(model, v, phi):
+        return model.residual_jacobian(v, phi)
+
+    @eqx.filter_jit
+    def jac_forward(model, v, phi):
+        return jax.jacfwd(model.residual)(v, phi)
+
+    def _repeat_ms(f, *a, k=5):
+        jax.block_until_ready(f(*a))
+        t0 = time.perf_counter()
+        for _ in range(k):
+            jax.block_until_ready(f(*a))
+        return (time.perf_counter() - t0) / k * 1e3
 
     @eqx.filter_jit
     def solve_many(model, phis, guess):
@@ -83,13 +125,18 @@ def main(argv=None):
     def ik_step(model, sol, phi, dp):
         return resolved_rate_step(model, sol, phi, dp, tip)
 
+    blas_threads = os.environ.get("OPENBLAS_NUM_THREADS", "default (one per core)")
     results = {"machine": {"platform": platform.platform(), "device": str(jax.devices()[0]),
-                           "jax": jax.__version__, "numpy": np.__version__},
+                           "jax": jax.__version__, "numpy": np.__version__,
+                           "cpu_count": os.cpu_count(), "openblas_threads": blas_threads,
+                           "load_average_start": os.getloadavg()},
                "config": {"quick": args.quick, "sizes": sizes, "cases": num_cases,
                           "batch": batch, "case_range_rev": 2.0},
                "sizes": []}
-    print(f"device {jax.devices()[0]}, jax {jax.__version__}, float64")
-    print(f"{'n':>4} {'unk':>4} {'compile s':>9} {'solve ms':>9} {'iters':>5} {'batch ms/item':>13} "
+    print(f"device {jax.devices()[0]}, jax {jax.__version__}, float64, OPENBLAS_NUM_THREADS "
+          f"{blas_threads}, load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    print(f"{'n':>4} {'unk':>4} {'compile s':>9} {'solve ms':>9} {'iters':>5} {'cont':>4} "
+          f"{'fwd-mode ms':>11} {'batch ms/item':>13} "
           f"{'IK step ms':>10} {'baseline ms':>11} {'ratio':>7} {'tip diff m':>10}")
     for n in sizes:
         model = takobot(units=(n - n // 2, n // 2))
@@ -98,15 +145,34 @@ def main(argv=None):
         t0 = time.perf_counter()
         jax.block_until_ready(solve(model, jnp.asarray(phis[0]), guess))
         first = time.perf_counter() - t0
-        times, sols = [], []
+        times, cpu_times, sols = [], [], []
         for phi in phis:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             s = jax.block_until_ready(solve(model, jnp.asarray(phi), guess))
             times.append(time.perf_counter() - t0)
+            # CPU time of this process (all threads): unlike the wall time it excludes
+            # waiting for a core that other jobs hold, so on a loaded machine it is the
+            # better estimate of the idle-machine time (of a single-threaded solve).
+            cpu_times.append(time.process_time() - c0)
             sols.append(s)
         compile_s = first - times[0]
         conv = float(np.mean([bool(s.converged) for s in sols]))
         iters = float(np.mean([int(s.num_steps) for s in sols]))
+        cont = float(np.mean([int(s.num_continuation_steps) for s in sols]))
+        # The default path (forward-mode Jacobian) on the same cases, for the ratio.
+        fwd = ForwardMode(model)
+        t0 = time.perf_counter()
+        jax.block_until_ready(solve(fwd, jnp.asarray(phis[0]), guess))
+        fwd_first = time.perf_counter() - t0
+        fwd_times, fwd_diff = [], 0.0
+        for phi, s in zip(phis, sols):
+            t0 = time.perf_counter()
+            sf = jax.block_until_ready(solve(fwd, jnp.asarray(phi), guess))
+            fwd_times.append(time.perf_counter() - t0)
+            fwd_diff = max(fwd_diff, float(jnp.max(jnp.abs(sf.outputs.tip_position - s.outputs.tip_position))))
+        v0, p0 = sols[0].value, jnp.asarray(phis[0])
+        jac_ms = _repeat_ms(jac_supplied, model, v0, p0)
+        jac_fwd_ms = _repeat_ms(jac_forward, model, v0, p0)
         # Batched.
         bphis = jnp.asarray(rng.uniform(-2 * REV, 2 * REV, (batch, 4)))
         jax.block_until_ready(solve_many(model, bphis, guess))
@@ -123,7 +189,14 @@ def main(argv=None):
             jax.block_until_ready(ik_step(model, s0, phi0, dp))
         ik_ms = (time.perf_counter() - t0) / 5 * 1e3
         row = {"n": n, "unknowns": model.num_unknowns, "compile_s": compile_s,
-               "solve_median_ms": _median_ms(times), "converged": conv, "mean_iterations": iters,
+               "solve_median_ms": _median_ms(times), "solve_median_cpu_ms": _median_ms(cpu_times),
+               "converged": conv, "mean_iterations": iters,
+               "mean_continuation_steps": cont,
+               "forward_mode_solve_median_ms": _median_ms(fwd_times),
+               "forward_mode_compile_s": fwd_first - fwd_times[0],
+               "speedup_over_forward_mode": _median_ms(fwd_times) / _median_ms(times),
+               "forward_mode_tip_max_difference_m": fwd_diff,
+               "jacobian_supplied_ms": jac_ms, "jacobian_forward_mode_ms": jac_fwd_ms,
                "batch_ms_per_item": batch_ms, "batch_converged": float(np.mean(np.asarray(bs.converged))),
                "ik_step_ms": ik_ms, "jacobian_bytes": 8 * model.num_unknowns**2}
         # The 50-step IK task (sec. 4.2) on the smaller robots.
@@ -166,13 +239,20 @@ def main(argv=None):
         r = row.get("ratio_baseline_over_jax", float("nan"))
         d = row.get("tip_max_difference_m") or float("nan")
         print(f"{n:>4} {row['unknowns']:>4} {compile_s:>9.1f} {row['solve_median_ms']:>9.2f} {iters:>5.1f} "
+              f"{cont:>4.1f} {row['forward_mode_solve_median_ms']:>11.2f} "
               f"{batch_ms:>13.3f} {ik_ms:>10.2f} {b:>11.1f} {r:>7.1f} {d:>10.1e}")
+        print(f"      solve CPU time (excludes waiting for a core): {row['solve_median_cpu_ms']:.2f} ms")
+        print(f"      Jacobian: supplied {jac_ms:.3f} ms, forward mode {jac_fwd_ms:.3f} ms; "
+              f"solve {row['speedup_over_forward_mode']:.1f}x faster than the default path "
+              f"(tips agree to {fwd_diff:.1e} m)")
         if "ik_task_50_steps_s" in row:
             print(f"      50-step IK task: {row['ik_task_50_steps_s']:.3f} s (target {IK_TASK_TARGET_S} s), "
                   f"max error {row['ik_task_max_error_m'] * 1e6:.2f} um")
         if n in TARGETS_MS:
-            print(f"      target {TARGETS_MS[n]} ms per solve: {'met' if row['solve_median_ms'] <= TARGETS_MS[n] else 'NOT met'}")
+            print(f"      target {TARGETS_MS[n]} ms per solve: wall {'met' if row['solve_median_ms'] <= TARGETS_MS[n] else 'NOT met'}, "
+                  f"CPU time {'met' if row['solve_median_cpu_ms'] <= TARGETS_MS[n] else 'NOT met'}")
     results["targets"] = {"solve_ms": TARGETS_MS, "ik_task_s": IK_TASK_TARGET_S}
+    results["machine"]["load_average_end"] = os.getloadavg()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2))
     print(f"wrote {args.out}")

@@ -27,3 +27,7 @@ def test_bench_takobot_quick(tmp_path):
         # 1 mm steps: second-order error, largest on the first step (~0.1 mm measured).
         assert row["ik_task_converged"] and row["ik_task_max_error_m"] < 4e-4
         assert row["solve_median_ms"] > 0 and row["ratio_baseline_over_jax"] > 0
+        # The Jacobian hook and the default forward-mode path solve the same problem
+        # (measured: tips equal to 4e-15 m up to n = 100).
+        assert row["forward_mode_tip_max_difference_m"] < 1e-12
+        assert row["solve_median_cpu_ms"] > 0 and row["mean_continuation_steps"] >= 0
