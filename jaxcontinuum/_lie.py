@@ -70,3 +70,44 @@ def transform(R: Float[Array, "*batch 3 3"], p: Float[Array, "*batch 3"]) -> Flo
         jnp.array([0.0, 0.0, 0.0, 1.0], dtype=R.dtype), top.shape[:-2] + (1, 4)
     )
     return jnp.concatenate([top, bottom], axis=-2)
+
+
+def inv3(m: Float[Array, "*batch 3 3"]) -> Float[Array, "*batch 3 3"]:
+    """Inverse of 3 x 3 matrices by the adjugate: elementwise arithmetic only.
+
+    Used instead of `jnp.linalg.solve` inside the rod's vector field: under `vmap`, LAPACK
+    solves of many tiny matrices are a batched library call per vector-field evaluation,
+    while this fuses with the surrounding arithmetic across the batch.
+    """
+    a, b, c = m[..., 0, 0], m[..., 0, 1], m[..., 0, 2]
+    d, e, f = m[..., 1, 0], m[..., 1, 1], m[..., 1, 2]
+    g, h, i = m[..., 2, 0], m[..., 2, 1], m[..., 2, 2]
+    A, B, C = e * i - f * h, f * g - d * i, d * h - e * g
+    det = a * A + b * B + c * C
+    adj = jnp.stack(
+        [
+            jnp.stack([A, c * h - b * i, b * f - c * e], axis=-1),
+            jnp.stack([B, a * i - c * g, c * d - a * f], axis=-1),
+            jnp.stack([C, b * g - a * h, a * e - b * d], axis=-1),
+        ],
+        axis=-2,
+    )
+    return adj / det[..., None, None]
+
+
+def solve_blocks(
+    p: Float[Array, "3 3"], q: Float[Array, "3 3"], r: Float[Array, "3 3"], s: Float[Array, "3 3"],
+    b1: Float[Array, "3"], b2: Float[Array, "3"],
+) -> tuple[Float[Array, "3"], Float[Array, "3"]]:
+    """Solve `[[p, q], [r, s]] [x1; x2] = [b1; b2]` by the Schur complement of `p`.
+
+    Exact in exact arithmetic; numerically sound when `p` is well conditioned and
+    dominates the coupling, as for the rod's `K_se + A` (shear/extension stiffness,
+    ~1e4-1e5 N, against tendon terms of ~tau) and for `I - dz/dz` at an interface.
+    """
+    p_inv = inv3(p)
+    pq = p_inv @ q
+    pb = p_inv @ b1
+    x2 = inv3(s - r @ pq) @ (b2 - r @ pb)
+    x1 = pb - pq @ x2
+    return x1, x2

@@ -32,7 +32,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .._equilibrium import AbstractEquilibriumModel
-from .._lie import identity_quat, quat_to_rot, transform
+from .._lie import identity_quat, quat_to_rot, solve_blocks, transform
 from ._segment import FlexibleSegment, RigidSegment
 from ._vector_field import rod_derivatives, tendon_tangents
 
@@ -458,7 +458,9 @@ class TendonRobot(AbstractEquilibriumModel):
         eye = jnp.eye(6, dtype=dtype)
         for _ in range(self.interface_iterations):
             g = z - wrench_map(z)
-            z = z - jnp.linalg.solve(eye - jax.jacfwd(wrench_map)(z), g)
+            m = eye - jax.jacfwd(wrench_map)(z)
+            dz1, dz2 = solve_blocks(m[:3, :3], m[:3, 3:], m[3:, :3], m[3:, 3:], g[:3], g[3:])
+            z = z - jnp.concatenate([dz1, dz2])
         v_b, u_b = strains(z)
         y_new = (p + dp, h, v_b, u_b, lt + chain_length, l0 + chain_length)
         return y_new

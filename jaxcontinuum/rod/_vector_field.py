@@ -24,7 +24,7 @@ Webster (2011, eq. 14; seed 001 eq. 21):
 
 import jax.numpy as jnp
 
-from .._lie import hat, quat_derivative, quat_to_rot
+from .._lie import hat, quat_derivative, quat_to_rot, solve_blocks
 
 
 def tendon_tangents(v, u, r, dr):
@@ -69,6 +69,7 @@ def rod_derivatives(seg, s, p, h, strain, u, tensions, f_dist):
     m_b = k_bt * (u - seg.precurvature)
     d = -jnp.cross(u, n_b) - R.T @ f_dist - a
     c = -jnp.cross(u, m_b) - jnp.cross(v, n_b) - b
-    lhs = jnp.block([[jnp.diag(k_se) + A, G], [B, jnp.diag(k_bt) + H]])
-    vu = jnp.linalg.solve(lhs, jnp.concatenate([d, c]))
-    return R @ v, quat_derivative(h, u), vu[:3], vu[3:], q
+    # The 6 x 6 system by its 3 x 3 blocks, with explicit inverses (see `solve_blocks`):
+    # a LAPACK call per evaluation dominated batched solves and could deadlock under vmap.
+    dv, du = solve_blocks(jnp.diag(k_se) + A, G, B, jnp.diag(k_bt) + H, d, c)
+    return R @ v, quat_derivative(h, u), dv, du, q
