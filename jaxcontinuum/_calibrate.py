@@ -21,8 +21,12 @@ solved by
 - `method="lm"` (default): Levenberg-Marquardt with Marquardt scaling on the host: each
   iteration solves every sample (vmapped, warm-started from the previous iteration's
   equilibria, which makes the per-sample Newton solves two or three iterations) and
-  takes the Jacobian `dp/dz` by forward mode through the implicit function theorem of
-  `jaxcontinuum.solve` (no unrolled solver); progress printed per iteration;
+  takes the Jacobian `dp/dz` by the implicit function theorem written out at the solved
+  equilibria, `dp/dz|_v - dp/dv (dw/dv)^-1 dw/dz` (forward mode through one residual and
+  output evaluation per sample; no unrolled solver, and the Newton loop is compiled once,
+  shared by the Jacobian, the trial steps and validation); progress printed per
+  iteration; solves that fail from a cold start are retried warm-started from their
+  neighbour's equilibrium in the inputs' order (recorded order for a recording);
 - `method="optimistix"`: `optx.least_squares` with `optx.LevenbergMarquardt` (warm
   starts fixed at the initial equilibria);
 - `method="optax"`: any optax optimizer on the mean loss, by reverse mode through the IFT.
