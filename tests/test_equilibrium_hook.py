@@ -66,7 +66,8 @@ class HookedChain(jc.AbstractEquilibriumModel):
 
     stiffness: Float[Array, " n"] = eqx.field(converter=jnp.asarray)
     hardening: Float[Array, ""] = eqx.field(converter=jnp.asarray)
-    jac_factor: float = eqx.field(static=True, default=1.0)
+    # An array, not a static field: the wrong-Jacobian variants share one compilation.
+    jac_factor: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=1.0)
 
     def residual(self, v, phi):
         return _residual(self.stiffness, self.hardening, v, phi)
