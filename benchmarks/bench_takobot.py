@@ -145,31 +145,32 @@ def main(argv=None):
         t0 = time.perf_counter()
         jax.block_until_ready(solve(model, jnp.asarray(phis[0]), guess))
         first = time.perf_counter() - t0
-        times, cpu_times, sols = [], [], []
-        for phi in phis:
-            t0, c0 = time.perf_counter(), time.process_time()
-            s = jax.block_until_ready(solve(model, jnp.asarray(phi), guess))
-            times.append(time.perf_counter() - t0)
-            # CPU time of this process (all threads): unlike the wall time it excludes
-            # waiting for a core that other jobs hold, so on a loaded machine it is the
-            # better estimate of the idle-machine time (of a single-threaded solve).
-            cpu_times.append(time.process_time() - c0)
-            sols.append(s)
-        compile_s = first - times[0]
-        conv = float(np.mean([bool(s.converged) for s in sols]))
-        iters = float(np.mean([int(s.num_steps) for s in sols]))
-        cont = float(np.mean([int(s.num_continuation_steps) for s in sols]))
-        # The default path (forward-mode Jacobian) on the same cases, for the ratio.
+        # The default path (forward-mode Jacobian) on the same cases, compiled first so
+        # that the two are timed interleaved (3 rounds per case): load bursts from
+        # other jobs then hit both alike.
         fwd = ForwardMode(model)
         t0 = time.perf_counter()
         jax.block_until_ready(solve(fwd, jnp.asarray(phis[0]), guess))
         fwd_first = time.perf_counter() - t0
-        fwd_times, fwd_diff = [], 0.0
-        for phi, s in zip(phis, sols):
-            t0 = time.perf_counter()
-            sf = jax.block_until_ready(solve(fwd, jnp.asarray(phi), guess))
-            fwd_times.append(time.perf_counter() - t0)
+        times, cpu_times, sols, fwd_times, fwd_diff = [], [], [], [], 0.0
+        for phi in phis:
+            for r in range(3):
+                t0, c0 = time.perf_counter(), time.process_time()
+                s = jax.block_until_ready(solve(model, jnp.asarray(phi), guess))
+                times.append(time.perf_counter() - t0)
+                # CPU time of this process (all threads): unlike the wall time it
+                # excludes waiting for a core that other jobs hold, so on a loaded
+                # machine it is the better estimate of the idle-machine time.
+                cpu_times.append(time.process_time() - c0)
+                t0 = time.perf_counter()
+                sf = jax.block_until_ready(solve(fwd, jnp.asarray(phi), guess))
+                fwd_times.append(time.perf_counter() - t0)
+            sols.append(s)
             fwd_diff = max(fwd_diff, float(jnp.max(jnp.abs(sf.outputs.tip_position - s.outputs.tip_position))))
+        compile_s = first - times[0]
+        conv = float(np.mean([bool(s.converged) for s in sols]))
+        iters = float(np.mean([int(s.num_steps) for s in sols]))
+        cont = float(np.mean([int(s.num_continuation_steps) for s in sols]))
         v0, p0 = sols[0].value, jnp.asarray(phis[0])
         jac_ms = _repeat_ms(jac_supplied, model, v0, p0)
         jac_fwd_ms = _repeat_ms(jac_forward, model, v0, p0)
