@@ -1,9 +1,12 @@
 """Global equilibrium, the independent SciPy formulation, and hard cases."""
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import jaxcontinuum as jc
+from jaxcontinuum.rod import FlexibleSegment
 from helpers import global_imbalance, hybrid_robot, loads, rao, rao_rw_convention, scipy_baseline
 
 
@@ -112,3 +115,56 @@ def test_nonconvergence_is_a_result_code():
     assert sol.result == jc.RESULTS.continuation_failed
     assert "continuation" in jc.RESULTS[sol.result]
     assert np.isfinite(sol.residual) and sol.residual > 1e-9
+
+
+def _dense_rucker_webster(seg, s, h, strain, u, tensions, f_dist):
+    """`(v', u')` from the matrices of Rucker & Webster (2011, eq. 14) as printed, built
+    tendon by tendon in NumPy and solved by LAPACK: an independent check of
+    `rod_derivatives`, which solves the system by 3 x 3 blocks with explicit inverses."""
+    from jaxcontinuum._lie import quat_to_rot
+
+    def hat(x):
+        return np.array([[0.0, -x[2], x[1]], [x[2], 0.0, -x[0]], [-x[1], x[0], 0.0]])
+
+    r, dr, ddr = (np.asarray(x) for x in seg.routing.derivatives(jnp.asarray(s)))
+    R = np.asarray(quat_to_rot(jnp.asarray(h)))
+    k_se, k_bt = np.asarray(seg.k_se), np.asarray(seg.k_bt)
+    v = strain + np.array([0.0, 0.0, 1.0])
+    A, G, B, H = (np.zeros((3, 3)) for _ in range(4))
+    a, b = np.zeros(3), np.zeros(3)
+    for i in range(len(tensions)):
+        q = v + np.cross(u, r[i]) + dr[i]
+        A_i = -tensions[i] * hat(q) @ hat(q) / np.linalg.norm(q) ** 3
+        A, G, B, H = A + A_i, G - A_i @ hat(r[i]), B + hat(r[i]) @ A_i, H - hat(r[i]) @ A_i @ hat(r[i])
+        a_i = A_i @ (np.cross(u, q) + np.cross(u, dr[i]) + ddr[i])
+        a, b = a + a_i, b + np.cross(r[i], a_i)
+    n_b, m_b = k_se * strain, k_bt * (u - np.asarray(seg.precurvature))
+    d = -np.cross(u, n_b) - R.T @ f_dist - a
+    c = -np.cross(u, m_b) - np.cross(v, n_b) - b
+    lhs = np.block([[np.diag(k_se) + A, G], [B, np.diag(k_bt) + H]])
+    return np.linalg.solve(lhs, np.concatenate([d, c]))
+
+
+def test_vector_field_matches_dense_rucker_webster_system():
+    # Second formulation of the vector field: helical routing (r' and r'' nonzero),
+    # precurvature, gravity, random states. Both are float64 solves of the same 6 x 6
+    # system (condition ~ K_se / K_bt ~ 1e6 before the dimensions are scaled out); 1e-9
+    # relative leaves rounding margin (measured: ~2e-16).
+    from jaxcontinuum.rod import HelicalRouting
+    from jaxcontinuum.rod._vector_field import rod_derivatives
+
+    seg = FlexibleSegment(
+        length=0.2, youngs_modulus=54e9, shear_modulus=54e9 / 2.6, outer_radius=0.7e-3,
+        routing=HelicalRouting(np.full(3, 8e-3), np.array([0.0, 2.0, 4.0]), np.array([5.0, -3.0, 10.0])),
+        precurvature=np.array([0.5, -1.0, 0.2]),
+    )
+    rng = np.random.default_rng(3)
+    states = [(rng.normal(size=4), 1e-4 * rng.normal(size=3), 5.0 * rng.normal(size=3),
+               rng.uniform(0.0, 5.0, 3), rng.normal(size=3)) for _ in range(3)]
+    # One compiled, vmapped evaluation (eager dispatch would be slower than compiling).
+    field = jax.jit(jax.vmap(lambda *x: rod_derivatives(seg, jnp.asarray(0.07), jnp.zeros(3), *x)[2:4]))
+    dv, du = field(*(jnp.asarray(np.stack(x)) for x in zip(*states)))
+    for k, (h, strain, u, tensions, f_dist) in enumerate(states):
+        ref = _dense_rucker_webster(seg, 0.07, h, strain, u, tensions, f_dist)
+        np.testing.assert_allclose(np.asarray(dv[k]), ref[:3], rtol=1e-9, atol=1e-9 * np.abs(ref[:3]).max())
+        np.testing.assert_allclose(np.asarray(du[k]), ref[3:], rtol=1e-9, atol=1e-9 * np.abs(ref[3:]).max())
