@@ -1,6 +1,12 @@
 import os
 
-import jax
+# Before NumPy (hence OpenBLAS) is first imported: one BLAS thread per process. The
+# suite runs on 2 shared cores, where OpenBLAS's default pool of one thread per core
+# made a dense 299 x 299 LU take 170 ms instead of 1.3 ms (TakoBot benchmark, load
+# average 8). An explicit setting in the environment is respected.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import jax  # noqa: E402
 
 # float64 is the reference precision of the library (README: "Precision").
 jax.config.update("jax_enable_x64", True)
