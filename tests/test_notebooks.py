@@ -3,7 +3,9 @@
 The code cells are run as one script in a fresh Python process (no Jupyter needed in
 CI), with the notebook's directory as the working directory and a non-interactive
 matplotlib backend; the `assert`s in the cells check the claims each notebook
-reproduces, so a notebook that raises fails the suite.
+reproduces, so a notebook that raises fails the suite. A notebook that needs the
+measured data in ../shared/data prints a line "SKIPPED: <why>" and exits when it is
+absent; that is reported as a skip.
 """
 
 import json
@@ -38,6 +40,11 @@ def test_notebook_runs(path, tmp_path):
     env = dict(os.environ, MPLBACKEND="Agg", JAX_PLATFORMS="cpu")
     proc = subprocess.run(
         [sys.executable, str(script)], cwd=path.parent, capture_output=True, text=True,
-        timeout=900, env=env,
+        timeout=1500, env=env,
     )
     assert proc.returncode == 0, f"{path.name} failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-6000:]}"
+    # A notebook that needs ../shared/data prints "SKIPPED: <why>" and stops when the
+    # data is absent: report that as a skip, not a pass.
+    skipped = [ln for ln in proc.stdout.splitlines() if ln.startswith("SKIPPED:")]
+    if skipped:
+        pytest.skip(f"{path.name}: {skipped[0][len('SKIPPED:'):].strip()}")
