@@ -95,10 +95,13 @@ def test_solve_schema(results, robot):
     for res in results["results"]:
         assert set(res) == keys
         assert isinstance(res["converged"], bool)
-        assert isinstance(res["iterations"], int) and res["iterations"] >= 1
+        assert isinstance(res["iterations"], int) and res["iterations"] >= 0
         assert np.shape(res["tip_position"]) == (3,)
         assert np.shape(res["tip_rotation"]) == (3, 3)
         assert np.shape(res["disk_positions"]) == (robot.num_disks, 3)
+    # The unloaded robot's guess is its solution (no iteration); a tip force bends the
+    # rod away from the guess, so Newton iterates.
+    assert results["results"][0]["iterations"] == 0 and results["results"][1]["iterations"] >= 1
     first = results["results"][0]
     # Unloaded: straight up, base disk first at the origin, tip at the full length.
     np.testing.assert_allclose(first["disk_positions"][0], [0.0, 0.0, 0.0], atol=1e-15)
