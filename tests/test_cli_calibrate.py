@@ -105,17 +105,27 @@ def test_bad_numbers(tmp_path, capsys, flag, value):
     assert code == 2 and flag in err
 
 
+def test_too_few_samples(tmp_path, capsys):
+    # 6 samples give 18 coordinates for 39 parameters: refused before any solve.
+    train = _synthetic_csv(tmp_path / "t.csv", rows=6)
+    code, err = _run(["calibrate", "ftdcr_v4", "--train", str(train), "--out", str(tmp_path / "o")], capsys)
+    assert code == 2 and "fewer measurements than parameters" in err
+    assert not (tmp_path / "o").exists()
+
+
 @pytest.mark.slow
 @need_data
 def test_calibrate_end_to_end_console_script(tmp_path):
     exe = shutil.which("jaxcontinuum") or str(Path(sys.executable).parent / "jaxcontinuum")
-    train = _rows(TRAIN, tmp_path / "train.csv", 12)
+    # 16 samples x 3 coordinates = 48 measurements for the 39 parameters (fewer are
+    # refused as underdetermined: test_too_few_samples).
+    train = _rows(TRAIN, tmp_path / "train.csv", 24)
     val = _rows(VAL, tmp_path / "val.csv", 6)
     out = tmp_path / "fit"
     env = dict(os.environ, JAXCONTINUUM_CACHE_DIR="")
     proc = subprocess.run(
         [exe, "calibrate", "ftdcr_v4", "--train", str(train), "--val", str(val), "--out", str(out),
-         "--samples", "6", "--iterations", "2", "--time-limit", "300"],
+         "--samples", "16", "--iterations", "2", "--time-limit", "300"],
         capture_output=True, text=True, env=env, timeout=1800,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -126,7 +136,7 @@ def test_calibrate_end_to_end_console_script(tmp_path):
     for png in ("tip_trajectory.png", "error_histogram.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     report = json.loads((out / "report.json").read_text())
-    assert report["num_train"] == 6 and report["num_val"] == 6
+    assert report["num_train"] == 16 and report["num_val"] == 6
     for key in ("train_rmse_mm", "val_rmse_mm"):
         # Millimetres: a model of a 186.5 mm robot is off by more than 0 and far less than
         # its length on motions this small.
