@@ -15,6 +15,28 @@ from jaxcontinuum.rod import FlexibleSegment, RigidSegment, straight, TendonRobo
 
 BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
 
+
+class Springs(jc.AbstractEquilibriumModel):
+    """A toy model that compiles in a second: `k v + v^3 = f` per coordinate (one real
+    root; v = 0 at f = 0), for tests of the solve and sweep machinery."""
+
+    k: jax.Array
+
+    def residual(self, v, phi):
+        return (self.k * v + v**3 - phi) / (1.0 + jnp.abs(phi))
+
+    def initial_guess(self, phi):
+        return jnp.zeros_like(phi)
+
+    def outputs(self, v, phi):
+        return {"v": v, "energy": jnp.sum(0.5 * self.k * v**2 + 0.25 * v**4)}
+
+
+def springs_root(f, k=2.0):
+    """The real root of `v^3 + k v - f = 0` (Cardano; one real root since k > 0)."""
+    d = np.sqrt((f / 2) ** 2 + (k / 3) ** 3)
+    return np.cbrt(f / 2 + d) + np.cbrt(f / 2 - d)
+
 # A steel wire: L = 0.2 m, r = 0.5 mm, E = 200 GPa (EI = 9.8175e-3 N m^2), G = E / 2.6.
 STEEL = dict(length=0.2, youngs_modulus=200e9, shear_modulus=200e9 / 2.6, outer_radius=0.5e-3)
 

@@ -8,28 +8,10 @@ import numpy as np
 
 import jaxcontinuum as jc
 
-
-class Springs(jc.AbstractEquilibriumModel):
-    """k v + v^3 = f per coordinate: one real root, v = 0 at f = 0."""
-
-    k: jax.Array
-
-    def residual(self, v, phi):
-        return (self.k * v + v**3 - phi) / (1.0 + jnp.abs(phi))
-
-    def initial_guess(self, phi):
-        return jnp.zeros_like(phi)
-
-    def outputs(self, v, phi):
-        return v
+from helpers import Springs, springs_root
 
 
 MODEL = Springs(jnp.asarray(2.0))
-
-
-def _exact(f, k=2.0):
-    d = np.sqrt((f / 2) ** 2 + (k / 3) ** 3)
-    return np.cbrt(f / 2 + d) + np.cbrt(f / 2 - d)
 
 
 @jax.jit
@@ -51,7 +33,7 @@ def test_solved_guess_takes_no_step_and_is_returned_unchanged():
 
 def test_batch_mixes_solved_and_unsolved_guesses():
     f = jnp.array([[3.0, 12.0], [5.0, -4.0], [0.0, 0.0]])
-    exact = jnp.asarray(_exact(np.asarray(f)))
+    exact = jnp.asarray(springs_root(np.asarray(f)))
     guesses = exact.at[1].set(0.0)  # the middle case starts cold
     sols = jax.vmap(_solve)(f, guesses)
     assert np.all(sols.converged)
@@ -62,6 +44,6 @@ def test_batch_mixes_solved_and_unsolved_guesses():
 def test_gradient_at_a_solved_guess_is_the_implicit_function_theorem():
     # v(f) solves k v + v^3 = f: dv/df = 1 / (k + 3 v^2), whatever the guess.
     f = jnp.array([3.0, 12.0])
-    v = jnp.asarray(_exact(np.asarray(f)))
+    v = jnp.asarray(springs_root(np.asarray(f)))
     grad = jax.grad(lambda x: jnp.sum(_solve(x, v).value))(f)
     np.testing.assert_allclose(grad, 1.0 / (2.0 + 3.0 * v**2), rtol=1e-12)

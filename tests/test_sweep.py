@@ -9,44 +9,24 @@ import sys
 import textwrap
 from pathlib import Path
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import jaxcontinuum as jc
 
-
-class Springs(jc.AbstractEquilibriumModel):
-    """k v + v^3 = f per coordinate: one real root, v = 0 at f = 0."""
-
-    k: jax.Array
-
-    def residual(self, v, phi):
-        return (self.k * v + v**3 - phi) / (1.0 + jnp.abs(phi))
-
-    def initial_guess(self, phi):
-        return jnp.zeros_like(phi)
-
-    def outputs(self, v, phi):
-        return {"v": v, "energy": jnp.sum(0.5 * self.k * v**2 + 0.25 * v**4)}
+from helpers import Springs, springs_root
 
 
 MODEL = Springs(jnp.asarray(2.0))
 FORCES = np.linspace(-5.0, 40.0, 50 * 2).reshape(50, 2)
 
 
-def _exact(f, k=2.0):
-    # The real root of v^3 + k v - f = 0 (Cardano; one real root since k > 0).
-    d = np.sqrt((f / 2) ** 2 + (k / 3) ** 3)
-    return np.cbrt(f / 2 + d) + np.cbrt(f / 2 - d)
-
-
 def test_sweep_in_memory_matches_closed_form():
     res = jc.sweep(MODEL, FORCES, chunk_size=16)
     assert res["value"].shape == (50, 2)
     assert np.all(res["result"] == 0) and np.all(res["residual"] <= 1e-9)
-    np.testing.assert_allclose(res["value"], _exact(FORCES), rtol=0, atol=1e-10)
+    np.testing.assert_allclose(res["value"], springs_root(FORCES), rtol=0, atol=1e-10)
     np.testing.assert_allclose(res["outputs"]["v"], res["value"], rtol=0, atol=0)
 
 
@@ -72,7 +52,7 @@ def test_sweep_streams_and_resumes(tmp_path):
                    progress=lambda d, t: seen.append(d))
     # The rerun starts from the 32 samples on disk and solves only the last two chunks.
     assert seen == [32, 48, 50]
-    np.testing.assert_allclose(res["value"], _exact(FORCES), rtol=0, atol=1e-10)
+    np.testing.assert_allclose(res["value"], springs_root(FORCES), rtol=0, atol=1e-10)
     np.testing.assert_allclose(res["outputs"]["outputs"], res["value"], rtol=0, atol=0)
     assert json.loads((out / "manifest.json").read_text())["total"] == 50
 
@@ -121,7 +101,7 @@ def test_two_forced_host_devices_give_the_same_results(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     two, one = np.load(out)
     np.testing.assert_array_equal(two, one)
-    np.testing.assert_allclose(two, _exact(FORCES), rtol=0, atol=1e-10)
+    np.testing.assert_allclose(two, springs_root(FORCES), rtol=0, atol=1e-10)
 
 
 def test_warm_start_along_a_grid(tmp_path):
@@ -135,7 +115,7 @@ def test_warm_start_along_a_grid(tmp_path):
     cold = jc.sweep(MODEL, forces, chunk_size=10)
     warm = jc.sweep(MODEL, forces, chunk_size=10, warm_start=True)
     assert np.all(warm["result"] == 0)
-    np.testing.assert_allclose(warm["value"], _exact(forces), rtol=0, atol=1e-10)
+    np.testing.assert_allclose(warm["value"], springs_root(forces), rtol=0, atol=1e-10)
     # The first row has no neighbour: it starts cold, identically.
     np.testing.assert_array_equal(warm["num_steps"][:10], cold["num_steps"][:10])
     assert warm["num_steps"][10:].sum() < 0.8 * cold["num_steps"][10:].sum()
