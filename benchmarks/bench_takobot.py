@@ -85,19 +85,8 @@ def main(argv=None):
     def solve(model, phi, guess):
         return jc.solve(model, phi, guess=guess)
 
-    class ForwardMode(jc.AbstractEquilibriumModel):
-        """TakoBot without its Jacobian hook: the shared solve's default path."""
-
-        model: eqx.Module
-
-        def residual(self, v, phi):
-            return self.model.residual(v, phi)
-
-        def initial_guess(self, phi):
-            return self.model.initial_guess(phi)
-
-        def outputs(self, v, phi):
-            return self.model.outputs(v, phi)
+    # TakoBot without its Jacobian hook: the shared solve's default path.
+    ForwardMode = jc.ForwardModeJacobian
 
     @eqx.filter_jit
     def jac_supplied(model, v, phi):

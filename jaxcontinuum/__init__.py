@@ -7,6 +7,7 @@ from . import vertebra as vertebra
 from ._equilibrium import (
     AbstractEquilibriumModel as AbstractEquilibriumModel,
     default_tol as default_tol,
+    ForwardModeJacobian as ForwardModeJacobian,
     RESULTS as RESULTS,
     residual_jacobians as residual_jacobians,
     solve as solve,

@@ -80,6 +80,31 @@ class AbstractEquilibriumModel(eqx.Module):
         return phi
 
 
+class ForwardModeJacobian(AbstractEquilibriumModel):
+    """`model` with its `residual_jacobian` hook hidden, everything else forwarded:
+    `solve` then takes the default path (forward-mode `dw/dv` in Newton, optimistix's
+    implicit adjoint for gradients). For checking or timing a supplied Jacobian against
+    the path that needs none.
+    """
+
+    model: AbstractEquilibriumModel
+
+    def residual(self, v, phi):
+        return self.model.residual(v, phi)
+
+    def initial_guess(self, phi):
+        return self.model.initial_guess(phi)
+
+    def outputs(self, v, phi):
+        return self.model.outputs(v, phi)
+
+    def homotopy(self, phi, lam):
+        return self.model.homotopy(phi, lam)
+
+    def check_actuation(self, phi):
+        return self.model.check_actuation(phi)
+
+
 class Solution(eqx.Module):
     """An equilibrium.
 

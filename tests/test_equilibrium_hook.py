@@ -110,6 +110,13 @@ def _grads(model, phi):
 
 def test_hook_detected():
     assert has_residual_jacobian(HOOKED) and not has_residual_jacobian(PLAIN)
+    # The wrapper hides the hook and forwards everything else.
+    wrapped = jc.ForwardModeJacobian(HOOKED)
+    assert not has_residual_jacobian(wrapped)
+    v = jnp.linspace(-1.0, 2.0, N)
+    np.testing.assert_array_equal(wrapped.residual(v, LARGE), HOOKED.residual(v, LARGE))
+    np.testing.assert_array_equal(wrapped.homotopy(LARGE, 0.5), HOOKED.homotopy(LARGE, 0.5))
+    np.testing.assert_array_equal(wrapped.initial_guess(LARGE), HOOKED.initial_guess(LARGE))
 
 
 @pytest.mark.parametrize("phi", [SMALL, LARGE])

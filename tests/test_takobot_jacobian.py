@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 import jaxcontinuum as jc
-from jaxcontinuum.lumped import TakoBot
 from jaxcontinuum.presets import takobot
 from _takobot import BOUNDARY, FIXED, REV, SLIDING, TWIST
 
@@ -31,20 +30,9 @@ MODELS = {
 }
 
 
-class ForwardMode(jc.AbstractEquilibriumModel):
-    """A TakoBot without the hook: the shared solve's default path (jacfwd in Newton,
-    `optx.ImplicitAdjoint` for the gradients)."""
-
-    model: TakoBot
-
-    def residual(self, v, phi):
-        return self.model.residual(v, phi)
-
-    def initial_guess(self, phi):
-        return self.model.initial_guess(phi)
-
-    def outputs(self, v, phi):
-        return self.model.outputs(v, phi)
+# A TakoBot without the hook: the shared solve's default path (jacfwd in Newton,
+# `optx.ImplicitAdjoint` for the gradients).
+ForwardMode = jc.ForwardModeJacobian
 
 
 @eqx.filter_jit
