@@ -14,8 +14,10 @@ Reports, in one process (float64, every local device):
 Samples: `jaxcontinuum.sample_tensions(robot, N, seed)` (each tendon slack with
 probability 1/2, else uniform in [0, 5] N), no tip load. Without a tip load the rod's
 initial guess (the base wrench balancing the tendon pulls, exact by global equilibrium)
-already solves the equations, so each solve is one Newton iteration: the figure measures
-one residual, its Jacobian and the outputs per sample.
+already solves the equations: `solve` checks the guess and returns it without iterating
+(0 Newton steps), so the figure measures two residual evaluations and the outputs per
+sample. (Before that check, each solve ran one Newton iteration with its 6-tangent
+Jacobian.)
 
 Usage::
 
