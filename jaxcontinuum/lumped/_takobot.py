@@ -58,6 +58,57 @@ Each is the generalised force `-dV/dq` by virtual work, which the tests check ag
 stiffness, `L` the joint spacing), and the slides are the unknowns `(l - l_ref) / L`, so
 that `residual = -grad V / (k L^2)` exactly.
 
+**The seed's balance, as printed (`balance="seed"`).** For comparison with the seed's own
+results, `balance="seed"` replaces the residual by the seed's eqs. 8, 9, 11 and 12 read
+literally (same unknowns, tensions, outputs and status flags; only the balance differs).
+Notation: `t_{j,w}` the unit chord of wire/eyelet column `w` in gap `j` (disc `j-1` to
+`j`), `S_{j,w}` the spring force there (eq. 10, zero where no spring is fitted),
+`e_{i,w}` the eyelets, `f_w` the tensions (eqs. 13-15 as above), `m_w` the payload,
+`m_p` "the mass of one unit including the plate, the rod and the universal joint" (we
+take `disc_mass + rod_mass`, lumped at the disc centre `p_k` as the printed terms put
+it). How each printed equation is read:
+
+- eq. 8, joint `u_n` (tip): `sum_w (e_{n,w} - u_n) x (S_{n,w} - f_w) t_{n,w} + m_w (p_n - u_n)
+  x g = 0` over the distal wires. The print writes the spring/wire terms as
+  `(S - f) t x (e - u)` but the gravity term as `(p - u) x g`: with one cross-product
+  order for both, as here (`arm x force`), gravity pulls down; with the orders as printed
+  it would push the robot up. We take this as a typesetting slip, not a claim.
+- eq. 9, joint `u_i` of the distal section (`i = m+1..n-1`): `sum_w (e_{i,w} - u_i) x
+  (S_{i,w} t_{i,w} - S_{i+1,w} t_{i+1,w}) + (m_w (p_n - u_i) + m_p sum_{k=i+1}^{n-1} (p_k -
+  u_i)) x g = 0`: the springs of the two gaps at disc `i` only, no wire term, gravity of
+  the payload and of units `i+1..n-1` (as printed: neither unit `i` itself nor the tip
+  unit). OCR: the overbar `(overline{a_{i+1}} - overline{a_i})`, and the hatted terms'
+  `(overline{hat a_{i+1}} - hat a_i)`, are read as the unit vector of the difference,
+  `overline{a_{i+1} - a_i}`, as eq. 8 defines it.
+- eq. 11, slide of disc `i`: `(sum_w (S_{i,w} t_{i,w} - S_{i+1,w} t_{i+1,w}) + (n - i) m_p g)
+  . (p_i - u_i) = 0`; we project on the unit rod axis instead of `p_i - u_i = l_i R_i e_z`
+  (the same zero set for `l_i > 0`, better scaled). Note the weight of `n - i` units on
+  disc `i`.
+- eq. 12 (unnumbered in the OCR, "equilibrium in moments at U_m"), the boundary joint:
+  `sum_{w distal} (e_{m,w} - u_m) x (-S_{m+1,w} t_{m+1,w}) + sum_{w proximal} (e_{m,w} - u_m)
+  x (S_{m,w} - f_w) t_{m,w} + (m_w (p_n - u_m) + m_p sum_{k=m+1}^{n-1} (p_k - u_m)) x g = 0`:
+  the distal springs above disc `m` push it down, the proximal springs below push it up,
+  the proximal wires end on it; the distal wires passing it are absent.
+- the proximal section, "similar equations as (9), (10) and (11)" with the proximal
+  eyelets: eq. 9 with the proximal springs for joints `i = 1..m-1` (the distal wires
+  that pass through these discs appear nowhere) and eq. 11 for discs `i = 1..m-1`.
+  For the boundary disc's slide (sliding only with `fixed_boundary=False`) the literal
+  substitution would drop the distal springs above it; we take the loads eq. 12 lists on
+  disc `m` (both springs and the ending proximal wires) plus `(n - m) m_p g`.
+- with `twisting=True`, the third component of the seed's vector moment equation (its
+  `theta_z` row), on the rod axis, plus the optional twist springs.
+
+In short: a wire's tension enters only at the disc where it ends; the loads that a
+free body of everything distal of joint `i` carries (wire forces `f (t_{i+1} - t_i)` on
+the eyelets it passes, the loads of discs `i+1..n`) are absent, and spring forces of gap
+`i+1` act on joint `i` through disc `i`. This residual is not the gradient of any
+energy (its Jacobian is not symmetric, tested), so for it `residual_jacobian` is
+forward mode (`jax.jacfwd` of `residual`), and `hessian` / `stability` raise: its
+equilibria are not stationary points of the energy. The tensions are never checked
+for slack by the seed; `status` still reports it. The tip unit is the only one where
+the two balances coincide (with massless discs and rods: the seed gives the tip unit no
+mass of its own), tested.
+
 **Unknowns.** `theta_x, theta_y` of every joint, then `psi_i` of every disc that turns and
 `(l_i - l_ref) / L` of every disc that slides. The base and tip discs never slide. By
 default (the real robot, sec. 2.1, and assumption 3.1 (2): "all discs do not rotate about
@@ -94,6 +145,9 @@ WIRE_ANGLES = np.deg2rad([90.0, 270.0, 0.0, 180.0, 45.0, 225.0, 135.0, 315.0])
 # WIRE_SIGN[w] (+1: pulled when the motor angle grows).
 WIRE_MOTOR = np.array([0, 0, 2, 2, 1, 1, 3, 3])
 WIRE_SIGN = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
+
+# `TakoBot.balance`: the residual's moment/force balance (see the module docstring).
+BALANCES = ("consistent", "seed")
 
 # Status bits of `TakoBotOutputs.status` (0: physical).
 STATUS_WIRE_SLACK = 1
@@ -214,6 +268,10 @@ class TakoBot(AbstractEquilibriumModel):
     - `twist_stiffness` [N m/rad]: a torsion spring `k_psi (psi_j - psi_{j-1})^2 / 2`
       between neighbouring discs (only with `twisting=True`; default 0, the seed's
       springs that push along their chord only).
+    - `balance` (static): `"consistent"` (default: the free-body balance of everything
+      distal of each joint, equal to `-grad energy`) or `"seed"` (the seed's eqs. 8, 9,
+      11, 12 as printed, for comparison; not an energy gradient, so `hessian` and
+      `stability` raise for it). See the module docstring.
     """
 
     segment_length: Float[Array, ""] = eqx.field(converter=jnp.asarray)
@@ -240,6 +298,7 @@ class TakoBot(AbstractEquilibriumModel):
     twisting: bool = eqx.field(static=True, default=False)
     tip_twists: bool = eqx.field(static=True, default=False)
     twist_stiffness: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=0.0)
+    balance: str = eqx.field(static=True, default="consistent")
 
     def __check_init__(self):
         if not isinstance(self.num_units, int) or self.num_units < 2:
@@ -251,6 +310,12 @@ class TakoBot(AbstractEquilibriumModel):
             raise ValueError(
                 f"num_proximal must be in [1, num_units - 1] = [1, {self.num_units - 1}] "
                 f"(both sections need a unit), got {self.num_proximal!r}."
+            )
+        if self.balance not in BALANCES:
+            raise ValueError(
+                f"balance must be one of {BALANCES} ('consistent': the free-body balance, "
+                f"equal to the energy gradient; 'seed': the seed's eqs. 8, 9, 11, 12 as "
+                f"printed), got {self.balance!r}."
             )
         if jnp.shape(self.gravity) != (3,):
             raise ValueError(f"gravity must be a 3-vector [m/s^2], got shape {jnp.shape(self.gravity)}.")
@@ -379,7 +444,8 @@ class TakoBot(AbstractEquilibriumModel):
 
     def energy(self, v: Float[Array, " v"], phi: Float[Array, "4"]) -> Float[Array, ""]:
         """Potential energy [J]: springs, pretension springs, gravity. Its gradient with
-        respect to the unknowns is `-residual * k L^2` (see the module docstring)."""
+        respect to the unknowns is `-residual * k L^2` (see the module docstring) for
+        `balance="consistent"`; the `"seed"` residual is not its gradient."""
         st = self._state(v)
         g = self._spring_lengths(jnp.linalg.norm(st.chords, axis=-1))
         e_spring = 0.5 * self.spring_stiffness * jnp.sum((self.spring_free_length - g) ** 2)
@@ -443,8 +509,63 @@ class TakoBot(AbstractEquilibriumModel):
         q_slide = jnp.sum(force * axis_z, -1)
         return q_x, q_y, q_twist, q_slide
 
+    @property
+    def _wire_end(self) -> np.ndarray:
+        """(n, 8): whether wire w ends at disc i (i = 1..n): the distal wires at the tip
+        disc, the proximal ones at the boundary disc m."""
+        i = np.arange(1, self.num_units + 1)[:, None]
+        distal = np.arange(8)[None, :] < 4
+        return np.where(distal, i == self.num_units, i == self.num_proximal)
+
+    def _seed_generalised_forces(self, v, phi):
+        """The seed's eqs. 8, 9, 11, 12 as printed (`balance="seed"`; see the module
+        docstring): per joint the moment about `u_i` of the spring forces on disc `i`
+        alone, of the tension of the wires that end on disc `i`, and of the seed's
+        gravity terms; per sliding disc eq. 11. Same units and signs as
+        `_generalised_forces`."""
+        n = self.num_units
+        st = self._state(v)
+        tension, _, _, lengths = self._wire_forces(st, phi)
+        t = st.chords / lengths[..., None]  # (n, 8, 3): gap j, unit chord disc j-1 -> j
+        push = jnp.where(self._spring_mask, self.spring_stiffness * (self.spring_free_length - lengths), 0.0)
+        # Springs on disc i: S_i t_i (gap i, below) - S_{i+1} t_{i+1} (gap i + 1, above).
+        below = push[..., None] * t
+        above = jnp.concatenate([below[1:], jnp.zeros((1, 8, 3), v.dtype)], 0)
+        # Wires only where they end (eqs. 8, 12): -f t_i.
+        ends = jnp.where(jnp.asarray(self._wire_end), tension[None, :], 0.0)
+        load = below - above - ends[..., None] * t  # (n, 8, 3) on the eyelets of disc i
+        arm = st.eyelets[1:] - st.joints[:, None]
+        m_load = jnp.cross(arm, load).sum(1)
+        # Gravity (eqs. 8, 9, 12): the payload at p_n and m_p = disc + rod at p_k for
+        # k = i + 1..n - 1 (as printed: neither disc i nor the tip unit).
+        m_p = self.disc_mass + self.rod_mass
+        beyond = np.triu(np.ones((n, n)), 1)
+        beyond[:, -1] = 0.0
+        count = jnp.asarray(beyond.sum(1), v.dtype)
+        centres = st.centres[1:]
+        lever = (self.payload * (centres[-1] - st.joints)
+                 + m_p * (jnp.asarray(beyond, v.dtype) @ centres - count[:, None] * st.joints))
+        moment = m_load + jnp.cross(lever, jnp.broadcast_to(self.gravity, lever.shape))
+        axis_y = st.prev[:, :, 1]
+        axis_x = (st.prev @ _rot_y(st.theta_y))[:, :, 0]
+        axis_z = st.rods[:, :, 2]
+        q_x = jnp.sum(moment * axis_x, -1)
+        q_y = jnp.sum(moment * axis_y, -1)
+        rel = jnp.diff(st.twists, prepend=0.0)
+        q_twist = (jnp.sum(moment * axis_z, -1) - self.twist_stiffness * rel
+                   + self.twist_stiffness * jnp.append(rel[1:], 0.0))
+        # Eq. 11: the spring (and ending-wire) forces on disc i plus (n - i) m_p g along
+        # its rod.
+        units_beyond = jnp.asarray(n - np.arange(1, n + 1), v.dtype)
+        f_slide = load.sum(1) + units_beyond[:, None] * m_p * self.gravity
+        q_slide = jnp.sum(f_slide * axis_z, -1)
+        return q_x, q_y, q_twist, q_slide
+
     def residual(self, v, phi):
-        q_x, q_y, q_twist, q_slide = self._generalised_forces(v, phi)
+        if self.balance == "seed":  # static: the default's program is unchanged
+            q_x, q_y, q_twist, q_slide = self._seed_generalised_forces(v, phi)
+        else:
+            q_x, q_y, q_twist, q_slide = self._generalised_forces(v, phi)
         fs = self._force_scale()
         ms = fs * self.segment_length
         et = jnp.asarray(self._selection(self._twist_free), v.dtype)
@@ -457,6 +578,9 @@ class TakoBot(AbstractEquilibriumModel):
         6 x 6 blocks per gap, a rank-8 wire term and the gravity term; see
         `_takobot_jacobian.py`) instead of forward mode: the shared solve's Newton
         iteration and implicit differentiation use it."""
+        if self.balance == "seed":
+            # Not an energy gradient: no structure to assemble; forward mode.
+            return jax.jacfwd(self.residual)(v, phi)
         from ._takobot_jacobian import residual_jacobian
 
         return residual_jacobian(self, v, phi)
@@ -503,7 +627,18 @@ class TakoBot(AbstractEquilibriumModel):
         )
 
     def hessian(self, v, phi) -> Float[Array, "v v"]:
-        """Hessian of the energy in the (dimensionless) unknowns, divided by `k L^2`."""
+        """Hessian of the energy in the (dimensionless) unknowns, divided by `k L^2`.
+
+        Only for `balance="consistent"`: a `"seed"` residual is not the energy's
+        gradient, so its solutions are not stationary points of the energy and the
+        energy Hessian says nothing about them (raises `ValueError`)."""
+        if self.balance != "consistent":
+            raise ValueError(
+                f"hessian/stability need balance='consistent': the {self.balance!r} residual "
+                f"is not the gradient of the potential energy, so its equilibria are not "
+                f"stationary points of it and have no energy Hessian to judge stability by; "
+                f"use model.residual_jacobian(v, phi) for its (non-symmetric) linearisation."
+            )
         return jax.hessian(self.energy)(v, phi) / (self._force_scale() * self.segment_length)
 
 
@@ -511,5 +646,6 @@ class TakoBot(AbstractEquilibriumModel):
 def stability(model: TakoBot, v: Float[Array, " v"], phi: Float[Array, "4"]) -> Float[Array, ""]:
     """Smallest eigenvalue of `model.hessian(v, phi)`: > 0 for a stable equilibrium
     (a strict local minimum of the potential energy), < 0 for an unstable one.
-    Dimensionless (energy / (k L^2) per unit of the dimensionless unknowns)."""
+    Dimensionless (energy / (k L^2) per unit of the dimensionless unknowns).
+    Raises `ValueError` for `balance="seed"` (see `TakoBot.hessian`)."""
     return jnp.linalg.eigvalsh(model.hessian(v, phi))[0]

@@ -20,6 +20,7 @@ def takobot(
     twisting: bool = False,
     twist_stiffness: float = 0.0,
     payload: float = 0.0,
+    balance: str = "consistent",
 ):
     """The TakoBot of seed 000.
 
@@ -35,6 +36,8 @@ def takobot(
       but the tip slides, 3n - 1 = 20 equations for n = 7 (sec. 4).
     - `twisting`, `twist_stiffness` [N m/rad]: disc turns about the rods (see `TakoBot`).
     - `payload` [kg] at the tip disc (Table 2: 0).
+    - `balance`: `"consistent"` (the free-body balance, the energy gradient) or
+      `"seed"` (the seed's eqs. 8, 9, 11, 12 as printed; see `TakoBot`).
 
     **Returns:**
 
@@ -91,6 +94,7 @@ def takobot(
         fixed_boundary=fixed_boundary,
         twisting=twisting,
         twist_stiffness=twist_stiffness,
+        balance=balance,
     )
 
 
