@@ -21,15 +21,11 @@ import jax.tree_util as jtu
 import numpy as np
 from jaxtyping import PyTree
 
+from . import _export_cache
 from ._equilibrium import AbstractEquilibriumModel, solve, Solution
 
 
-# One function object for the whole process: `filter_jit` caches its compilations by the
-# model's static structure, the shapes and dtypes of the arrays and the (static) integer
-# budgets, so every call with the same kind of model and the same chunk size reuses one
-# executable, whichever instance of the model (its parameters are traced, not baked in).
-@eqx.filter_jit
-def _solve_chunk(model, phi, max_steps, max_continuation_steps, warm=None):
+def _solve_chunk_impl(model, phi, warm, max_steps, max_continuation_steps):
     if warm is None:
         return eqx.filter_vmap(
             lambda p: solve(
@@ -45,6 +41,26 @@ def _solve_chunk(model, phi, max_steps, max_continuation_steps, warm=None):
                      max_continuation_steps=max_continuation_steps)
 
     return eqx.filter_vmap(one)(phi, guesses, use)
+
+
+# One function object for the whole process: `filter_jit` caches its compilations by the
+# model's static structure, the shapes and dtypes of the arrays and the (static) integer
+# budgets, so every call with the same kind of model and the same chunk size reuses one
+# executable, whichever instance of the model (its parameters are traced, not baked in).
+_solve_chunk_jit = eqx.filter_jit(_solve_chunk_impl)
+
+
+def _solve_chunk(model, phi, max_steps, max_continuation_steps, warm=None):
+    """One vmapped chunk: through the command line's cache of exported programs where
+    that is on (`_export_cache`), else the process's one jitted function."""
+    if _export_cache.enabled():
+        out = _export_cache.call(
+            _solve_chunk_impl, "jaxcontinuum._sweep.solve_chunk", (model, phi, warm),
+            (max_steps, max_continuation_steps),
+        )
+        if out is not None:
+            return out
+    return _solve_chunk_jit(model, phi, warm, max_steps, max_continuation_steps)
 
 
 # Under `vmap` the solver's loops run until the *slowest* element of the chunk is done,

@@ -26,7 +26,7 @@ import jax
 import jax.tree_util as jtu
 import numpy as np
 
-from . import __version__, presets
+from . import __version__, _export_cache, presets
 from ._bigsweep import _Sharded
 from ._equilibrium import solve
 from ._sweep import compiled_chunk_size, host_arrays, iter_solve, solve_batch
@@ -754,7 +754,7 @@ _ROBOT_HELP = (
 )
 
 _UNITS = """\
-compilation cache: $JAXCONTINUUM_CACHE_DIR (default ~/.cache/jaxcontinuum/xla; "" = off)
+caches: $JAXCONTINUUM_CACHE_DIR (default ~/.cache/jaxcontinuum; "" = off)
 
 units: SI throughout, in the robot's base frame: lengths and positions in m (plots in mm),
 forces in N, moments in N m, angles in rad, masses in kg; residuals are dimensionless.
@@ -1006,20 +1006,24 @@ Rows with NaN are skipped and reported; missing or extra columns and positions t
 
 
 def _enable_compilation_cache() -> None:
-    """JAX's persistent compilation cache, so that a second run of the same command
-    loads its compiled solver instead of compiling it again (a minute -> seconds).
+    """Caches so that a second run of the same command starts in seconds: JAX's
+    persistent compilation cache (compiled executables, in `xla/`) and our cache of
+    exported, already traced and lowered solver programs (`exported/`, see
+    `jaxcontinuum._export_cache`); together they skip tracing and compiling.
 
-    The directory is `$JAXCONTINUUM_CACHE_DIR`, else `$XDG_CACHE_HOME/jaxcontinuum/xla`,
-    else `~/.cache/jaxcontinuum/xla`; `JAXCONTINUUM_CACHE_DIR=""` turns the cache off.
+    The directory is `$JAXCONTINUUM_CACHE_DIR`, else `$XDG_CACHE_HOME/jaxcontinuum`,
+    else `~/.cache/jaxcontinuum`; `JAXCONTINUUM_CACHE_DIR=""` turns both off.
     """
     path = os.environ.get("JAXCONTINUUM_CACHE_DIR")
     if path is None:
         base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-        path = os.path.join(base, "jaxcontinuum", "xla")
+        path = os.path.join(base, "jaxcontinuum")
     if not path:
+        _export_cache.enable(None)
         return
+    xla = os.path.join(path, "xla")
     try:
-        os.makedirs(path, exist_ok=True)
+        os.makedirs(xla, exist_ok=True)
     except OSError:
         return  # an unwritable cache only costs time; never fail a command for it
     # The cache cannot store executables with host callbacks, and equinox's runtime error
@@ -1036,10 +1040,11 @@ def _enable_compilation_cache() -> None:
                 eqx_errors.EQX_ON_ERROR = "nan"
         except ImportError:
             pass
-    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_compilation_cache_dir", xla)
     # Cache every compilation that took a while (the solvers), not the small ones.
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    _export_cache.enable(os.path.join(path, "exported"))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,0 +1,220 @@
+"""A disk cache of exported (traced and lowered) programs, for the command line.
+
+JAX's persistent compilation cache skips XLA's compilation on a second run, but not the
+tracing and lowering that come before it: for a rod robot's chunked solve that is most
+of a run (measured on `rao2021_small`, batch 8, on the 2-core CPU: 11 s of tracing and
+lowering, 38 s of compilation, 0.02 s of solving). This module stores the lowered
+program itself with `jax.export`, keyed by everything that determines it, so that a
+second run deserialises it (milliseconds), compiles it from the persistent cache, and
+runs: 5.8 s for the whole `rao2021_small` process above, import included, against 52 s.
+
+What makes up the key: the function's name, the versions of Python, jax, jaxlib,
+equinox, optimistix, lineax and diffrax, a hash of this package's source files, the
+backend, the `jax_enable_x64` flag, equinox's error mode, the pickled structure of the
+arguments with every array replaced by its shape and dtype (static fields, such as a
+model's integer sizes or a routing function, are part of it), and the static integer
+arguments. Array *values* are not: a robot with other parameters of the same structure
+reuses the entry, as `jax.jit` would. Anything that cannot be pickled (e.g. a lambda in
+a model's static field) is simply not cached.
+
+An entry holds the serialised `jax.export.Exported` and a pickled skeleton of the output
+structure; the directory should be private to the user, like `~/.cache` (unpickling
+runs code). Entries are written atomically. Any failure here (a missing `flatbuffers`,
+an unwritable directory, an unexportable program) falls back to the normal `jax.jit`
+path with one warning, never fails the command.
+
+The cache is off unless `enable` is called (the command line does, with the directory
+beside its XLA cache); the library's functions otherwise use plain `jax.jit`.
+"""
+
+import hashlib
+import importlib.metadata
+import os
+import pickle
+import sys
+import tempfile
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.tree_util as jtu
+import numpy as np
+
+_DIRECTORY: Path | None = None
+_SOURCE_HASH: str | None = None
+# Per process: loaded programs by key, and the keys that failed (not retried).
+_LOADED: dict[str, tuple[Any, Any]] = {}
+_FAILED: set[str] = set()
+_WARNED = False
+_SUFFIX = ".jcx"
+# Entries kept (least recently used dropped first); one is ~0.6 MB for a rod chunk.
+MAX_ENTRIES = 64
+
+
+def enable(directory: str | os.PathLike | None) -> None:
+    """Store and reuse exported programs under `directory` (`None` turns it off)."""
+    global _DIRECTORY
+    _DIRECTORY = None if directory is None else Path(directory)
+
+
+def enabled() -> bool:
+    """Whether `enable` was called with a directory (and more than one device is not in
+    use: an exported program here is for one device)."""
+    return _DIRECTORY is not None and len(jax.local_devices()) == 1
+
+
+def _source_hash() -> str:
+    global _SOURCE_HASH
+    if _SOURCE_HASH is None:
+        h = hashlib.sha256()
+        root = Path(__file__).resolve().parent
+        for p in sorted(root.rglob("*.py")):
+            h.update(str(p.relative_to(root)).encode())
+            h.update(p.read_bytes())
+        _SOURCE_HASH = h.hexdigest()
+    return _SOURCE_HASH
+
+
+def _versions() -> tuple:
+    out = [sys.version, jax.__version__]
+    for dist in ("jaxlib", "equinox", "optimistix", "lineax", "diffrax"):
+        try:
+            out.append(importlib.metadata.version(dist))
+        except importlib.metadata.PackageNotFoundError:
+            out.append(None)
+    return tuple(out)
+
+
+def _is_array(x) -> bool:
+    return isinstance(x, (np.ndarray, np.generic, jax.Array))
+
+
+def _key(name: str, args, static: tuple) -> tuple[str, list, list, Any, list]:
+    leaves, treedef = jtu.tree_flatten(args)
+    mask = [_is_array(x) for x in leaves]
+    arrays = [np.asarray(x) if isinstance(x, np.generic) else x for x, a in zip(leaves, mask) if a]
+    statics = [x for x, a in zip(leaves, mask) if not a]
+    try:
+        import equinox._errors as eqx_errors
+
+        on_error = getattr(eqx_errors, "EQX_ON_ERROR", None)
+    except ImportError:
+        on_error = None
+    placeholder = iter([("array", tuple(a.shape), str(a.dtype)) for a in arrays])
+    skeleton = jtu.tree_unflatten(treedef, [next(placeholder) if a else x for x, a in zip(leaves, mask)])
+    description = (
+        name, static, _versions(), _source_hash(), jax.default_backend(),
+        bool(jax.config.jax_enable_x64), on_error, skeleton,
+    )
+    key = hashlib.sha256(pickle.dumps(description, protocol=4)).hexdigest()
+    return key, arrays, mask, treedef, statics
+
+
+def _warn(reason: str) -> None:
+    global _WARNED
+    if not _WARNED:
+        _WARNED = True
+        warnings.warn(
+            f"jaxcontinuum: the cache of traced programs does not work here ({reason}); "
+            "a second run will trace the solver again.",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+
+
+def call(fn: Callable, name: str, args, static: tuple = ()):
+    """`fn(*args, *static)` through the export cache, or `None` where it cannot be used
+    (the caller then runs its own jitted path).
+
+    `fn` must be a pure function of the pytree `args` (its arrays traced, everything
+    else static) and of the hashable `static`; `name` must identify `fn` (it is part of
+    the key). The result has `fn`'s output structure.
+    """
+    if not enabled():
+        return None
+    try:
+        key, arrays, mask, treedef, statics = _key(name, args, static)
+    except Exception as e:  # unpicklable static data: not cacheable
+        _warn(f"{type(e).__name__}: {e}")
+        return None
+    if key in _FAILED:
+        return None
+    try:
+        if key not in _LOADED:
+            _LOADED[key] = _load(key) or _export(key, fn, arrays, mask, treedef, statics, static)
+        exported, out_skeleton = _LOADED[key]
+        flat = exported.call(*arrays)
+        return jtu.tree_unflatten(jtu.tree_structure(out_skeleton), list(flat))
+    except Exception as e:
+        _FAILED.add(key)
+        _LOADED.pop(key, None)
+        _warn(f"{type(e).__name__}: {e}")
+        return None
+
+
+def _path(key: str) -> Path:
+    assert _DIRECTORY is not None
+    return _DIRECTORY / (key + _SUFFIX)
+
+
+def _load(key: str):
+    path = _path(key)
+    try:
+        blob = path.read_bytes()
+    except OSError:
+        return None
+    try:
+        data = pickle.loads(blob)
+        exported = jax.export.deserialize(bytearray(data["exported"]))
+        out = exported, data["outputs"]
+    except Exception:
+        # A damaged or incompatible entry: rebuild it.
+        return None
+    try:
+        os.utime(path)  # recently used
+    except OSError:
+        pass
+    return out
+
+
+def _prune() -> None:
+    """Drop the least recently used entries beyond `MAX_ENTRIES` (entries of an older
+    version of the package or its dependencies are never used again)."""
+    try:
+        entries = sorted(_DIRECTORY.glob("*" + _SUFFIX), key=lambda p: p.stat().st_mtime)
+        for p in entries[: max(0, len(entries) - MAX_ENTRIES)]:
+            p.unlink()
+    except OSError:
+        pass
+
+
+def _export(key, fn, arrays, mask, treedef, statics, static):
+    def flat(*dynamic):
+        it, st = iter(dynamic), iter(statics)
+        args = jtu.tree_unflatten(treedef, [next(it) if a else next(st) for a in mask])
+        out = fn(*args, *static)
+        leaves, out_treedef = jtu.tree_flatten(out)
+        structure[0] = out_treedef
+        return tuple(leaves)
+
+    structure = [None]
+    specs = [jax.ShapeDtypeStruct(a.shape, a.dtype) for a in arrays]
+    exported = jax.export.export(jax.jit(flat))(*specs)
+    out_treedef = structure[0]
+    out_skeleton = jtu.tree_unflatten(out_treedef, list(range(out_treedef.num_leaves)))
+    blob = pickle.dumps({"exported": bytes(exported.serialize()), "outputs": out_skeleton}, protocol=4)
+    tmp = None
+    try:
+        _DIRECTORY.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=_DIRECTORY, suffix=".tmp")
+        with os.fdopen(fd, "wb") as f:
+            f.write(blob)
+        os.replace(tmp, _path(key))
+        _prune()
+    except OSError as e:
+        _warn(f"cannot write {_DIRECTORY}: {e.strerror}")
+        if tmp is not None and os.path.exists(tmp):
+            os.remove(tmp)
+    return exported, out_skeleton

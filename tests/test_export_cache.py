@@ -1,0 +1,127 @@
+"""The command line's cache of exported (traced and lowered) solver programs
+(`jaxcontinuum._export_cache`), on the toy spring model: an entry written by one call
+is reused by the next (from disk, without tracing), keys separate what must differ, and
+every failure falls back to the jitted path with the same results."""
+
+import warnings
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxcontinuum as jc
+from jaxcontinuum import _export_cache
+
+from helpers import Springs, springs_root
+
+MODEL = Springs(jnp.asarray(2.0))
+FORCES = np.linspace(-5.0, 40.0, 12 * 2).reshape(12, 2)
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    """The cache on, in a fresh directory, with equinox's NaN error mode as the command
+    line sets it (runtime checks as callbacks cannot be exported)."""
+    import equinox._errors as eqx_errors
+
+    monkeypatch.setattr(eqx_errors, "EQX_ON_ERROR", "nan")
+    monkeypatch.setattr(_export_cache, "_LOADED", {})
+    monkeypatch.setattr(_export_cache, "_FAILED", set())
+    monkeypatch.setattr(_export_cache, "_WARNED", False)
+    directory = tmp_path / "exported"
+    _export_cache.enable(directory)
+    yield directory
+    _export_cache.enable(None)
+
+
+def _entries(directory):
+    return sorted(directory.glob("*.jcx")) if directory.exists() else []
+
+
+def _check(sol):
+    assert np.all(np.asarray(sol.converged))
+    np.testing.assert_allclose(sol.value, springs_root(FORCES), rtol=0, atol=1e-10)
+
+
+def test_off_by_default():
+    assert not _export_cache.enabled()
+    assert _export_cache.call(lambda m, p: m.residual(p, p), "x", (MODEL, FORCES)) is None
+
+
+def test_entry_written_then_reused_from_disk(cache, monkeypatch):
+    first = jc.solve_batch(MODEL, FORCES, chunk_size=8)
+    _check(first)
+    (entry,) = _entries(cache)  # one program: chunk of 8, direct budget, no failures
+    # A new process: nothing loaded; exporting again is forbidden, so the result must
+    # come from the entry on disk.
+    monkeypatch.setattr(_export_cache, "_LOADED", {})
+
+    def no_export(*a, **k):
+        raise AssertionError("traced again instead of loading the entry")
+
+    monkeypatch.setattr(_export_cache, "_export", no_export)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a fallback would warn
+        again = jc.solve_batch(MODEL, FORCES, chunk_size=8)
+    assert _entries(cache) == [entry]
+    for a, b in zip(jax_leaves(first), jax_leaves(again)):
+        np.testing.assert_array_equal(a, b)
+    # Other parameter values of the same structure reuse it too (values are not keys).
+    other = jc.solve_batch(Springs(jnp.asarray(3.0)), FORCES, chunk_size=8)
+    np.testing.assert_allclose(other.value, springs_root(FORCES, k=3.0), rtol=0, atol=1e-10)
+    assert _entries(cache) == [entry]
+
+
+def jax_leaves(tree):
+    import jax
+
+    return [np.asarray(x) for x in jax.tree_util.tree_leaves(tree)]
+
+
+def test_shape_and_budget_are_part_of_the_key(cache):
+    jc.solve_batch(MODEL, FORCES, chunk_size=8)
+    assert len(_entries(cache)) == 1
+    jc.solve_batch(MODEL, FORCES, chunk_size=16)  # another chunk shape
+    assert len(_entries(cache)) == 2
+    from jaxcontinuum._sweep import _solve_chunk
+
+    _solve_chunk(MODEL, FORCES[:8], 5, 0)  # another (static) iteration budget
+    assert len(_entries(cache)) == 3
+
+
+def test_damaged_entry_is_rebuilt(cache, monkeypatch):
+    jc.solve_batch(MODEL, FORCES, chunk_size=8)
+    (entry,) = _entries(cache)
+    entry.write_bytes(b"not an entry")
+    monkeypatch.setattr(_export_cache, "_LOADED", {})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        _check(jc.solve_batch(MODEL, FORCES, chunk_size=8))
+    assert _entries(cache) == [entry] and entry.stat().st_size > 1000
+
+
+def test_unwritable_directory_still_solves(tmp_path, cache):
+    blocker = tmp_path / "file"
+    blocker.write_text("a file where the directory should be")
+    _export_cache.enable(blocker / "exported")
+    with pytest.warns(RuntimeWarning, match="cannot write"):
+        _check(jc.solve_batch(MODEL, FORCES, chunk_size=8))
+
+
+class _WithLambda(Springs):
+    scale: object = eqx.field(static=True, default=lambda x: x)
+
+
+def test_unpicklable_static_field_falls_back_to_jit(cache):
+    with pytest.warns(RuntimeWarning, match="does not work here"):
+        sol = jc.solve_batch(_WithLambda(jnp.asarray(2.0)), FORCES, chunk_size=8)
+    _check(sol)
+    assert _entries(cache) == []
+
+
+def test_too_many_entries_are_pruned(cache, monkeypatch):
+    monkeypatch.setattr(_export_cache, "MAX_ENTRIES", 2)
+    for size in (8, 16, 32):
+        jc.solve_batch(MODEL, np.tile(FORCES, (3, 1)), chunk_size=size)
+    assert len(_entries(cache)) == 2
