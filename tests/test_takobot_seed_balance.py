@@ -13,10 +13,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import jaxcontinuum as jc
 from jaxcontinuum.lumped import stability, TakoBot
 from jaxcontinuum.lumped._takobot import WIRE_ANGLES
 from jaxcontinuum.presets import takobot
-from _takobot import REV, solve
+from _takobot import REV, solve, tip_position
 
 G = 9.80665
 
@@ -230,6 +231,32 @@ def test_seed_balance_is_not_conservative():
     jc_, js = _jacobians(consistent, seed, v, phi)
     assert float(jnp.max(jnp.abs(jc_ - jc_.T))) < 1e-12 * float(jnp.max(jnp.abs(jc_)))
     assert float(jnp.max(jnp.abs(js - js.T))) > 0.1 * float(jnp.max(jnp.abs(js)))
+
+
+@eqx.filter_jit
+def _tip_jacobian(model, sol, phi):
+    return jc.actuation_jacobian(model, sol, phi, tip_position)
+
+
+def test_seed_actuation_jacobian_matches_central_differences():
+    """The implicit function theorem through the seed model's forward-mode hook (what
+    the notebook's inverse kinematics uses) against central differences of its own
+    solve (the compiled solve of the straight-robot test). h = 1e-3 rad of motor angle
+    moves the tip ~1e-6 m; the O(h^2) truncation is ~1e-10 of the entries (~1 mm/rad)
+    and the solves' rounding ~1e-12 m / h, so 1e-6 relative is a wide margin that a
+    wrong sign or a missing term of dw/dphi (O(1)) cannot pass."""
+    seed = takobot(units=(2, 2), balance="seed")
+    phi = jnp.array([0.8 * REV, 0.5 * REV, -0.3 * REV, 0.4 * REV])
+    sol = solve(seed, phi)
+    assert sol.converged and int(sol.outputs.status) == 0
+    jac = np.asarray(_tip_jacobian(seed, sol, phi))
+    h = 1e-3
+    fd = np.stack([(np.asarray(solve(seed, phi + h * e, sol.value).outputs.tip_position)
+                    - np.asarray(solve(seed, phi - h * e, sol.value).outputs.tip_position)) / (2 * h)
+                   for e in np.eye(4)], -1)
+    scale = np.abs(fd).max()
+    assert scale > 1e-4  # m/rad: the motors move the tip
+    np.testing.assert_allclose(jac, fd, rtol=0, atol=1e-6 * scale)
 
 
 def test_bad_balance_value():
