@@ -40,6 +40,18 @@ def _subsample(data, max_samples):
     return np.linspace(0, len(data) - 1, max_samples).astype(int)
 
 
+def mapping_names(robot: str) -> list[str]:
+    """The values `calibrate_command(robot, ..., mapping=...)` accepts: `"given"` and the
+    robot's other candidate numberings of its servo columns, then the two searches."""
+    return sorted(_named_mappings(robot)) + ["search", "search_segments"]
+
+
+def _named_mappings(robot: str) -> dict:
+    """Every named numbering: the whole-robot ones and the per-segment ones."""
+    candidates_fn, _ = _mappings(robot)
+    return {**candidates_fn(per_segment=False), **candidates_fn(per_segment=True)}
+
+
 def calibrate_command(
     robot: str,
     train: str | Path,
@@ -78,7 +90,7 @@ def calibrate_command(
     import jax.numpy as jnp
 
     from . import io
-    from ._calibrate import aligned_rmse, calibrate
+    from ._calibrate import calibrate
     from ._data import load_motion_csv, pattern_family
 
     table = _calibrations()
@@ -95,7 +107,7 @@ def calibrate_command(
     loads_tr = to_loads(tr, friction)
     loads_va = to_loads(va, friction) if va is not None else None
     candidates_fn, permute = _mappings(robot)
-    every = candidates_fn(per_segment=True)
+    every = _named_mappings(robot)
     mapping_report = None
     if mapping in ("search", "search_segments"):
         cands = candidates_fn(per_segment=mapping == "search_segments")

@@ -674,6 +674,11 @@ def _cmd_calibrate(args) -> int:
         )
     # Every input is read and checked before the (long) fit: a bad file fails in a second.
     num_inputs = _calibrate_cli._calibrations()[args.robot][2]
+    mappings = _calibrate_cli.mapping_names(args.robot)
+    if args.mapping not in mappings:
+        raise _UsageError(
+            f"--mapping must be one of {', '.join(mappings)} for {args.robot}, got {args.mapping!r}."
+        )
     for path in (args.train, args.val):
         if path is None:
             continue
@@ -698,7 +703,7 @@ def _cmd_calibrate(args) -> int:
             report = _calibrate_cli.calibrate_command(
                 args.robot, args.train, tmp, args.val, friction=not args.no_friction,
                 max_samples=args.samples, max_iterations=args.iterations,
-                time_limit=args.time_limit, loss=args.loss, verbose=True,
+                time_limit=args.time_limit, loss=args.loss, verbose=True, mapping=args.mapping,
             )
         except ValueError as e:
             raise _UsageError(str(e)) from None
@@ -979,6 +984,12 @@ Rows with NaN are skipped and reported; missing or extra columns and positions t
                    help="least-squares loss; huber and cauchy down-weight outliers (default: %(default)s)")
     p.add_argument("--no-friction", action="store_true",
                    help="fit without the tendon friction-hysteresis model (friction 0)")
+    p.add_argument("--mapping", default="given", metavar="MAPPING",
+                   help="how the recording's servo columns drive the model's tendons: 'given' "
+                        "(column order as recorded), another numbering of the robot's (for "
+                        "ftdcr_v4: 'mirrored', or 'mirrored_0' .. per segment), or 'search' / "
+                        "'search_segments' (fit each candidate briefly and keep the best; the "
+                        "report's 'mapping' lists their errors) (default: %(default)s)")
     p.set_defaults(run=_cmd_calibrate)
 
     p = sub.add_parser(

@@ -51,7 +51,7 @@ def _run(argv, capsys):
 def test_help_lists_formats_and_units(capsys):
     assert main(["calibrate", "--help"]) == 0
     text = capsys.readouterr().out
-    for word in ("--train", "--val", "--out", "--samples", "--time-limit", "--no-friction",
+    for word in ("--train", "--val", "--out", "--samples", "--time-limit", "--no-friction", "--mapping",
                  "servo_<id>_mm", "tip_x", "[mm]", "[m]", "report.json", "robot.toml", "ftdcr_v4"):
         assert word in text, word
 
@@ -113,6 +113,16 @@ def test_too_few_samples(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
+def test_unknown_mapping_lists_the_candidates(tmp_path, capsys):
+    train = _synthetic_csv(tmp_path / "t.csv", rows=16)
+    code, err = _run(["calibrate", "ftdcr_v4", "--train", str(train), "--out", str(tmp_path / "o"),
+                      "--mapping", "sideways"], capsys)
+    assert code == 2 and "--mapping must be one of" in err
+    for name in ("given", "mirrored", "mirrored_0_1_2", "search", "search_segments"):
+        assert name in err
+    assert not (tmp_path / "o").exists()
+
+
 @pytest.mark.slow
 @need_data
 def test_calibrate_end_to_end_console_script(tmp_path):
@@ -125,7 +135,7 @@ def test_calibrate_end_to_end_console_script(tmp_path):
     env = dict(os.environ, JAXCONTINUUM_CACHE_DIR="")
     proc = subprocess.run(
         [exe, "calibrate", "ftdcr_v4", "--train", str(train), "--val", str(val), "--out", str(out),
-         "--samples", "16", "--iterations", "2", "--time-limit", "300"],
+         "--samples", "16", "--iterations", "2", "--time-limit", "300", "--mapping", "given"],
         capture_output=True, text=True, env=env, timeout=1800,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -137,6 +147,7 @@ def test_calibrate_end_to_end_console_script(tmp_path):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     report = json.loads((out / "report.json").read_text())
     assert report["num_train"] == 16 and report["num_val"] == 6
+    assert report["mapping"]["chosen"] == "given"
     for key in ("train_rmse_mm", "val_rmse_mm"):
         # Millimetres: a model of a 186.5 mm robot is off by more than 0 and far less than
         # its length on motions this small.
