@@ -713,7 +713,7 @@ def parse_args(argv):
     p.add_argument("--cases", type=int, default=None, help="number of typical cases (40; quick 8)")
     p.add_argument("--reps", type=int, default=None, help="timed repeats per single case (3; quick 1)")
     p.add_argument("--batch-sizes", type=int, nargs="+", default=None,
-                   help="batch sizes (1 10 100 1000 10000; quick 1 10 100)")
+                   help="batch sizes (1 10 100 1000 10000; quick 10: one vmapped compilation)")
     p.add_argument("--max-call-s", type=float, default=None,
                    help="skip batch sizes projected to take longer per call (400; quick 60)")
     p.add_argument("--max-vmap", type=int, default=MAX_VMAP,
@@ -733,7 +733,9 @@ def main(argv=None) -> dict:
     quick = args.quick
     n_cases = args.cases or (8 if quick else 40)
     reps = args.reps or (1 if quick else 3)
-    sizes = args.batch_sizes or ([1, 10, 100] if quick else [1, 10, 100, 1000, 10000])
+    # Quick: one batch size, so one vmapped compilation (each size is its own program, ~40 s
+    # each on 2 cores); the full run keeps every size.
+    sizes = args.batch_sizes or ([10] if quick else [1, 10, 100, 1000, 10000])
     n_grad = 2 if quick else n_cases
     n_fd = 0 if quick else 3
     n_ref = 2 if quick else None  # None: every converged case

@@ -1,7 +1,7 @@
 """Smoke run of the forward-solve benchmark (`benchmarks/bench_rod.py --quick`).
 
-Slow: it compiles the single, batched (3 sizes) and gradient solves of rao2021, a few
-minutes on two CPU cores.
+Slow: it compiles the single, batched (one size with --quick: each batch size is its own
+compiled program) and gradient solves of rao2021, a few minutes on two CPU cores.
 """
 
 import importlib.util
@@ -65,7 +65,10 @@ def test_bench_rod_quick(tmp_path):
     assert all(c["converged"] for c in warm["per_case"])
     assert data["hard_case"]["jax"]["converged"]
     ran = [row for row in data["batched"] if not row["skipped"]]
-    assert [row["batch_size"] for row in ran] == [1, 10, 100]
+    # --quick runs one batch size (one vmapped compilation); the full run adds 1, 100, 1000,
+    # 10000. Batch 10's elements need different numbers of Newton iterations (1 to
+    # 11 in the full run's JSON), so the vmapped while loop's common stopping is exercised.
+    assert [row["batch_size"] for row in ran] == [10]
     assert all(row["num_calls_per_batch"] == 1 for row in ran)
     for row in ran:
         assert row["fraction_converged"] == 1.0
