@@ -42,7 +42,8 @@ def test_nonpositive_segment_parameters(field, value):
 
 def test_nonpositive_parameter_inside_jit():
     # Traced parameters cannot be checked eagerly; the solve checks them with error_if.
-    robot = eqx.tree_at(lambda r: r.segments[1].length, rao(), jnp.asarray(-0.1))
+    # (Strongly typed like the preset's field, so the solve compiled above is reused.)
+    robot = eqx.tree_at(lambda r: r.segments[1].length, rao(), jnp.asarray(-0.1, jnp.float64))
     with pytest.raises(Exception, match=r"segments\[1\]: length, moduli and radii must be positive"):
         jc.solve(robot, loads([0.0] * 6))
 

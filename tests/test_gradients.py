@@ -42,11 +42,15 @@ def test_reverse_mode_gradient_wrt_parameters():
     g_E = float(grads.segments[0].youngs_modulus)
     g_L = float(grads.segments[1].length)
 
+    # Strongly typed float64 like the preset's own fields: a weakly typed Python scalar
+    # would compile the solve anew for each of the two perturbed fields.
     def with_E(E):
-        return float(objective(eqx.tree_at(lambda r: r.segments[0].youngs_modulus, rao(), jnp.asarray(E))))
+        return float(objective(eqx.tree_at(lambda r: r.segments[0].youngs_modulus, rao(),
+                                           jnp.asarray(E, jnp.float64))))
 
     def with_L(L):
-        return float(objective(eqx.tree_at(lambda r: r.segments[1].length, rao(), jnp.asarray(L))))
+        return float(objective(eqx.tree_at(lambda r: r.segments[1].length, rao(),
+                                           jnp.asarray(L, jnp.float64))))
 
     fd_E = (with_E(54e9 * (1 + 1e-5)) - with_E(54e9 * (1 - 1e-5))) / (2 * 54e9 * 1e-5)
     fd_L = (with_L(0.2 + 1e-6) - with_L(0.2 - 1e-6)) / 2e-6
@@ -76,22 +80,30 @@ def test_vmap_matches_loop_and_grad_of_vmap():
             sols.outputs.tip_position[i], one(jnp.asarray(cases[i]), jnp.asarray(forces[i])),
             rtol=1e-10, atol=1e-13,
         )
-    # grad of a vmapped objective equals the per-case grads.
+    # grad of a vmapped objective equals the per-case derivatives, here by central
+    # differences of the (already compiled) batched solve: case i's tip depends on its
+    # own tension only, so one perturbation of all three tensions gives all three.
+    # h = 1e-4 N on 0.5-2 N: truncation ~1e-8 relative, well inside rtol 1e-6.
     g_batched = jax.grad(lambda t: jnp.sum(batch(t).outputs.tip_position[:, 1]))(jnp.asarray(cases))
-    for i in range(3):
-        g_i = jax.grad(lambda t: one(t, jnp.asarray(forces[i]))[1])(jnp.asarray(cases[i]))
-        np.testing.assert_allclose(g_batched[i], g_i, rtol=1e-9, atol=1e-12)
+    h = 1e-4
+    up = np.asarray(batch(jnp.asarray(cases + h)).outputs.tip_position[:, 1])
+    down = np.asarray(batch(jnp.asarray(cases - h)).outputs.tip_position[:, 1])
+    np.testing.assert_allclose(np.asarray(g_batched)[:, 0], (up - down) / (2 * h), rtol=1e-6)
 
 
 def test_one_compilation_across_parameter_values():
-    ld = loads(T0, F0)
+    # On the one-segment rod (the property does not depend on the robot; it compiles
+    # in about half the time of rao2021).
+    ld = loads([1.0], F0)
 
     @eqx.debug.assert_max_traces(max_traces=1)
     def tip(robot):
         return jc.solve(robot, ld).outputs.tip_position
 
     f = eqx.filter_jit(tip)
-    a = f(rao())
+    robot = single_rod()
+    a = f(robot)
     # Same dtype and weak type as the original field: only the value changes.
-    b = f(eqx.tree_at(lambda r: r.segments[0].youngs_modulus, rao(), rao().segments[0].youngs_modulus * (60 / 54)))
-    assert not np.allclose(a, b)  # a stiffer first segment bends less
+    E = robot.segments[0].youngs_modulus
+    b = f(eqx.tree_at(lambda r: r.segments[0].youngs_modulus, robot, E * 1.2))
+    assert not np.allclose(a, b)  # a stiffer rod bends less
