@@ -29,6 +29,7 @@ beside its XLA cache); the library's functions otherwise use plain `jax.jit`.
 
 import hashlib
 import importlib.metadata
+import io
 import os
 import pickle
 import sys
@@ -91,6 +92,16 @@ def _is_array(x) -> bool:
     return isinstance(x, (np.ndarray, np.generic, jax.Array))
 
 
+def _canonical_pickle(obj) -> bytes:
+    """`pickle` without its memo: the bytes then depend on the values only, not on which
+    parts happen to be the same object (a robot passed twice, an interned string)."""
+    buffer = io.BytesIO()
+    pickler = pickle.Pickler(buffer, protocol=4)
+    pickler.fast = True
+    pickler.dump(obj)
+    return buffer.getvalue()
+
+
 def _key(name: str, args, static: tuple) -> tuple[str, list, list, Any, list]:
     leaves, treedef = jtu.tree_flatten(args)
     mask = [_is_array(x) for x in leaves]
@@ -108,7 +119,7 @@ def _key(name: str, args, static: tuple) -> tuple[str, list, list, Any, list]:
         name, static, _versions(), _source_hash(), jax.default_backend(),
         bool(jax.config.jax_enable_x64), on_error, skeleton,
     )
-    key = hashlib.sha256(pickle.dumps(description, protocol=4)).hexdigest()
+    key = hashlib.sha256(_canonical_pickle(description)).hexdigest()
     return key, arrays, mask, treedef, statics
 
 

@@ -32,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int, PyTree
 
+from . import _export_cache
 from ._equilibrium import AbstractEquilibriumModel, solve
 
 
@@ -174,9 +175,25 @@ def _lm(model, problem, make_actuation, output, x, v, target, sqrt_w, tol, max_i
     return x, v, p, jnp.sqrt(cost), ok, it
 
 
-@eqx.filter_jit
 def _run(model, problem, make_actuation, output, targets, x0, v0, starts, sqrt_w, tol,
          max_iterations, max_steps):
+    """One chunk of goal points: through the command line's cache of exported programs
+    where that is on (`_export_cache`; `make_actuation` and `output` are then part of the
+    key, so they must be picklable: module-level functions or modules), else jitted."""
+    if _export_cache.enabled():
+        out = _export_cache.call(
+            _run_impl, "jaxcontinuum._trajectory.run",
+            (model, problem, make_actuation, output, targets, x0, v0, starts, sqrt_w, tol),
+            (max_iterations, max_steps),
+        )
+        if out is not None:
+            return out
+    return _run_jit(model, problem, make_actuation, output, targets, x0, v0, starts, sqrt_w,
+                    tol, max_iterations, max_steps)
+
+
+def _run_impl(model, problem, make_actuation, output, targets, x0, v0, starts, sqrt_w, tol,
+              max_iterations, max_steps):
     def point(carry, target):
         x_prev, v_prev = carry
         # Restarts begin from the unloaded equilibrium (the solve continues the load).
@@ -208,6 +225,9 @@ def _run(model, problem, make_actuation, output, targets, x0, v0, starts, sqrt_w
 
     _, out = lax.scan(point, (x0, v0), targets)
     return out
+
+
+_run_jit = eqx.filter_jit(_run_impl)
 
 
 def optimise_trajectory(

@@ -566,6 +566,30 @@ def _read_targets_csv(path):
     return np.asarray(rows, dtype=np.float64).reshape(-1, len(header))
 
 
+class _CaseActuation(eqx.Module):
+    """`x -> phi`: the preset's actuation of one case whose key `key` is `x` and whose
+    other keys are `others` (each with a batch axis of 1)."""
+
+    preset: str = eqx.field(static=True)
+    key: str = eqx.field(static=True)
+    robot: object
+    others: dict
+
+    def __call__(self, x):
+        phi = presets.PRESETS[self.preset].actuation(self.robot, {**self.others, self.key: x[None]})
+        return jtu.tree_map(lambda a: a[0], phi)
+
+
+class _TipOutput(eqx.Module):
+    """`outputs -> ` the first `size` components of the preset's tip position."""
+
+    preset: str = eqx.field(static=True)
+    size: int = eqx.field(static=True)
+
+    def __call__(self, outputs):
+        return presets.PRESETS[self.preset].tip_position(outputs)[: self.size]
+
+
 def _run_targets(args, targets, what):
     from ._trajectory import optimise_trajectory
 
@@ -590,13 +614,10 @@ def _run_targets(args, targets, what):
         if k.scalar and name in others:
             others[name] = others[name][:, 0]
     m = targets.shape[1]
-
-    def make_actuation(x):
-        phi = preset.actuation(robot, {**others, key.name: x[None]})
-        return jtu.tree_map(lambda a: a[0], phi)
-
-    def output(outputs):
-        return preset.tip_position(outputs)[:m]
+    # Modules rather than closures: their arrays are traced (not baked into the program)
+    # and they pickle, so the cache of exported programs can key on them.
+    make_actuation = _CaseActuation(preset.name, key.name, robot, others)
+    output = _TipOutput(preset.name, m)
 
     print(f"{what}: {targets.shape[0]} target(s) for {label} ({key.name}, {size} values "
           f"[{key.unit}]); compiles first...", flush=True)

@@ -125,3 +125,47 @@ def test_too_many_entries_are_pruned(cache, monkeypatch):
     for size in (8, 16, 32):
         jc.solve_batch(MODEL, np.tile(FORCES, (3, 1)), chunk_size=size)
     assert len(_entries(cache)) == 2
+
+
+def _actuation(x):
+    return x
+
+
+def _output(outputs):
+    return outputs["v"]
+
+
+def test_trajectory_optimiser_goes_through_the_cache(cache, monkeypatch):
+    from jaxcontinuum._trajectory import optimise_trajectory
+
+    targets = np.array([[0.5, 1.0], [1.0, 1.5], [1.5, 0.2]])  # v; reachable for f in [0, 20]
+    kw = dict(num_actuators=2, upper=20.0, chunk_size=4)
+    first = optimise_trajectory(MODEL, targets, _actuation, _output, **kw)
+    assert first.reachable.all()
+    # f = k v + v^3 at the reached v (the closed form, inverted).
+    np.testing.assert_allclose(first.actuation, 2.0 * targets + targets**3, rtol=1e-6)
+    (entry,) = _entries(cache)
+    monkeypatch.setattr(_export_cache, "_LOADED", {})
+    monkeypatch.setattr(_export_cache, "_export", lambda *a, **k: (_ for _ in ()).throw(AssertionError))
+    again = optimise_trajectory(MODEL, targets, _actuation, _output, **kw)
+    np.testing.assert_array_equal(again.actuation, first.actuation)
+    assert _entries(cache) == [entry]
+
+
+def test_cli_ik_actuation_is_keyed_by_value():
+    """The command line's `ik` passes its actuation map as a module: it pickles (so the
+    cache can key on it), the same robot gives the same key in a new construction, and
+    another parameter value is traced, not baked in (same structure, same key)."""
+    import pickle
+
+    from jaxcontinuum.cli import _CaseActuation, _TipOutput
+
+    robot = jc.presets.snake()
+    others = {"tip_force": np.zeros((1, 3)), "tip_moment": np.zeros((1, 3))}
+    a = _CaseActuation("snake", "tensions", robot, others)
+    b = _CaseActuation("snake", "tensions", jc.presets.snake(), dict(others))
+    args = lambda act: (robot, act, _TipOutput("snake", 2), np.zeros(4))
+    assert _export_cache._key("k", args(a), ())[0] == _export_cache._key("k", args(b), ())[0]
+    assert pickle.loads(pickle.dumps(_TipOutput("snake", 2))) == _TipOutput("snake", 2)
+    phi = a(np.array([0.1, 0.0, 0.2, 0.0]))
+    np.testing.assert_array_equal(np.asarray(phi.tensions), [0.1, 0.0, 0.2, 0.0])
