@@ -28,12 +28,22 @@ print(json.dumps(out))
 
 @pytest.mark.slow
 def test_float32_converges_and_agrees_with_float64():
-    proc = subprocess.run([sys.executable, "-c", _SCRIPT, json.dumps(CASES)],
-                          capture_output=True, text=True, check=True)
-    results = json.loads(proc.stdout.strip().splitlines()[-1])
-    for t, (converged, residual, dtype, tip) in zip(CASES, results):
+    # The float32 process compiles while this one compiles and runs the float64 reference:
+    # each compilation uses about one core, so the two overlap on CI's two cores.
+    proc = subprocess.Popen([sys.executable, "-c", _SCRIPT, json.dumps(CASES)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        refs = [np.asarray(jc.solve(rao(), loads(t)).outputs.tip_position) for t in CASES]
+        stdout, stderr = proc.communicate(timeout=900)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, stderr[-4000:]
+    results = json.loads(stdout.strip().splitlines()[-1])
+    assert len(results) == len(CASES)
+    for ref, (converged, residual, dtype, tip) in zip(refs, results):
         assert dtype == "float32"
         assert converged and residual <= 1e-4
-        ref = np.asarray(jc.solve(rao(), loads(t)).outputs.tip_position)
         # Measured: at most 0.8 um over 10 random cases; 5 um leaves margin for rounding.
         assert np.linalg.norm(np.asarray(tip) - ref) < 5e-6
