@@ -54,7 +54,7 @@ def main(argv=None):
     ap.add_argument("--no-friction", action="store_true")
     ap.add_argument("--powell-time", type=float, default=None,
                     help="seconds for Powell (default: the LM fit's time after its first "
-                         "iteration, i.e. without compilation; 30 s with --quick)")
+                         "iteration, i.e. without compilation; 10 s with --quick)")
     ap.add_argument("--powell-starts", type=int, default=3,
                     help="number of Powell starts sharing the budget (the prior, then perturbed)")
     ap.add_argument("--out", default=str(DEFAULT_OUT))
@@ -138,7 +138,7 @@ def main(argv=None):
     if args.powell_time is not None:
         budget = args.powell_time
     elif quick:
-        budget = 30.0
+        budget = 10.0  # quick: a smoke run of the Powell loop, not a comparison
     else:
         # LM's fit time without compilation: its first iteration holds the compiles.
         fit_s = hist[-1][3] if hist else lm_seconds

@@ -1,20 +1,85 @@
-"""Smoke run of the forward-solve benchmark (`benchmarks/bench_rod.py --quick`).
+"""Smoke runs of every benchmark's `--quick` path (`benchmarks/bench_*.py`), each in its
+own process, checking the JSON it writes.
 
-Slow: it compiles the single, batched (one size with --quick: each batch size is its own
-compiled program) and gradient solves of rao2021, a few minutes on two CPU cores.
+Slow: each compiles its model's solves (single, batched, gradient, IK or calibration
+programs), minutes on two CPU cores. The runs start together when the first test of this
+module runs, `PARALLEL` at a time, longest first: their time is almost all XLA
+compilation, which is mostly single-threaded, so on CI's two cores two runs take about
+as long as one. Each test waits for its benchmark's process and checks its JSON; its
+reported duration is that wait (the run's own time is printed).
+
+The runs compile with the cheap LLVM settings that tests/conftest.py gives the test
+process (`XLA_FLAGS` below; same IEEE operations, about half the compile time), as they
+did when they ran inside it; bench_sweep ran in a subprocess before and now gets them too.
 """
 
-import importlib.util
 import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-import jax
+import numpy as np
 import pytest
 
-# tests/conftest.py enables float64 too; the benchmark itself also does.
-jax.config.update("jax_enable_x64", True)
+BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
+CALIBRATION_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "opencr-ftdcr-v4"
+# JAXCONTINUUM_TEST_PARALLEL overrides it (1: one at a time, e.g. under pytest-xdist).
+PARALLEL = max(1, int(os.environ.get("JAXCONTINUUM_TEST_PARALLEL", "2")))
+TIMEOUT_S = 1500
+# As tests/conftest.py sets for the test process (see its comment).
+XLA_FLAGS = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
+# Longest first (slow-stage durations of the last verification), so the two workers
+# finish at about the same time.
+BENCHES = ["rod", "dong2025", "calibration", "takobot", "sweep", "snake", "arc"]
 
-BENCH = Path(__file__).resolve().parent.parent / "benchmarks" / "bench_rod.py"
+
+def _run(name: str, workdir: Path):
+    """Runs `bench_<name>.py --quick`; returns (CompletedProcess, JSON path, seconds)."""
+    out = workdir / f"bench_{name}.json"
+    env = dict(os.environ, JAX_PLATFORMS="cpu", MPLBACKEND="Agg")
+    env["XLA_FLAGS"] = " ".join(filter(None, [os.environ.get("XLA_FLAGS"), XLA_FLAGS]))
+    t0 = time.perf_counter()
+    proc = subprocess.run(
+        [sys.executable, str(BENCHMARKS / f"bench_{name}.py"), "--quick", "--out", str(out)],
+        capture_output=True, text=True, timeout=TIMEOUT_S, env=env, cwd=BENCHMARKS.parent,
+    )
+    return proc, out, time.perf_counter() - t0
+
+
+@pytest.fixture(scope="module")
+def bench_runs(request):
+    """Futures of the selected tests' benchmark runs (`-k` selects fewer)."""
+    selected = {
+        item.callspec.params["name"] if hasattr(item, "callspec") else item.originalname
+        for item in request.session.items if item.module is request.module
+    }
+    names = [n for n in BENCHES if f"test_bench_{n}_quick" in selected]
+    if "calibration" in names and not CALIBRATION_DATA.exists():
+        names.remove("calibration")
+    with tempfile.TemporaryDirectory() as workdir, ThreadPoolExecutor(PARALLEL) as pool:
+        futures = {n: pool.submit(_run, n, Path(workdir)) for n in names}
+        yield _Results(futures)
+        for f in futures.values():  # a failed test must not leave runs queued
+            f.cancel()
+
+
+class _Results:
+    def __init__(self, futures):
+        self.futures = futures
+
+    def json(self, name):
+        """The benchmark's JSON and stdout, after checking that it exited cleanly."""
+        proc, out, seconds = self.futures[name].result()
+        print(f"bench_{name}.py --quick: {seconds:.0f} s in its own process ({PARALLEL} at a time)")
+        assert proc.returncode == 0, (
+            f"bench_{name} failed after {seconds:.0f} s:\n{proc.stdout[-3000:]}\n{proc.stderr[-6000:]}"
+        )
+        return json.loads(out.read_text()), proc.stdout
+
 
 EXPECTED_KEYS = {
     "machine",
@@ -35,19 +100,9 @@ EXPECTED_KEYS = {
 }
 
 
-def _load_bench():
-    spec = importlib.util.spec_from_file_location("bench_rod", BENCH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.mark.slow
-def test_bench_rod_quick(tmp_path):
-    bench = _load_bench()
-    out = tmp_path / "b.json"
-    bench.main(["--quick", "--out", str(out)])
-    data = json.loads(out.read_text())
+def test_bench_rod_quick(bench_runs):
+    data, _ = bench_runs.json("rod")
 
     assert EXPECTED_KEYS <= set(data)
     machine = data["machine"]
@@ -102,3 +157,99 @@ def test_bench_rod_quick(tmp_path):
         "gradient_le_3x_solve",
     }
     assert data["published_reference"]["median_solve_ms"] == 47.0
+
+
+@pytest.mark.slow
+def test_bench_dong2025_quick(bench_runs):
+    """Single, batched and gradient solves of the robot and the SciPy model."""
+    data, _ = bench_runs.json("dong2025")
+    assert {"machine", "compile", "single", "batched", "gradient", "baseline", "agreement", "ratios"} <= set(data)
+    assert all(data["single"]["converged"])
+    assert data["batched"][0]["converged"] == data["batched"][0]["batch"]
+    # The two models of the same robot agree (SciPy RK45 at rtol 1e-6: ~1e-5 m).
+    assert data["agreement"]["max_tip_distance_m"] < 1e-4
+    # The implicit-function gradient matches the baseline's central differences in sign
+    # and size (the baseline's RK45 tolerance limits its differences to ~1e-2 relative).
+    fd = np.array(list(data["baseline"]["fd_gradient_flexible_tip_height"].values()))
+    ift = np.array(data["baseline"]["ift_gradient_same_params"])
+    np.testing.assert_allclose(ift, fd, rtol=5e-2, atol=1e-6)
+    assert all(v > 0 for v in data["ratios"].values())
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not CALIBRATION_DATA.exists(),
+                    reason=f"opencr-ftdcr-v4 data not found at {CALIBRATION_DATA}")
+def test_bench_calibration_quick(bench_runs):
+    """The 3-segment FTDCR v4 solve and its parameter Jacobian; needs ../shared/data."""
+    data, _ = bench_runs.json("calibration")
+    assert data["config"]["quick"]
+    lm, powell = data["lm"], data["powell"]
+    # Two LM iterations on 16 samples (39 parameter entries: 16 x 3 = 48 coordinates).
+    # LM accepts only decreasing steps, so the fit is at most the prior's error.
+    assert 0 < lm["train_rmse_mm"] <= data["prior"]["train_rmse_mm"]
+    assert lm["val_rmse_mm"] > 0 and powell["val_rmse_mm"] > 0 and powell["evaluations"] > 1
+    # Powell's budget (10 s with --quick) is enforced per evaluation: it may overrun by one
+    # evaluation (seconds of solves with continuation on a loaded machine), not by a sweep.
+    assert powell["seconds"] <= powell["budget_s"] + 30.0
+    assert 1 <= len(powell["starts"]) <= 3
+
+
+@pytest.mark.slow
+def test_bench_takobot_quick(bench_runs):
+    """The solve, the vmapped solve, an IK step and a 50-step IK task for n = 7 and 10."""
+    data, _ = bench_runs.json("takobot")
+    assert data["config"]["quick"] and [r["n"] for r in data["sizes"]] == [7, 10]
+    for row in data["sizes"]:
+        assert row["converged"] == 1.0 and row["batch_converged"] == 1.0
+        assert row["baseline_converged"] == 1.0
+        # The NumPy baseline is an independent implementation of the same residual.
+        assert row["tip_max_difference_m"] < 1e-9
+        # 1 mm steps: second-order error, largest on the first step (~0.1 mm measured).
+        assert row["ik_task_converged"] and row["ik_task_max_error_m"] < 4e-4
+        assert row["solve_median_ms"] > 0 and row["ratio_baseline_over_jax"] > 0
+        # The Jacobian hook and the default forward-mode path solve the same problem
+        # (measured: tips equal to 4e-15 m up to n = 100).
+        assert row["forward_mode_tip_max_difference_m"] < 1e-12
+        assert row["solve_median_cpu_ms"] > 0 and row["mean_continuation_steps"] >= 0
+
+
+@pytest.mark.slow
+def test_bench_sweep_quick(bench_runs):
+    """512 rao2021 solves streamed to disk, peak memory reported, against the SciPy baseline."""
+    r, stdout = bench_runs.json("sweep")
+    assert r["n"] == 512 and r["converged_fraction"] > 0.99
+    assert r["solves_per_s"] > 0 and r["ratio_vs_baseline"] > 1.0
+    assert r["rss_mb"]["after_sweep"] >= r["rss_mb"]["after_compile"] > 0
+    assert "solves/s" in stdout
+
+
+@pytest.mark.slow
+def test_bench_snake_quick(bench_runs):
+    """The snake's trajectory optimiser (compiles the optimiser)."""
+    data, _ = bench_runs.json("snake")
+    for row in data["trajectory_241"].values():
+        assert row["reachable"] == 241
+        assert row["max_error_m"] <= 1e-3  # the issue's target: 1 mm at every point
+    # The NumPy/fsolve baseline solves the same model.
+    assert data["baseline_tip_agreement_m"] < 1e-6
+    de = data["differential_evolution"]
+    assert de["ours_equal_error_max_m"] <= de["max_error_m"]
+
+
+@pytest.mark.slow
+def test_bench_arc_quick(bench_runs):
+    """The CC inverse-kinematics benchmark."""
+    data, _ = bench_runs.json("arc")
+    assert {"machine", "target_set", "jax", "baseline_newton_fd", "baseline_scipy_least_squares",
+            "ratios", "published_reference", "targets"} <= set(data)
+    jax_row = data["jax"]
+    assert jax_row["num_targets"] == 1000
+    # Every quick target is reachable by construction; the success target is 99.9 %.
+    assert data["targets"]["success_ge_99_9_percent"]["met"]
+    # The configurations reproduce the targets in the baseline's own NumPy kinematics.
+    assert jax_row["max_error_numpy_check_m"] <= 1.0e-6 + 1e-12
+    assert jax_row["max_bend_rad"] <= 3.1415926535 / 2 * (1 + 1e-9)
+    assert jax_row["solves_per_s"] > 0 and jax_row["compile_s_estimate"] is not None
+    for key in ("baseline_newton_fd", "baseline_scipy_least_squares"):
+        assert data[key]["num_targets"] == 30 and data[key]["mean_ms"] > 0
+    assert data["published_reference"]["mean_solve_ms"] == 42.7
