@@ -497,17 +497,20 @@ class TakoBot(AbstractEquilibriumModel):
         f_dist = upper @ f_tot
         m_dist = upper @ m_tot
         m_joint = m_dist - jnp.cross(st.joints, f_dist)
-        axis_y = st.prev[:, :, 1]  # R_{i-1} e_y
-        axis_x = (st.prev @ _rot_y(st.theta_y))[:, :, 0]  # R_{i-1} R_y e_x
-        axis_z = st.rods[:, :, 2]
-        q_x = jnp.sum(m_joint * axis_x, -1)
-        q_y = jnp.sum(m_joint * axis_y, -1)
-        # Twist springs between neighbouring discs (base disc: psi_0 = 0).
-        rel = jnp.diff(st.twists, prepend=0.0)
-        q_twist = (jnp.sum(own * axis_z, -1) - self.twist_stiffness * rel
-                   + self.twist_stiffness * jnp.append(rel[1:], 0.0))
-        q_slide = jnp.sum(force * axis_z, -1)
+        q_x, q_y, q_twist = self._on_joint_axes(st, m_joint, own)
+        q_slide = jnp.sum(force * st.rods[:, :, 2], -1)
         return q_x, q_y, q_twist, q_slide
+
+    def _on_joint_axes(self, st: _State, moment, twist_moment):
+        """`moment` (n, 3) on each universal joint's two axes, `R_{i-1} R_y e_x` and
+        `R_{i-1} e_y`, and `twist_moment` on each rod axis with the twist springs between
+        neighbouring discs (base disc: `psi_0 = 0`)."""
+        axis_y = st.prev[:, :, 1]
+        axis_x = (st.prev @ _rot_y(st.theta_y))[:, :, 0]
+        rel = jnp.diff(st.twists, prepend=0.0)
+        q_twist = (jnp.sum(twist_moment * st.rods[:, :, 2], -1) - self.twist_stiffness * rel
+                   + self.twist_stiffness * jnp.append(rel[1:], 0.0))
+        return jnp.sum(moment * axis_x, -1), jnp.sum(moment * axis_y, -1), q_twist
 
     @property
     def _wire_end(self) -> np.ndarray:
@@ -546,19 +549,12 @@ class TakoBot(AbstractEquilibriumModel):
         lever = (self.payload * (centres[-1] - st.joints)
                  + m_p * (jnp.asarray(beyond, v.dtype) @ centres - count[:, None] * st.joints))
         moment = m_load + jnp.cross(lever, jnp.broadcast_to(self.gravity, lever.shape))
-        axis_y = st.prev[:, :, 1]
-        axis_x = (st.prev @ _rot_y(st.theta_y))[:, :, 0]
-        axis_z = st.rods[:, :, 2]
-        q_x = jnp.sum(moment * axis_x, -1)
-        q_y = jnp.sum(moment * axis_y, -1)
-        rel = jnp.diff(st.twists, prepend=0.0)
-        q_twist = (jnp.sum(moment * axis_z, -1) - self.twist_stiffness * rel
-                   + self.twist_stiffness * jnp.append(rel[1:], 0.0))
+        q_x, q_y, q_twist = self._on_joint_axes(st, moment, moment)
         # Eq. 11: the spring (and ending-wire) forces on disc i plus (n - i) m_p g along
         # its rod.
         units_beyond = jnp.asarray(n - np.arange(1, n + 1), v.dtype)
         f_slide = load.sum(1) + units_beyond[:, None] * m_p * self.gravity
-        q_slide = jnp.sum(f_slide * axis_z, -1)
+        q_slide = jnp.sum(f_slide * st.rods[:, :, 2], -1)
         return q_x, q_y, q_twist, q_slide
 
     def residual(self, v, phi):
