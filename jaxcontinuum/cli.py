@@ -1073,8 +1073,10 @@ def _enable_compilation_cache() -> None:
         except ImportError:
             pass
     jax.config.update("jax_compilation_cache_dir", xla)
-    # Cache every compilation that took a while (the solvers), not the small ones.
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    # Cache every compilation, the small ones too: the few dozen eager operations that
+    # set up a command (e.g. `ik`'s starting point) compile in 0.1-0.2 s each, which
+    # added up to about half of a second run.
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     _export_cache.enable(os.path.join(path, "exported"))
 
