@@ -53,3 +53,22 @@ def _free_compiled_code():
     yield
     jax.clear_caches()
     gc.collect()
+
+
+# The test files that take longest, longest first: the slow stage's, then the fast
+# stage's (durations of this session's verification). pytest-xdist (`--dist loadfile`) hands out whole files in
+# collection order, so starting these first keeps the two workers busy to the end
+# instead of leaving one long file running alone. Order within a file is unchanged.
+_HEAVY_FIRST = (
+    "test_benchmarks_smoke.py", "test_notebooks.py", "test_dong2025_slow.py",
+    "test_presets_cli.py", "test_cli_calibrate.py", "test_cli_ik.py",
+    "test_calibration_synthetic.py", "test_precision.py",
+    "test_rod_physics.py", "test_cli.py", "test_gradients.py", "test_dong2025_robot.py",
+    "test_rod_closed_forms.py", "test_bad_input.py", "test_displacement_tendons.py",
+    "test_snake_model.py", "test_takobot_model.py", "test_export_cache.py",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(_HEAVY_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
