@@ -75,7 +75,9 @@ def notebook_runs(request):
     with tempfile.TemporaryDirectory() as workdir, ThreadPoolExecutor(PARALLEL) as pool:
         futures = {p: pool.submit(_run, p, Path(workdir)) for p in order}
         yield futures
-        for f in futures.values():  # a failed test must not leave a notebook running
+        # After a failure or interrupt: notebooks not yet started are dropped (a running
+        # one finishes, bounded by TIMEOUT_S, before the pool closes).
+        for f in futures.values():
             f.cancel()
 
 
