@@ -6,6 +6,7 @@ from . import lumped as lumped
 from . import vertebra as vertebra
 from ._equilibrium import (
     AbstractEquilibriumModel as AbstractEquilibriumModel,
+    Broyden as Broyden,
     default_tol as default_tol,
     ForwardModeJacobian as ForwardModeJacobian,
     RESULTS as RESULTS,

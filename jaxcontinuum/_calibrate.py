@@ -56,7 +56,7 @@ import jax.tree_util as jtu
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._equilibrium import AbstractEquilibriumModel, solve
+from ._equilibrium import AbstractEquilibriumModel, batch_solver, solve
 
 
 def rotation_vector_to_matrix(b: Float[Array, "3"]) -> Float[Array, "3 3"]:
@@ -258,8 +258,8 @@ def _apply(system, plist, z, keep):
 def _predict_all(system, phi, guess, max_steps, max_continuation_steps):
     def one(phi_i, g):
         sol = solve(
-            system.model, phi_i, guess=g, max_steps=max_steps,
-            max_continuation_steps=max_continuation_steps,
+            system.model, phi_i, guess=g, solver=batch_solver("auto", system.model),
+            max_steps=max_steps, max_continuation_steps=max_continuation_steps,
         )
         return system.predict(sol.outputs), jax.lax.stop_gradient(sol.value), sol.converged
 

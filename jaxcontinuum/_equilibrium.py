@@ -14,6 +14,7 @@ load, and its outputs. This module gives every model:
 """
 
 import abc
+from collections.abc import Callable
 from typing import Any
 
 import equinox as eqx
@@ -53,12 +54,12 @@ class AbstractEquilibriumModel(eqx.Module):
       same scaling as `residual`), e.g. hand-derived or assembled from a banded/block
       structure. Only define it where it is cheaper than forward mode and exact: when it
       exists, `solve`'s Newton iteration (the default solver, or any `optx.Newton` with
-      Cauchy termination) uses it instead of `jax.linearize` + materialising the
-      Jacobian, the implicit-function-theorem tangents of `solve` use it for `dw/dv`, and
-      so does `residual_jacobians` (hence `actuation_jacobian`, IK, trajectories). Result
+      Cauchy termination) and `Broyden` use it instead of `jax.jacfwd(residual)`, the
+      implicit-function-theorem tangents of `solve` use it for `dw/dv`, and so does
+      `residual_jacobians` (hence `actuation_jacobian`, IK, trajectories). Result
       codes, continuation, `max_steps` and tolerances are unchanged; other solvers
-      (Levenberg-Marquardt, ...) still run through optimistix. Models without it are
-      solved exactly as before. Check it against `jax.jacfwd(residual)` in a test.
+      (Levenberg-Marquardt, ...) run through optimistix. Check it against
+      `jax.jacfwd(residual)` in a test.
     """
 
     @abc.abstractmethod
@@ -152,41 +153,137 @@ def has_residual_jacobian(model) -> bool:
     return callable(getattr(model, "residual_jacobian", None))
 
 
-def _uses_hook(model, solver) -> bool:
-    return (has_residual_jacobian(model) and isinstance(solver, optx.Newton)
-            and solver.cauchy_termination)
+def _runs_own_newton(solver) -> bool:
+    return isinstance(solver, optx.Newton) and solver.cauchy_termination
 
 
-def _newton_supplied(model, phi, y0, solver: optx.Newton, max_steps):
-    """Newton with the model's own `dw/dv`: the iteration of `optx.Newton` (same step,
-    same Cauchy termination: `|dy| < atol + rtol |y|` and `|w| < atol` in
-    `solver.norm`, same `max_steps`), with `residual_jacobian` in place of
-    `jax.linearize` + materialising the Jacobian one JVP per unknown. Stops early on a
-    non-finite step (a singular Jacobian), which `_attempt` then reports as a failure."""
-    inf = jnp.full_like(y0, jnp.inf)
+def _dw_dv(model, y, phi):
+    if has_residual_jacobian(model):
+        return model.residual_jacobian(y, phi)
+    return jax.jacfwd(model.residual)(y, phi)
+
+
+class Broyden(eqx.Module):
+    """Newton's method with Jacobian reuse, as a `solver` for `jaxcontinuum.solve`.
+
+    The first step of each attempt uses the exact `dw/dv` (the model's
+    `residual_jacobian`, else forward mode); later steps update it by Broyden's
+    ("good") rank-one formula, `J += (dw - J dv) dv^T / (dv^T dv)`, which costs nothing
+    next to a residual, where a new forward-mode Jacobian of an `n`-unknown model costs
+    `n` JVPs (about 6 residuals for the Cosserat rod; 13 under `vmap`). It converges
+    superlinearly instead of quadratically, so it takes more, much cheaper, iterations.
+
+    **Arguments:**
+
+    - `atol`: stop at the first iterate whose residual meets `atol` in `norm`.
+    - `refresh`: re-evaluate the exact Jacobian after a step that reduced the residual
+      norm by less than this factor (default 0.5), or `None` never to. Under `vmap` a
+      data-dependent refresh is evaluated for every element of the batch at every step
+      (both branches of a batched `lax.cond` run), so for batched solves `None` is the
+      fast choice: an element that stalls fails its attempt and goes on to load
+      continuation, each of whose attempts starts from an exact Jacobian again.
+    - `norm`: the norm of the stopping test (default the infinity norm).
+    - `linear_solver`: the `lineax` solver of each step (default LU).
+    """
+
+    atol: float
+    refresh: float | None = 0.5
+    norm: Callable = eqx.field(static=True, default=optx.max_norm)
+    linear_solver: lx.AbstractLinearSolver = eqx.field(static=True, default=lx.LU())
+
+
+def _newton(model, phi, y0, f0, solver, max_steps):
+    """Newton's method as `solve` runs it for an `optx.Newton` solver (the default) or a
+    `Broyden`: the step of `optx.Newton`, `y <- y - (dw/dv)^-1 w`, with `dw/dv` from the
+    model's `residual_jacobian` where it has one, else by forward mode (for `Broyden`,
+    only where it refreshes).
+
+    It stops at the first iterate whose residual meets `atol` in `solver.norm`, and then
+    takes one more step with the Jacobian it already has (a chord step, one residual).
+    `optx.Newton`'s Cauchy test also asks for a small step, which costs a whole
+    Jacobian at a point that has already converged (measured on rao2021: a residual
+    0.7 ms, its 6-column forward-mode Jacobian 4.8 ms, so that confirmation was a
+    third of a typical solve). Near the root the chord step contracts the error by
+    the Jacobian's change over the last step, so the returned point is as accurate as
+    Newton's next iterate would be. Stops early on a non-finite iterate, which
+    `_attempt` then reports as a failure.
+
+    Returns `(y, w(y), steps)`: `steps` iterations (linear solves) were taken."""
+    broyden = isinstance(solver, Broyden)
+
+    def small(f):
+        return solver.norm(jnp.abs(f) / solver.atol) < 1
+
+    def step_from(jac, y, f):
+        diff = lx.linear_solve(lx.MatrixLinearOperator(jac), f, solver.linear_solver,
+                               throw=False).value
+        y_new = y - diff
+        return y_new, model.residual(y_new, phi)
 
     def cond(carry):
-        y, diff, f, step = carry
-        y_small = solver.norm(jnp.abs(diff) / (solver.atol + solver.rtol * jnp.abs(y))) < 1
-        f_small = solver.norm(jnp.abs(f) / solver.atol) < 1
-        finite = jnp.all(jnp.isfinite(diff))
-        return ~(y_small & f_small) & (step < max_steps) & ((step == 0) | finite)
+        y, f, _, step = carry
+        return ~small(f) & (step < max_steps) & jnp.all(jnp.isfinite(f))
 
     def body(carry):
-        y, _, _, step = carry
-        f = model.residual(y, phi)
-        jac = lx.MatrixLinearOperator(model.residual_jacobian(y, phi))
-        diff = lx.linear_solve(jac, f, solver.linear_solver, throw=False).value
-        return y - diff, diff, f, step + 1
+        y, f, jac, step = carry
+        if not broyden:
+            jac = _dw_dv(model, y, phi)
+        y_new, f_new = step_from(jac, y, f)
+        if broyden:
+            dv = y_new - y
+            jac = jac + jnp.outer(f_new - f - jac @ dv, dv) / jnp.maximum(jnp.dot(dv, dv), 1e-300)
+            if solver.refresh is not None:
+                poor = jnp.max(jnp.abs(f_new)) > solver.refresh * jnp.max(jnp.abs(f))
+                jac = lax.cond(poor & ~small(f_new), lambda: _dw_dv(model, y_new, phi), lambda: jac)
+        return y_new, f_new, jac, step + 1
 
-    y, _, _, steps = lax.while_loop(cond, body, (y0, inf, inf, jnp.array(0)))
-    return y, steps
+    # Broyden's exact first Jacobian is evaluated unconditionally: `solve` runs an
+    # attempt only where the start is not yet a solution.
+    jac0 = _dw_dv(model, y0, phi) if broyden else jnp.eye(y0.shape[0], dtype=y0.dtype)
+    y, f, jac, steps = lax.while_loop(cond, body, (y0, f0, jac0, jnp.array(0)))
+    y_chord, f_chord = step_from(jac, y, f)
+    better = (steps > 0) & jnp.all(jnp.isfinite(f_chord)) & (
+        jnp.max(jnp.abs(f_chord)) < jnp.max(jnp.abs(f))
+    )
+    y = jnp.where(better, y_chord, y)
+    f = jnp.where(better, f_chord, f)
+    return y, f, steps
+
+
+def batch_solver(kind: str, model=None):
+    """The root finder of `solve_batch`'s vmapped solves, by name:
+
+    - `"broyden"`: Broyden's method from an exact first Jacobian, without refreshes
+      (`Broyden(refresh=None)`, see there why not under `vmap`);
+    - `"newton"`: `solve`'s default Newton;
+    - `"auto"` (the default of `solve_batch`): `"newton"` for a model with its own
+      `residual_jacobian` (an exact Jacobian that is cheap), else `"broyden"`, whose
+      iterations cost one residual where forward mode's Jacobian costs one JVP per
+      unknown. Measured on rao2021, 256 typical cases (a third with a tip force) on 2
+      cores: 21 solves/s by Newton, 109 by Broyden, every case converged.
+
+    Returns `None` for Newton (`solve`'s default solver), else the solver."""
+    if kind == "auto":
+        kind = "newton" if model is not None and has_residual_jacobian(model) else "broyden"
+    if kind == "newton":
+        return None
+    if kind == "broyden":
+        # Broyden's last (chord) step uses its approximate Jacobian, so its point is only
+        # about as accurate as its stopping test: in float64 that test is a thousandth of
+        # the tolerance (superlinear convergence makes the extra digits cost about one
+        # residual), in float32 a tenth (a thousandth would be near rounding).
+        dtype = jnp.result_type(float)
+        factor = 0.1 if jnp.finfo(dtype).bits < 64 else 1e-3
+        return Broyden(atol=factor * default_tol(dtype), refresh=None)
+    raise ValueError(f"solver must be 'auto', 'broyden' or 'newton', got {kind!r}.")
 
 
 def _attempt(model, phi, guess, solver, max_steps, tol):
     """One root find from `guess`; returns (value, ok, steps) with an honest `ok`."""
-    if _uses_hook(model, solver):
-        value, steps = _newton_supplied(model, phi, guess, solver, max_steps)
+    if _runs_own_newton(solver) or isinstance(solver, Broyden):
+        f0 = model.residual(guess, phi)
+        value, f, steps = _newton(model, phi, guess, f0, solver, max_steps)
+        norm = jnp.where(jnp.all(jnp.isfinite(f)), jnp.max(jnp.abs(f)), jnp.inf)
     else:
         sol = optx.root_find(
             _residual_fn,
@@ -199,7 +296,7 @@ def _attempt(model, phi, guess, solver, max_steps, tol):
             # the adjoint here is irrelevant; the default one is cheapest to trace.
         )
         value, steps = sol.value, sol.stats["num_steps"]
-    norm = _residual_norm(model, value, phi)
+        norm = _residual_norm(model, value, phi)
     ok = norm <= tol
     value = jnp.where(jnp.all(jnp.isfinite(value)), value, guess)
     return value, ok, steps
@@ -308,8 +405,13 @@ def solve(
     - `phi`: the actuation and loads, in the model's own pytree form.
     - `guess`: a warm start for `v` (e.g. `previous_solution.value`); default: the
       model's unloaded state.
-    - `solver`: an optimistix root finder or least-squares solver; default Newton with
-      tolerances a tenth of `tol`.
+    - `solver`: `optx.Newton` (default, with tolerances a tenth of `tol`), `Broyden`
+      (Jacobian reuse: fewer forward-mode Jacobians, more but cheaper iterations), or
+      any other optimistix root finder or least-squares solver. For the first two,
+      `solve` runs its own loop (see `_newton`): it stops at the first iterate whose
+      residual meets the solver's `atol` (`optx.Newton`'s `rtol`, a step-size test, is
+      not used) and polishes it by one chord step, so `num_steps` counts the iterations
+      actually needed (for Newton, its Jacobians).
     - `tol`: the convergence tolerance on the infinity norm of the dimensionless residual;
       default `default_tol` of the working precision (1e-9 in float64).
     - `max_steps`: iterations per solver attempt.

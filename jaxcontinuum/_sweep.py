@@ -22,14 +22,16 @@ import numpy as np
 from jaxtyping import PyTree
 
 from . import _export_cache
-from ._equilibrium import AbstractEquilibriumModel, solve, Solution
+from ._equilibrium import AbstractEquilibriumModel, batch_solver, solve, Solution
 
 
-def _solve_chunk_impl(model, phi, warm, max_steps, max_continuation_steps):
+def _solve_chunk_impl(model, phi, warm, max_steps, max_continuation_steps, kind="auto"):
+    solver = batch_solver(kind, model)
     if warm is None:
         return eqx.filter_vmap(
             lambda p: solve(
-                model, p, max_steps=max_steps, max_continuation_steps=max_continuation_steps
+                model, p, solver=solver, max_steps=max_steps,
+                max_continuation_steps=max_continuation_steps,
             )
         )(phi)
     guesses, use = warm
@@ -37,7 +39,7 @@ def _solve_chunk_impl(model, phi, warm, max_steps, max_continuation_steps):
     def one(p, g, u):
         # A sample without a usable warm start begins at the model's own guess.
         g = jnp.where(u, g, model.initial_guess(model.check_actuation(p)))
-        return solve(model, p, guess=g, max_steps=max_steps,
+        return solve(model, p, guess=g, solver=solver, max_steps=max_steps,
                      max_continuation_steps=max_continuation_steps)
 
     return eqx.filter_vmap(one)(phi, guesses, use)
@@ -50,24 +52,26 @@ def _solve_chunk_impl(model, phi, warm, max_steps, max_continuation_steps):
 _solve_chunk_jit = eqx.filter_jit(_solve_chunk_impl)
 
 
-def _solve_chunk(model, phi, max_steps, max_continuation_steps, warm=None):
+def _solve_chunk(model, phi, max_steps, max_continuation_steps, warm=None, kind="auto"):
     """One vmapped chunk: through the command line's cache of exported programs where
     that is on (`_export_cache`), else the process's one jitted function."""
     if _export_cache.enabled():
         out = _export_cache.call(
             _solve_chunk_impl, "jaxcontinuum._sweep.solve_chunk", (model, phi, warm),
-            (max_steps, max_continuation_steps),
+            (max_steps, max_continuation_steps, kind),
         )
         if out is not None:
             return out
-    return _solve_chunk_jit(model, phi, warm, max_steps, max_continuation_steps)
+    return _solve_chunk_jit(model, phi, warm, max_steps, max_continuation_steps, kind)
 
 
 # Under `vmap` the solver's loops run until the *slowest* element of the chunk is done,
 # for every element: one case needing continuation made a chunk of 1000 cost 215 Newton
 # iterations instead of ~4 (measured on rao2021). So a chunk is first solved directly
 # with a short budget, and only its failures are re-solved, with continuation, in small
-# chunks of their own.
+# chunks of their own. (Both passes use the chosen solver, Broyden's method by default:
+# re-solving rao2021's failures by Newton with continuation instead took 2.0-2.6 s per
+# chunk of 8 against Broyden's 1.1 s, with every case converged either way.)
 DIRECT_STEPS = 12
 FALLBACK_CHUNK = 8
 # A vmapped call of ~1000 rod solves deadlocked twice on 2 CPU cores inside jaxlib's
@@ -121,6 +125,7 @@ def iter_solve(
     pad_to: int | None = None,
     place: Callable[[PyTree], PyTree] | None = None,
     warm: tuple[np.ndarray, np.ndarray] | None = None,
+    solver: str = "auto",
 ) -> Iterator[tuple[int, int, Solution]]:
     """Solve a batch of actuations chunk by chunk, yielding as each chunk finishes.
 
@@ -135,6 +140,7 @@ def iter_solve(
       over devices (`jax.device_put` with a `NamedSharding`).
     - `warm`: `(guesses, use)`, a start `(batch, n)` per actuation and a `(batch,)` mask:
       where `use` is False the solve starts from the model's own guess.
+    - `solver`: `"auto"`, `"broyden"` or `"newton"`, see `batch_solver`.
 
     **Yields:**
 
@@ -166,7 +172,7 @@ def iter_solve(
         real = stop - start
         start_at = None if warm is None else place(tuple(take(np.asarray(w)) for w in warm))
         chunk = jax.device_get(
-            _solve_chunk(model, place(jtu.tree_map(take, phi)), DIRECT_STEPS, 0, start_at)
+            _solve_chunk(model, place(jtu.tree_map(take, phi)), DIRECT_STEPS, 0, start_at, solver)
         )
         chunk = jtu.tree_map(lambda x: np.array(x)[:real], chunk)
         failed = np.nonzero(~np.asarray(chunk.converged))[0]
@@ -175,7 +181,7 @@ def iter_solve(
             fill = np.concatenate([idx, np.repeat(idx[-1:], FALLBACK_CHUNK - idx.size)])
             sub = jtu.tree_map(lambda x, fill=fill: x[start + fill], phi)
             sub_warm = None if warm is None else place(tuple(np.asarray(w)[start + fill] for w in warm))
-            again = jax.device_get(_solve_chunk(model, place(sub), 32, 24, sub_warm))
+            again = jax.device_get(_solve_chunk(model, place(sub), 32, 24, sub_warm, solver))
             spent = np.asarray(chunk.num_steps)[idx]
 
             def merge(x, y, idx=idx):
@@ -193,6 +199,7 @@ def solve_batch(
     phi: PyTree,
     chunk_size: int = DEFAULT_CHUNK,
     progress: Callable[[int, int], None] | None = None,
+    solver: str = "auto",
 ) -> Solution:
     """Solve a batch of actuations of one model with a single compiled, vmapped solve.
 
@@ -206,6 +213,7 @@ def solve_batch(
       shape (so nothing recompiles) and the padding dropped; larger chunks vectorise
       better, smaller ones report progress more often and bound memory.
     - `progress`: called as `progress(done, total)` after every chunk, or `None`.
+    - `solver`: `"auto"` (default), `"broyden"` or `"newton"`, see `batch_solver`.
 
     **Returns:**
 
@@ -217,7 +225,7 @@ def solve_batch(
     if total == 0:
         raise ValueError("solve_batch: the batch is empty.")
     chunks = []
-    for _, stop, sol in iter_solve(model, phi, chunk_size):
+    for _, stop, sol in iter_solve(model, phi, chunk_size, solver=solver):
         chunks.append(sol)
         if progress is not None:
             progress(stop, total)

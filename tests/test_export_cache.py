@@ -17,6 +17,10 @@ from helpers import Springs, springs_root
 
 MODEL = Springs(jnp.asarray(2.0))
 FORCES = np.linspace(-5.0, 40.0, 12 * 2).reshape(12, 2)
+# Newton solves every force here within the direct pass, so each `solve_batch` call below
+# compiles exactly one program. (Broyden, the "auto" choice for this toy without a
+# Jacobian hook, leaves the largest forces to the fallback pass: a second program.)
+NEWTON = "newton"
 
 
 @pytest.fixture
@@ -50,7 +54,7 @@ def test_off_by_default():
 
 
 def test_entry_written_then_reused_from_disk(cache, monkeypatch):
-    first = jc.solve_batch(MODEL, FORCES, chunk_size=8)
+    first = jc.solve_batch(MODEL, FORCES, chunk_size=8, solver=NEWTON)
     _check(first)
     (entry,) = _entries(cache)  # one program: chunk of 8, direct budget, no failures
     # A new process: nothing loaded; exporting again is forbidden, so the result must
@@ -63,12 +67,12 @@ def test_entry_written_then_reused_from_disk(cache, monkeypatch):
     monkeypatch.setattr(_export_cache, "_export", no_export)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a fallback would warn
-        again = jc.solve_batch(MODEL, FORCES, chunk_size=8)
+        again = jc.solve_batch(MODEL, FORCES, chunk_size=8, solver=NEWTON)
     assert _entries(cache) == [entry]
     for a, b in zip(jax_leaves(first), jax_leaves(again)):
         np.testing.assert_array_equal(a, b)
     # Other parameter values of the same structure reuse it too (values are not keys).
-    other = jc.solve_batch(Springs(jnp.asarray(3.0)), FORCES, chunk_size=8)
+    other = jc.solve_batch(Springs(jnp.asarray(3.0)), FORCES, chunk_size=8, solver=NEWTON)
     np.testing.assert_allclose(other.value, springs_root(FORCES, k=3.0), rtol=0, atol=1e-10)
     assert _entries(cache) == [entry]
 
@@ -80,24 +84,26 @@ def jax_leaves(tree):
 
 
 def test_shape_and_budget_are_part_of_the_key(cache):
-    jc.solve_batch(MODEL, FORCES, chunk_size=8)
+    jc.solve_batch(MODEL, FORCES, chunk_size=8, solver=NEWTON)
     assert len(_entries(cache)) == 1
-    jc.solve_batch(MODEL, FORCES, chunk_size=16)  # another chunk shape
+    jc.solve_batch(MODEL, FORCES, chunk_size=16, solver=NEWTON)  # another chunk shape
     assert len(_entries(cache)) == 2
     from jaxcontinuum._sweep import _solve_chunk
 
-    _solve_chunk(MODEL, FORCES[:8], 5, 0)  # another (static) iteration budget
+    _solve_chunk(MODEL, FORCES[:8], 5, 0, None, NEWTON)  # another (static) iteration budget
     assert len(_entries(cache)) == 3
+    _solve_chunk(MODEL, FORCES[:8], 5, 0, None, "broyden")  # another solver
+    assert len(_entries(cache)) == 4
 
 
 def test_damaged_entry_is_rebuilt(cache, monkeypatch):
-    jc.solve_batch(MODEL, FORCES, chunk_size=8)
+    jc.solve_batch(MODEL, FORCES, chunk_size=8, solver=NEWTON)
     (entry,) = _entries(cache)
     entry.write_bytes(b"not an entry")
     monkeypatch.setattr(_export_cache, "_LOADED", {})
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        _check(jc.solve_batch(MODEL, FORCES, chunk_size=8))
+        _check(jc.solve_batch(MODEL, FORCES, chunk_size=8, solver=NEWTON))
     assert _entries(cache) == [entry] and entry.stat().st_size > 1000
 
 
@@ -106,7 +112,7 @@ def test_unwritable_directory_still_solves(tmp_path, cache):
     blocker.write_text("a file where the directory should be")
     _export_cache.enable(blocker / "exported")
     with pytest.warns(RuntimeWarning, match="cannot write"):
-        _check(jc.solve_batch(MODEL, FORCES, chunk_size=8))
+        _check(jc.solve_batch(MODEL, FORCES, chunk_size=8, solver=NEWTON))
 
 
 class _WithLambda(Springs):

@@ -20,13 +20,22 @@ from helpers import Springs, springs_root
 
 MODEL = Springs(jnp.asarray(2.0))
 FORCES = np.linspace(-5.0, 40.0, 50 * 2).reshape(50, 2)
+# What a converged sample guarantees: |w| <= tol = 1e-9 with w = (k v + v^3 - f) / (1 + |f|),
+# and w(v) - w(v*) = (k + 3 xi^2)(v - v*) / (1 + |f|) for some xi, so
+# |v - v*| <= tol (1 + |f|) / k. (Broyden's method, the batched default, may stop anywhere
+# inside that bound when it runs out of direct steps; Newton lands far inside it.)
+ROOT_ATOL = 1e-9 * (1.0 + np.abs(FORCES)) / 2.0
+
+
+def _near_roots(value, forces=FORCES, atol=ROOT_ATOL):
+    assert np.all(np.abs(value - springs_root(forces)) <= atol)
 
 
 def test_sweep_in_memory_matches_closed_form():
     res = jc.sweep(MODEL, FORCES, chunk_size=16)
     assert res["value"].shape == (50, 2)
     assert np.all(res["result"] == 0) and np.all(res["residual"] <= 1e-9)
-    np.testing.assert_allclose(res["value"], springs_root(FORCES), rtol=0, atol=1e-10)
+    _near_roots(res["value"])
     np.testing.assert_allclose(res["outputs"]["v"], res["value"], rtol=0, atol=0)
 
 
@@ -52,7 +61,7 @@ def test_sweep_streams_and_resumes(tmp_path):
                    progress=lambda d, t: seen.append(d))
     # The rerun starts from the 32 samples on disk and solves only the last two chunks.
     assert seen == [32, 48, 50]
-    np.testing.assert_allclose(res["value"], springs_root(FORCES), rtol=0, atol=1e-10)
+    _near_roots(res["value"])
     np.testing.assert_allclose(res["outputs"]["outputs"], res["value"], rtol=0, atol=0)
     assert json.loads((out / "manifest.json").read_text())["total"] == 50
 
@@ -101,7 +110,7 @@ def test_two_forced_host_devices_give_the_same_results(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     two, one = np.load(out)
     np.testing.assert_array_equal(two, one)
-    np.testing.assert_allclose(two, springs_root(FORCES), rtol=0, atol=1e-10)
+    _near_roots(two)
 
 
 def test_warm_start_along_a_grid(tmp_path):

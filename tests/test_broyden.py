@@ -1,0 +1,139 @@
+"""The shared Newton loop of `solve` (stopping test, chord polish) and `Broyden`.
+
+Toy models only (they compile in a second); the rod's figures are in
+`benchmarks/bench_rod.py`. The chain of `test_equilibrium_hook.py` is reused: its
+Jacobian is known in closed form, so the Newton iterates can be replayed in NumPy.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+import pytest
+
+import jaxcontinuum as jc
+from jaxcontinuum._equilibrium import batch_solver
+
+from helpers import Springs
+from test_equilibrium_hook import _jacobian, _residual, HARDENING, HOOKED, LARGE, PLAIN, SMALL, STIFFNESS
+
+TOL = 1e-9
+NEWTON = optx.Newton(rtol=0.1 * TOL, atol=0.1 * TOL)
+BROYDEN = jc.Broyden(atol=0.1 * TOL, refresh=None)
+BROYDEN_REFRESH = jc.Broyden(atol=0.1 * TOL)
+
+
+@eqx.filter_jit
+def _solve(model, phi, solver):
+    return jc.solve(model, phi, solver=solver)
+
+
+def _numpy_newton_steps(phi, atol):
+    """Newton's iterations on the chain from 0 until the residual's infinity norm is
+    below `atol`: the number `solve` must report."""
+    k, b = np.asarray(STIFFNESS), float(HARDENING)
+    v = np.zeros_like(np.asarray(phi))
+    for step in range(50):
+        f = np.asarray(_residual(k, b, jnp.asarray(v), phi))
+        if np.max(np.abs(f)) < atol:
+            return step, v
+        v = v - np.linalg.solve(np.asarray(_jacobian(k, b, jnp.asarray(v))), f)
+    raise AssertionError("the NumPy Newton did not converge")
+
+
+@pytest.mark.parametrize("model", [PLAIN, HOOKED], ids=["forward-mode", "hook"])
+def test_newton_stops_at_the_first_converged_iterate(model):
+    """`num_steps` is the number of Jacobian solves needed to bring the residual below
+    `atol` (no confirming iteration), and the chord polish leaves a residual far below
+    `atol`: the point is as accurate as one more Newton step would make it."""
+    steps, v_np = _numpy_newton_steps(SMALL, NEWTON.atol)
+    sol = _solve(model, SMALL, NEWTON)
+    assert bool(sol.converged)
+    assert int(sol.num_steps) == steps
+    assert steps >= 2  # the check is not vacuous: Newton really iterates here
+    assert float(sol.residual) < 1e-3 * NEWTON.atol
+    np.testing.assert_allclose(sol.value, v_np, rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("solver", [BROYDEN, BROYDEN_REFRESH], ids=["no-refresh", "refresh"])
+@pytest.mark.parametrize("phi", [SMALL, LARGE], ids=["direct", "continuation"])
+def test_broyden_finds_newtons_root(solver, phi):
+    ref = _solve(PLAIN, phi, NEWTON)
+    sol = _solve(PLAIN, phi, solver)
+    assert bool(ref.converged) and bool(sol.converged)
+    assert float(sol.residual) <= TOL
+    # The chain's root is unique; both solutions are within the tolerance of it.
+    np.testing.assert_allclose(sol.value, ref.value, rtol=0, atol=1e-8)
+
+
+def test_broyden_takes_more_but_cheaper_iterations():
+    """From the same start Broyden needs at least as many iterations as Newton (it
+    converges superlinearly, not quadratically) and still stays direct on SMALL."""
+    newton = _solve(PLAIN, SMALL, NEWTON)
+    broyden = _solve(PLAIN, SMALL, BROYDEN)
+    assert int(broyden.num_continuation_steps) == 0
+    assert int(broyden.num_steps) >= int(newton.num_steps)
+
+
+def test_broyden_corrects_a_wrong_jacobian():
+    """Broyden updates only the first Jacobian; with a hook off by 30 %, Newton's
+    iteration (which uses it at every step) still converges linearly, and Broyden's
+    rank-one updates learn the missing part. Both reach the same root."""
+    wrong = eqx.tree_at(lambda m: m.jac_factor, HOOKED, jnp.asarray(1.3))
+    ref = _solve(PLAIN, SMALL, NEWTON)
+    for solver in (NEWTON, BROYDEN):
+        sol = _solve(wrong, SMALL, solver)
+        assert bool(sol.converged)
+        np.testing.assert_allclose(sol.value, ref.value, rtol=0, atol=1e-8)
+    assert int(_solve(wrong, SMALL, BROYDEN).num_steps) < int(_solve(wrong, SMALL, NEWTON).num_steps)
+
+
+def test_broyden_under_vmap_each_element_its_own_code():
+    phis = jnp.stack([SMALL, LARGE, 0.5 * SMALL])
+    batched = eqx.filter_jit(
+        eqx.filter_vmap(lambda p: jc.solve(PLAIN, p, solver=BROYDEN, max_continuation_steps=0))
+    )(phis)
+    # Without continuation, LARGE fails its direct attempt (see test_equilibrium_hook).
+    np.testing.assert_array_equal(batched.converged, [True, False, True])
+    for i in (0, 2):
+        one = _solve(PLAIN, phis[i], BROYDEN)
+        np.testing.assert_allclose(batched.value[i], one.value, rtol=0, atol=1e-12)
+        assert int(batched.num_steps[i]) == int(one.num_steps)
+
+
+def test_broyden_gradients_are_newtons():
+    """Gradients come from the implicit function theorem at the root, whatever the
+    solver: Broyden's and Newton's agree."""
+
+    def loss(k, p, solver):
+        m = eqx.tree_at(lambda m: m.stiffness, PLAIN, k)
+        return jnp.sum(jnp.sin(jnp.arange(1.0, 6.0) * jc.solve(m, p, solver=solver).value))
+
+    grad = eqx.filter_jit(jax.grad(loss, argnums=(0, 1)))
+    g_newton = grad(STIFFNESS, SMALL, NEWTON)
+    g_broyden = grad(STIFFNESS, SMALL, BROYDEN)
+    for a, b in zip(g_newton, g_broyden):
+        np.testing.assert_allclose(a, b, rtol=1e-7, atol=1e-10)
+
+
+def test_batch_solver_names():
+    assert batch_solver("newton", PLAIN) is None
+    assert isinstance(batch_solver("broyden", HOOKED), jc.Broyden)
+    assert batch_solver("broyden", HOOKED).refresh is None
+    # "auto": Newton where the model's exact Jacobian is cheap, else Broyden.
+    assert batch_solver("auto", HOOKED) is None
+    assert isinstance(batch_solver("auto", PLAIN), jc.Broyden)
+    with pytest.raises(ValueError, match="'auto', 'broyden' or 'newton'"):
+        batch_solver("lm", PLAIN)
+
+
+def test_solve_batch_solvers_agree():
+    model = Springs(jnp.asarray(2.0))
+    phi = jnp.linspace(-3.0, 3.0, 12)[:, None] * jnp.array([1.0, 0.5, -2.0])
+    sols = {name: jc.solve_batch(model, phi, solver=name) for name in ("auto", "broyden", "newton")}
+    for name, sol in sols.items():
+        assert sol.converged.all(), name
+        np.testing.assert_allclose(sol.value, sols["newton"].value, rtol=0, atol=1e-9)
+    with pytest.raises(ValueError, match="solver must be"):
+        jc.solve_batch(model, phi, solver="bfgs")
