@@ -52,6 +52,8 @@ def main(argv=None):
     ap.add_argument("--iterations", type=int, default=None)
     ap.add_argument("--time-limit", type=float, default=None, help="seconds for the LM fit")
     ap.add_argument("--no-friction", action="store_true")
+    ap.add_argument("--gravity", action="store_true",
+                    help="backbone weight (the source's effective density) and a fitted gravity vector")
     ap.add_argument("--powell-time", type=float, default=None,
                     help="seconds for Powell (default: the LM fit's time after its first "
                          "iteration, i.e. without compilation; 10 s with --quick)")
@@ -90,7 +92,7 @@ def main(argv=None):
         iva = np.linspace(0, len(va) - 1, n).astype(int)
         va = va.subset(iva)
         phi_va = take(phi_va, iva)
-    system, params, bounds, scales = ftdcr_v4_calibration(friction=friction)
+    system, params, bounds, scales = ftdcr_v4_calibration(friction=friction, gravity=args.gravity)
 
     t0 = time.perf_counter()
     res = calibrate(system, phi_tr, meas_tr, params, bounds=bounds, scales=scales,
@@ -181,13 +183,13 @@ def main(argv=None):
     powell_val = 1e3 * aligned_rmse(pred_pv[ok_pv], va.points[ok_pv])
     result = {
         "config": {"quick": quick, "samples": n, "iterations": iters, "time_limit_s": limit,
-                   "friction": friction, "device": str(jax.devices()[0]), "python": sys.version.split()[0],
+                   "friction": friction, "gravity": args.gravity, "device": str(jax.devices()[0]), "python": sys.version.split()[0],
                    "jax": jax.__version__, "machine": platform.machine(),
                    "load_average_start": load_start, "load_average_end": list(os.getloadavg()),
                    "note": "2 CPU cores shared with other sessions (see the load averages)"},
         "prior": {"train_rmse_mm": prior_train},
         "lm": {"seconds_total": lm_seconds, "first_iteration_s_incl_compile": first,
-               "seconds_per_iteration": per_iter, "iterations": res.num_iterations,
+               "seconds_per_iteration": per_iter, "seconds_fit": hist[-1][3] if hist else None, "iterations": res.num_iterations,
                "train_rmse_mm": res.train_rmse_mm, "val_rmse_mm": res.val_rmse_mm,
                "val_rmse_percent_length": 100 * res.val_rmse_mm / lm,
                "converged_val": int(np.sum(res.converged_val)), "num_val": len(va),

@@ -59,6 +59,7 @@ def calibrate_command(
     val: str | Path | None = None,
     *,
     friction: bool = True,
+    gravity: bool = False,
     max_samples: int | None = None,
     max_iterations: int = 30,
     time_limit: float | None = 540.0,
@@ -72,6 +73,8 @@ def calibrate_command(
     the robot file, `report.json` and plots to `out` (module docstring).
 
     **Arguments:** `friction`: fit the friction-hysteresis law (else friction is 0);
+    `gravity`: give the backbone its weight and fit the gravity vector (see the robot's
+    calibration description, e.g. `ftdcr_v4_calibration(gravity=True)`);
     `max_samples`: fit on at most this many training samples, evenly spaced along the
     recording (the friction directions are computed on the full recording first; all
     validation samples are evaluated); `max_iterations`, `time_limit` [s], `loss`: passed
@@ -101,7 +104,7 @@ def calibrate_command(
     out.mkdir(parents=True, exist_ok=True)
     tr = load_motion_csv(train, num_inputs=num_inputs)
     va = load_motion_csv(val, num_inputs=num_inputs) if val is not None else None
-    system, params, bounds, scales = describe(friction=friction)
+    system, params, bounds, scales = describe(friction=friction, gravity=gravity)
     take = lambda phi, i: jax.tree_util.tree_map(lambda x: jnp.asarray(x)[i], phi)
     itr = _subsample(tr, max_samples)
     loads_tr = to_loads(tr, friction)
@@ -154,6 +157,7 @@ def calibrate_command(
         "num_val": None if va is None else len(va),
         "skipped_rows": {"train": tr.skipped_rows, "val": None if va is None else va.skipped_rows},
         "friction": friction,
+        "gravity": gravity,
         "metric": "Euclidean tip RMSE after removing the mean offset (opencr-mujoco)",
         "train_rmse_mm": res.train_rmse_mm,
         "val_rmse_mm": res.val_rmse_mm,

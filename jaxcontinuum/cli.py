@@ -723,7 +723,7 @@ def _cmd_calibrate(args) -> int:
         try:
             report = _calibrate_cli.calibrate_command(
                 args.robot, args.train, tmp, args.val, friction=not args.no_friction,
-                max_samples=args.samples, max_iterations=args.iterations,
+                gravity=args.gravity, max_samples=args.samples, max_iterations=args.iterations,
                 time_limit=args.time_limit, loss=args.loss, verbose=True, mapping=args.mapping,
             )
         except ValueError as e:
@@ -1005,6 +1005,9 @@ Rows with NaN are skipped and reported; missing or extra columns and positions t
                    help="least-squares loss; huber and cauchy down-weight outliers (default: %(default)s)")
     p.add_argument("--no-friction", action="store_true",
                    help="fit without the tendon friction-hysteresis model (friction 0)")
+    p.add_argument("--gravity", action="store_true",
+                   help="give the backbone its weight (ftdcr_v4: the source's effective density) "
+                        "and fit the gravity vector [m/s^2, base frame], starting at 0")
     p.add_argument("--mapping", default="given", metavar="MAPPING",
                    help="how the recording's servo columns drive the model's tendons: 'given' "
                         "(column order as recorded), another numbering of the robot's (for "

@@ -51,7 +51,7 @@ def _run(argv, capsys):
 def test_help_lists_formats_and_units(capsys):
     assert main(["calibrate", "--help"]) == 0
     text = capsys.readouterr().out
-    for word in ("--train", "--val", "--out", "--samples", "--time-limit", "--no-friction", "--mapping",
+    for word in ("--train", "--val", "--out", "--samples", "--time-limit", "--no-friction", "--gravity", "--mapping",
                  "servo_<id>_mm", "tip_x", "[mm]", "[m]", "report.json", "robot.toml", "ftdcr_v4"):
         assert word in text, word
 
@@ -121,6 +121,25 @@ def test_unknown_mapping_lists_the_candidates(tmp_path, capsys):
     for name in ("given", "mirrored", "mirrored_0_1_2", "search", "search_segments"):
         assert name in err
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("flag, expected", [([], False), (["--gravity"], True)])
+def test_gravity_flag_reaches_the_calibration(tmp_path, capsys, monkeypatch, flag, expected):
+    """`--gravity` is passed to `calibrate_command` (the fit itself is replaced: its
+    physics is tested in test_ftdcr_gravity.py); without it, gravity stays off."""
+    from jaxcontinuum import _calibrate_cli
+
+    seen = {}
+
+    def fake(*args, **kwargs):
+        seen.update(kwargs)
+        raise ValueError("stopped before fitting")
+
+    monkeypatch.setattr(_calibrate_cli, "calibrate_command", fake)
+    train = _synthetic_csv(tmp_path / "t.csv")
+    code, err = _run(["calibrate", "ftdcr_v4", "--train", str(train), "--out", str(tmp_path / "o")] + flag, capsys)
+    assert code == 2 and "stopped before fitting" in err
+    assert seen["gravity"] is expected
 
 
 @pytest.mark.slow

@@ -10,8 +10,10 @@ Assumptions (each with its reason):
 - Parallel routing: tendon k (segment k // 3, position k % 3) keeps its angle
   `twist[k // 3] + 2 pi (k % 3) / 3` along the whole robot (README: "parallel routing 120
   degrees apart").
-- No gravity (README: the source's simulation runs without gravity; the disks' mass is
-  unknown). Hence `disk_gravity="averaged"` and one integration piece per segment.
+- No gravity by default (README: the source's simulation runs without gravity; the disks'
+  mass is unknown). Hence `disk_gravity="averaged"` and one integration piece per segment.
+  `ftdcr_v4_calibration(gravity=True)` gives the backbone the source's effective density
+  (README: 37708 kg/m^3, the disks lumped onto the rod) and fits the gravity vector.
 - 4 fixed RK4 steps per segment: the segments bend nearly at constant curvature; 4 steps
   keep the tip within ~1 um of 16 steps at 90 degrees of bending per segment, far below
   the motion-capture noise, and make calibration affordable.
@@ -46,6 +48,7 @@ LENGTH = sum(SEGMENT_LENGTHS)  # 186.5 mm
 STIFFNESS = 3000.0  # N/m: a polymer braid of ~0.3 m between servo and tip (our guess)
 OFFSET = 0.5e-3  # m: the session starts pretensioned (source fits 1.7-7.3 N of pretension)
 FRICTION = 0.05  # lumped capstan exponent mu * wrap angle, small prior
+DENSITY = 37708.0  # kg/m^3, README: "effective density of 37708 kg/m^3 that lumps the disks onto the rod"
 
 
 class PatternRouting(AbstractRouting):
@@ -71,10 +74,11 @@ class PatternRouting(AbstractRouting):
         return r, jnp.zeros_like(r), jnp.zeros_like(r)
 
 
-def ftdcr_v4(steps_per_segment: int = 4) -> DisplacementControlledRobot:
+def ftdcr_v4(steps_per_segment: int = 4, density: float = 0.0) -> DisplacementControlledRobot:
     """The FTDCR v4 robot (module docstring) at the priors of its unknowns; tendon
     displacements [m] (positive = pulled) in the data's column order (tendon k: segment
-    k // 3)."""
+    k // 3). `density` [kg/m^3]: the backbone's (0: weightless; `DENSITY` is the source's
+    effective value); the gravity vector is zero either way (set `robot.gravity`)."""
     segments = tuple(
         FlexibleSegment(
             length=length,
@@ -84,6 +88,7 @@ def ftdcr_v4(steps_per_segment: int = 4) -> DisplacementControlledRobot:
             routing=PatternRouting(np.asarray(PITCH_RADIUS), np.array(TWIST)),
             num_disks=1,
             steps_per_disk=steps_per_segment,
+            density=density,
         )
         for length in SEGMENT_LENGTHS
     )
@@ -101,7 +106,7 @@ def ftdcr_v4(steps_per_segment: int = 4) -> DisplacementControlledRobot:
     )
 
 
-def ftdcr_v4_calibration(friction: bool = True, steps_per_segment: int = 4):
+def ftdcr_v4_calibration(friction: bool = True, steps_per_segment: int = 4, gravity: bool = False):
     """`(system, params, bounds, scales)` for `jaxcontinuum.calibrate` on FTDCR v4 data:
     the robot mounted in the motion-capture frame with the marker 8 mm above the last disk
     (README), and every unknown as a parameter:
@@ -110,11 +115,16 @@ def ftdcr_v4_calibration(friction: bool = True, steps_per_segment: int = 4):
     - `offset` (9,) [m] zero offsets / pretension (free, scale 1 mm),
     - `friction` (9,) [-] in (0, 1) (only if `friction`),
     - `twist` (3,) [rad] per segment group (tied over the 3 segments' routings),
-    - `base_rotation` (3,) [rad], `base_translation` (3,) [m], `marker_offset` (3,) [m].
+    - `base_rotation` (3,) [rad], `base_translation` (3,) [m], `marker_offset` (3,) [m],
+    - `gravity` (3,) [m/s^2] in the robot's base frame (only if `gravity`; free, starting
+      at 0, scale 1 m/s^2): the backbone then carries the source's effective density
+      (README: 37708 kg/m^3, disks lumped onto the rod) and the fitted vector's direction
+      and magnitude absorb the unknown mounting orientation and disk masses (only the
+      product density * |g| is identifiable).
     """
     from .._calibrate import MountedModel
 
-    model = ftdcr_v4(steps_per_segment)
+    model = ftdcr_v4(steps_per_segment, density=DENSITY if gravity else 0.0)
     if not friction:
         model = eqx.tree_at(lambda m: m.friction, model, jnp.zeros(9))
     system = MountedModel(model, marker_offset=np.array([0.0, 0.0, MARKER]))
@@ -133,6 +143,9 @@ def ftdcr_v4_calibration(friction: bool = True, steps_per_segment: int = 4):
     if friction:
         params["friction"] = lambda s: s.model.friction
         bounds["friction"] = (0.0, 1.0)
+    if gravity:
+        params["gravity"] = lambda s: s.model.robot.gravity
+        scales["gravity"] = 1.0
     return system, params, bounds, scales
 
 
