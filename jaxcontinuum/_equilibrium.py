@@ -279,7 +279,8 @@ def batch_solver(kind: str, model=None):
 
 
 def _attempt(model, phi, guess, solver, max_steps, tol):
-    """One root find from `guess`; returns (value, ok, steps) with an honest `ok`."""
+    """One root find from `guess`; returns (value, ok, steps, norm) with an honest `ok`:
+    `norm` is the residual's infinity norm at `value` (inf if not finite)."""
     if _runs_own_newton(solver) or isinstance(solver, Broyden):
         f0 = model.residual(guess, phi)
         value, f, steps = _newton(model, phi, guess, f0, solver, max_steps)
@@ -299,7 +300,7 @@ def _attempt(model, phi, guess, solver, max_steps, tol):
         norm = _residual_norm(model, value, phi)
     ok = norm <= tol
     value = jnp.where(jnp.all(jnp.isfinite(value)), value, guess)
-    return value, ok, steps
+    return value, ok, steps, norm
 
 
 def _primal(inputs):
@@ -316,31 +317,36 @@ def _primal(inputs):
     # (0 steps). Under `vmap` the loop body runs while any element is not done, so a
     # batch that is solved at its guesses (warm starts at repeated actuations, a rod
     # with tendon loads only, whose guess is exact) costs one residual per element.
-    solved = _residual_norm(model, guess, phi) <= tol
+    # The residual norm at the full load is carried along where it is known (the guess;
+    # the final, converged attempt), so that `solve` need not evaluate it again.
+    norm0 = _residual_norm(model, guess, phi)
+    solved = norm0 <= tol
     init = (zero, jnp.ones((), dtype), guess, solved, jnp.array(0), jnp.array(0),
-            jnp.array(0), jnp.array(True))
+            jnp.array(0), jnp.array(True), norm0)
 
     def cond(carry):
-        _, step, _, done, _, tries, _, _ = carry
+        _, step, _, done, _, tries, _, _, _ = carry
         return (~done) & (tries <= max_continuation) & (step > 1e-4)
 
     def body(carry):
-        lam, step, y, _, nsteps, tries, accepted, direct = carry
+        lam, step, y, _, nsteps, tries, accepted, direct, norm = carry
         lam_try = jnp.minimum(lam + step, 1.0)
-        y_new, good, k = _attempt(
+        y_new, good, k, norm_new = _attempt(
             model, model.homotopy(phi, lam_try), y, solver, max_steps, tol
         )
         done = good & (lam_try >= 1.0)
+        norm = jnp.where(done, norm_new, norm)
         # After a failed direct attempt: back to the unloaded state with a quarter step.
         restart = direct & ~good
         lam = jnp.where(good, lam_try, jnp.where(restart, zero, lam))
         y = jnp.where(good, y_new, jnp.where(restart, start, y))
         step = jnp.where(good, 2.0 * step, jnp.where(restart, 0.25, 0.5 * step))
         accepted = accepted + (good & ~direct).astype(int)
-        return lam, step, y, done, nsteps + k, tries + 1, accepted, jnp.array(False)
+        return lam, step, y, done, nsteps + k, tries + 1, accepted, jnp.array(False), norm
 
-    _, _, value, converged, steps, _, accepted, _ = lax.while_loop(cond, body, init)
-    return value, (converged, steps, accepted)
+    _, _, value, converged, steps, _, accepted, _, norm = lax.while_loop(cond, body, init)
+    # `norm` is the residual at `value` only where the solve converged (see `solve`).
+    return value, (converged, steps, accepted, norm)
 
 
 def _rewrite(value, _, inputs):
@@ -396,6 +402,7 @@ def solve(
     max_continuation_steps: int = 24,
     outputs: bool = True,
     throw: bool = False,
+    failure_residual: bool = True,
 ) -> Solution:
     """Solve a model's equilibrium `w(v, phi; theta) = 0`.
 
@@ -419,6 +426,12 @@ def solve(
     - `outputs`: whether to evaluate `model.outputs` at the solution.
     - `throw`: raise if the solve failed. Leave `False` under `vmap`, where one failure
       would fail the whole batch; each element then carries its own `result`.
+    - `failure_residual`: evaluate the residual of a *failed* solve at its returned
+      value for `Solution.residual` (a converged solve reports the residual its last
+      iteration computed, at no extra cost). Under `vmap` that evaluation is paid by
+      every element (a batched `lax.cond` runs both branches); with `False` a failed
+      solve reports `inf` instead, which `solve_batch` uses for its direct pass (whose
+      failures it solves again).
 
     **Returns:**
 
@@ -439,12 +452,19 @@ def solve(
         solver = optx.Newton(rtol=0.1 * tol, atol=0.1 * tol)
     static = _Static((solver, max_steps, max_continuation_steps, tol))
     if has_residual_jacobian(model):
-        value, (converged, steps, used) = _solve_supplied((model, phi, guess, static))
+        value, (converged, steps, used, norm) = _solve_supplied((model, phi, guess, static))
     else:
-        value, (converged, steps, used) = optx.ImplicitAdjoint(
+        value, (converged, steps, used, norm) = optx.ImplicitAdjoint(
             linear_solver=lx.LU()
         ).apply(_primal, _rewrite, (model, phi, guess, static), frozenset())
-    norm = _residual_norm(model, lax.stop_gradient(value), phi)
+    norm = lax.stop_gradient(norm)
+    if failure_residual:
+        norm = lax.cond(
+            converged, lambda: norm,
+            lambda: _residual_norm(model, lax.stop_gradient(value), phi).astype(norm.dtype),
+        )
+    else:
+        norm = jnp.where(converged, norm, jnp.inf)
     result = RESULTS.where(converged, RESULTS.successful, RESULTS.continuation_failed)
     if throw:
         value = result.error_if(value, result != RESULTS.successful)

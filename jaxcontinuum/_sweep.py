@@ -27,11 +27,15 @@ from ._equilibrium import AbstractEquilibriumModel, batch_solver, solve, Solutio
 
 def _solve_chunk_impl(model, phi, warm, max_steps, max_continuation_steps, kind="auto"):
     solver = batch_solver(kind, model)
+    # The direct pass (no continuation) is followed by a re-solve of its failures, so
+    # it does not evaluate their residuals (one residual per element under vmap).
+    failure_residual = max_continuation_steps > 0
     if warm is None:
         return eqx.filter_vmap(
             lambda p: solve(
                 model, p, solver=solver, max_steps=max_steps,
                 max_continuation_steps=max_continuation_steps,
+                failure_residual=failure_residual,
             )
         )(phi)
     guesses, use = warm
@@ -40,7 +44,8 @@ def _solve_chunk_impl(model, phi, warm, max_steps, max_continuation_steps, kind=
         # A sample without a usable warm start begins at the model's own guess.
         g = jnp.where(u, g, model.initial_guess(model.check_actuation(p)))
         return solve(model, p, guess=g, solver=solver, max_steps=max_steps,
-                     max_continuation_steps=max_continuation_steps)
+                     max_continuation_steps=max_continuation_steps,
+                     failure_residual=failure_residual)
 
     return eqx.filter_vmap(one)(phi, guesses, use)
 

@@ -137,3 +137,25 @@ def test_solve_batch_solvers_agree():
         np.testing.assert_allclose(sol.value, sols["newton"].value, rtol=0, atol=1e-9)
     with pytest.raises(ValueError, match="solver must be"):
         jc.solve_batch(model, phi, solver="bfgs")
+
+
+def test_reported_residual_is_the_residual_at_the_value():
+    """A converged solve reports the residual norm its last iteration computed (no
+    extra evaluation), which is exactly the norm at the returned value; a failed one
+    evaluates it at its value, or reports inf with `failure_residual=False`."""
+    from jaxcontinuum._equilibrium import _residual_norm
+
+    for solver in (NEWTON, BROYDEN):
+        ok = _solve(PLAIN, SMALL, solver)
+        assert bool(ok.converged)
+        assert float(ok.residual) == float(_residual_norm(PLAIN, ok.value, SMALL))
+
+    fail = eqx.filter_jit(lambda p, fr: jc.solve(PLAIN, p, max_continuation_steps=0,
+                                                  failure_residual=fr))
+    honest, cheap = fail(LARGE, True), fail(LARGE, False)
+    assert not bool(honest.converged) and not bool(cheap.converged)
+    expected = float(_residual_norm(PLAIN, honest.value, LARGE))
+    assert np.isfinite(expected) and expected > TOL
+    assert float(honest.residual) == expected
+    assert float(cheap.residual) == np.inf
+    np.testing.assert_array_equal(honest.value, cheap.value)
