@@ -347,7 +347,10 @@ def predict_chunked(system, plist, keep, z, phi, chunk, steps, retries: int = 2,
     the same compiled chunks. With `return_values`, the equilibria (N, unknowns) are
     returned too."""
     m = _batch_size(phi)
-    guess = np.asarray(_initial_guess(system.model, phi))
+    # The cold start of the model *with these parameters*: the prior's start is poor once
+    # the fitted tendon stiffness and offsets have moved (a 40-iteration FTDCR v4 fit
+    # converged 139 of 443 validation solves from the prior's start, 438 from its own).
+    guess = np.asarray(_initial_guess(_apply(system, plist, jnp.asarray(z), keep).model, phi))
 
     def run(index, guess_all):
         preds, oks, vals = [], [], []

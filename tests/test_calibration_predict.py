@@ -1,0 +1,61 @@
+"""`predict_chunked` (the calibration's validation and retry path) starts every cold
+solve from the model's guess *at the parameters it evaluates*, not at the prior's.
+
+A toy model whose guess depends on its parameter, `k v + v^3 = f` started at `f / k`,
+with a solve budget so short that the prior's start fails: the bug this guards against
+left 304 of 443 FTDCR v4 validation solves unconverged after a 40-iteration fit (their
+cold start used the prior tendon stiffness and offsets)."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jaxcontinuum as jc
+from jaxcontinuum._calibrate import _make_params, predict_chunked
+
+from helpers import springs_root
+
+
+class GuessedSprings(jc.AbstractEquilibriumModel):
+    """`(k v + v^3 - f) / (1 + |f|) = 0` per coordinate, started at the linear solution
+    `f / k` (good for a stiff spring, poor for a soft one)."""
+
+    k: jax.Array
+
+    def residual(self, v, phi):
+        return (self.k * v + v**3 - phi) / (1.0 + jnp.abs(phi))
+
+    def initial_guess(self, phi):
+        return phi / self.k
+
+    def outputs(self, v, phi):
+        return v
+
+
+def _point(v):
+    return v, jnp.eye(3, dtype=v.dtype)
+
+
+PRIOR_K, TRUE_K = 0.05, 20.0
+FORCES = np.linspace(0.5, 3.0, 12).reshape(4, 3)
+STEPS = (3, 0)  # three Newton steps, no continuation
+
+
+def test_cold_start_uses_the_evaluated_parameters():
+    system = jc.MountedModel(GuessedSprings(jnp.asarray(PRIOR_K)), point=_point)
+    plist = _make_params(system, {"k": lambda s: s.model.k}, {"k": "positive"}, {})
+    keep = ((True,),)
+    z_true = jnp.log(jnp.asarray([TRUE_K / PRIOR_K]))  # k = x0 exp(z)
+
+    # The failure the fix removes: the prior's start, f / 0.05, is tens of units away
+    # from the roots of the stiff spring; three Newton steps do not reach them.
+    stiff = GuessedSprings(jnp.asarray(TRUE_K))
+    from_prior = eqx.filter_vmap(
+        lambda p, g: jc.solve(stiff, p, guess=g, max_steps=STEPS[0], max_continuation_steps=0)
+    )(jnp.asarray(FORCES), jnp.asarray(FORCES) / PRIOR_K)
+    assert not np.any(np.asarray(from_prior.converged))
+
+    pred, ok = predict_chunked(system, plist, keep, z_true, jnp.asarray(FORCES), 4, STEPS, retries=0)
+    assert np.all(ok)
+    np.testing.assert_allclose(pred, springs_root(FORCES, k=TRUE_K), rtol=0, atol=1e-9)
