@@ -11,7 +11,9 @@ Measures, in one process and on the default JAX device (float64):
    library's default start, `robot.initial_guess(loads)`, the base wrench that balances
    the loads on the straight, undeformed robot; also from the zero wrench;
 4. warm-started latency (guess = the solution of the same case with 0.98 x the tensions);
-5. batched throughput (`eqx.filter_vmap`) for several batch sizes;
+   also by Broyden's method (`jc.Broyden`, the batched default), from the same guesses;
+5. batched throughput (`eqx.filter_vmap` of the default Newton solve) for several batch
+   sizes, and of `jc.solve_batch` (chunks of 256, Broyden, continuation for failures);
 6. the gradient of sum(tip position) with respect to every parameter of the robot
    (`eqx.filter_grad` on the `TendonRobot`, implicit function theorem through the solve);
 7. the NumPy/SciPy shooting baseline (`benchmarks/scipy_baseline.py`) on the same cases,
@@ -244,12 +246,13 @@ def base_balance_error(case, base_force, tangents) -> float:
     return float(np.linalg.norm(base_force - expected))
 
 
-def bench_single(robot, cases, guesses, reps, log, label):
+def bench_single(robot, cases, guesses, reps, log, label, solver=None):
     """Single solves from the given guesses: compile time (first call minus steady state,
-    meaningful only for the first use of the compiled function), latency, convergence."""
+    meaningful only for the first use of the compiled function), latency, convergence.
+    `solver`: `jc.solve`'s (None: its default Newton)."""
     import jaxcontinuum as jc
 
-    solve = lambda loads, guess: jc.solve(robot, loads, guess=guess)  # noqa: E731
+    solve = lambda loads, guess: jc.solve(robot, loads, guess=guess, solver=solver)  # noqa: E731
     all_loads = [_loads(c) for c in cases]
 
     _, first = _timed(solve, all_loads[0], guesses[0])
@@ -427,6 +430,48 @@ def bench_batched(robot, pool, sizes, log, quick, max_call_s, max_vmap):
             f"converged {row['fraction_converged']:.3f}, Newton its mean "
             f"{row['mean_newton_iterations']:.1f} / max {row['max_newton_iterations']}"
         )
+        rows.append(row)
+    return rows
+
+
+def bench_solve_batch(robot, pool, sizes, log):
+    """Throughput of `jc.solve_batch`, the library's batched entry point: chunks of 256
+    (one compiled shape), a direct pass by Broyden's method (`solver="auto"` for a model
+    without a Jacobian hook) and a re-solve of its failures with continuation in chunks
+    of 8 (a second program). A first call on the largest batch compiles both programs
+    (timed as the compile, minus its solving time at the steady rate)."""
+    import jaxcontinuum as jc
+
+    rows = []
+    first_size = max(sizes)
+    loads = _stack_loads(pool[:first_size])
+    t0 = time.perf_counter()
+    jax_block(jc.solve_batch(robot, loads))
+    first = time.perf_counter() - t0
+    for size in sizes:
+        loads = _stack_loads(pool[:size])
+        t0 = time.perf_counter()
+        sol = jc.solve_batch(robot, loads)
+        dt = time.perf_counter() - t0
+        steps = np.asarray(sol.num_steps)
+        cont = np.asarray(sol.num_continuation_steps)
+        row = {
+            "batch_size": size,
+            "solver": "auto (Broyden for rao2021)",
+            "time_s": dt,
+            "solves_per_s": size / dt,
+            "time_per_solve_ms": 1e3 * dt / size,
+            "fraction_converged": float(np.mean(sol.converged)),
+            "mean_iterations": float(steps.mean()),
+            "max_iterations": int(steps.max()),
+            "cases_needing_continuation": int(np.sum(cont > 0)),
+        }
+        if size == first_size:
+            row["first_call_s"] = first
+            row["compile_s"] = first - dt
+        log(f"  solve_batch {size:>6}: {row['solves_per_s']:8.1f} solves/s ({dt:.2f} s), converged "
+            f"{row['fraction_converged']:.4f}, iterations mean {row['mean_iterations']:.2f} / max "
+            f"{row['max_iterations']}, {row['cases_needing_continuation']} continued")
         rows.append(row)
     return rows
 
@@ -659,6 +704,17 @@ def print_report(r):
              f"conv {row['fraction_converged']:.3f}, Newton its mean {row['mean_newton_iterations']:.1f}"
              f" / max {row['max_newton_iterations']}, {row['cases_needing_continuation']} continued")
         )
+    sb = r.get("single_broyden", {})
+    if "median_ms" in sb:
+        rows.append(("single solve, Broyden: median / p90",
+                     f"{_fmt(sb['median_ms'])} / {_fmt(sb['p90_ms'])} ms, converged "
+                     f"{sb['num_converged']}/{sb['num_cases']}, its {sb['mean_newton_iterations']:.2f}, "
+                     f"hard case {sb['hard_case']['time_ms']:.2f} ms"))
+    for row in r.get("solve_batch") if isinstance(r.get("solve_batch"), list) else []:
+        rows.append((f"solve_batch {row['batch_size']:>5}",
+                     f"{row['solves_per_s']:.1f} solves/s, conv {row['fraction_converged']:.4f}, its mean "
+                     f"{row['mean_iterations']:.2f}, {row['cases_needing_continuation']} continued"
+                     + (f", compile {row['compile_s']:.1f} s" if "compile_s" in row else "")))
     if g.get("ok"):
         rows.append(("gradient median (%d params)" % g["num_parameters"],
                      f"{_fmt(g['median_ms'])} ms = {g['ratio_to_single_solve']:.2f} x solve"))
@@ -789,6 +845,26 @@ def main(argv=None) -> dict:
     }
     log(f"  median {result['single']['median_ms']:.2f} ms, converged "
         f"{result['single']['num_converged']}/{n_cases}")
+    if quick:
+        result["single_broyden"] = {"skipped": "quick mode (one more compilation)"}
+    else:
+        from jaxcontinuum._equilibrium import batch_solver
+
+        log("single solves by Broyden's method (default guess)...")
+        broyden = bench_single(robot, all_cases, default_guesses(robot, all_cases), reps, log,
+                               "Broyden (trace + compile + run)", solver=batch_solver("broyden"))
+        result["single_broyden"] = {
+            **summarize_solves(broyden["per_case"][:-1]),
+            "hard_case": broyden["per_case"][-1],
+            "compile_s": broyden["compile_s"],
+            "max_tip_difference_to_newton_m": float(max(
+                np.max(np.abs(a["tip_position"] - b["tip_position"]))
+                for a, b in zip(broyden["per_case"], single["per_case"]))),
+            "note": "jc.solve(..., solver=jc.Broyden(atol=1e-12, refresh=None)), the batched default",
+        }
+        sb = result["single_broyden"]
+        log(f"  median {sb['median_ms']:.2f} ms, p90 {sb['p90_ms']:.2f} ms, converged "
+            f"{sb['num_converged']}/{n_cases}, tips within {sb['max_tip_difference_to_newton_m']:.1e} m of Newton's")
 
     # 4. Warm start.
     log("warm-started single solves...")
@@ -803,6 +879,12 @@ def main(argv=None) -> dict:
     result["config"]["max_call_s"] = max_call_s
     result["config"]["max_vmap"] = args.max_vmap
     result["batched"] = bench_batched(robot, pool, sizes, log, quick, max_call_s, args.max_vmap)
+    if quick:
+        result["solve_batch"] = {"skipped": "quick mode (two more compilations)"}
+    else:
+        log("jc.solve_batch (chunks of 256, Broyden direct pass, continuation for failures)...")
+        sb_sizes = [n for n in (256, 1000, 10000) if n <= len(pool)] or [len(pool)]
+        result["solve_batch"] = bench_solve_batch(robot, pool, sb_sizes, log)
 
     # 6. Gradient.
     log("gradient w.r.t. all robot parameters...")
@@ -909,7 +991,8 @@ def main(argv=None) -> dict:
     # 8. Published reference and targets.
     s = result["single"]
     all_conv = s["num_converged"] == s["num_cases"] and bool(hard_jax["converged"])
-    best = max(ran, key=lambda row: row["solves_per_s"])
+    best = max(ran + (result["solve_batch"] if isinstance(result["solve_batch"], list) else []),
+               key=lambda row: row["solves_per_s"])
     ratio = grad_info.get("ratio_to_single_solve")
     result["published_reference"] = {
         **PUBLISHED,

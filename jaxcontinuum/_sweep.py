@@ -73,10 +73,12 @@ def _solve_chunk(model, phi, max_steps, max_continuation_steps, warm=None, kind=
 # Under `vmap` the solver's loops run until the *slowest* element of the chunk is done,
 # for every element: one case needing continuation made a chunk of 1000 cost 215 Newton
 # iterations instead of ~4 (measured on rao2021). So a chunk is first solved directly
-# with a short budget, and only its failures are re-solved, with continuation, in small
-# chunks of their own. (Both passes use the chosen solver, Broyden's method by default:
-# re-solving rao2021's failures by Newton with continuation instead took 2.0-2.6 s per
-# chunk of 8 against Broyden's 1.1 s, with every case converged either way.)
+# with a short budget (by the chosen solver, Broyden's method by default), and only its
+# failures are re-solved with continuation, in small chunks of their own, by the same
+# method and then, for what Broyden's still leaves, by Newton's: the cheap method first,
+# the robust one where it failed. (On the first 1000 typical rao2021 cases, re-solving
+# Broyden's failures by Newton took 20.5 s in all against 10.2 s by Broyden, whose
+# continuation left one case unconverged that Newton solves.)
 DIRECT_STEPS = 12
 FALLBACK_CHUNK = 8
 # A vmapped call of ~1000 rod solves deadlocked twice on 2 CPU cores inside jaxlib's
@@ -145,7 +147,9 @@ def iter_solve(
       over devices (`jax.device_put` with a `NamedSharding`).
     - `warm`: `(guesses, use)`, a start `(batch, n)` per actuation and a `(batch,)` mask:
       where `use` is False the solve starts from the model's own guess.
-    - `solver`: `"auto"`, `"broyden"` or `"newton"`, see `batch_solver`.
+    - `solver`: `"auto"`, `"broyden"` or `"newton"` (see `batch_solver`), for the direct
+      pass and the re-solve of its failures with load continuation; what Broyden's method
+      leaves unconverged is solved once more by Newton's.
 
     **Yields:**
 
@@ -159,6 +163,9 @@ def iter_solve(
     if size < min(num, chunk_size):
         raise ValueError(f"pad_to={pad_to} is smaller than the chunks ({min(num, chunk_size)}).")
     place = (lambda x: x) if place is None else place
+    # Failures of the direct pass are re-solved with continuation by the same method, and
+    # what Broyden's method still leaves unconverged, by Newton's (see `DIRECT_STEPS`).
+    fallbacks = [solver] + (["newton"] if batch_solver(solver, model) is not None else [])
     model = host_arrays(model)
     # Slice and pad on the host: a device array would be copied once per chunk anyway.
     phi = jtu.tree_map(np.asarray, phi)
@@ -180,22 +187,23 @@ def iter_solve(
             _solve_chunk(model, place(jtu.tree_map(take, phi)), DIRECT_STEPS, 0, start_at, solver)
         )
         chunk = jtu.tree_map(lambda x: np.array(x)[:real], chunk)
-        failed = np.nonzero(~np.asarray(chunk.converged))[0]
-        for k in range(0, failed.size, FALLBACK_CHUNK):
-            idx = failed[k : k + FALLBACK_CHUNK]
-            fill = np.concatenate([idx, np.repeat(idx[-1:], FALLBACK_CHUNK - idx.size)])
-            sub = jtu.tree_map(lambda x, fill=fill: x[start + fill], phi)
-            sub_warm = None if warm is None else place(tuple(np.asarray(w)[start + fill] for w in warm))
-            again = jax.device_get(_solve_chunk(model, place(sub), 32, 24, sub_warm, solver))
-            spent = np.asarray(chunk.num_steps)[idx]
+        for again_by in fallbacks:
+            failed = np.nonzero(~np.asarray(chunk.converged))[0]
+            for k in range(0, failed.size, FALLBACK_CHUNK):
+                idx = failed[k : k + FALLBACK_CHUNK]
+                fill = np.concatenate([idx, np.repeat(idx[-1:], FALLBACK_CHUNK - idx.size)])
+                sub = jtu.tree_map(lambda x, fill=fill: x[start + fill], phi)
+                sub_warm = None if warm is None else place(tuple(np.asarray(w)[start + fill] for w in warm))
+                again = jax.device_get(_solve_chunk(model, place(sub), 32, 24, sub_warm, again_by))
+                spent = np.asarray(chunk.num_steps)[idx]
 
-            def merge(x, y, idx=idx):
-                x[idx] = np.asarray(y)[: idx.size]
-                return x
+                def merge(x, y, idx=idx):
+                    x[idx] = np.asarray(y)[: idx.size]
+                    return x
 
-            chunk = jtu.tree_map(merge, chunk, again)
-            # Iterations count both passes.
-            chunk.num_steps[idx] += spent
+                chunk = jtu.tree_map(merge, chunk, again)
+                # Iterations count every pass.
+                chunk.num_steps[idx] += spent
         yield start, stop, chunk
 
 
@@ -218,7 +226,9 @@ def solve_batch(
       shape (so nothing recompiles) and the padding dropped; larger chunks vectorise
       better, smaller ones report progress more often and bound memory.
     - `progress`: called as `progress(done, total)` after every chunk, or `None`.
-    - `solver`: `"auto"` (default), `"broyden"` or `"newton"`, see `batch_solver`.
+    - `solver`: `"auto"` (default), `"broyden"` or `"newton"` (see `batch_solver`); what
+      Broyden's method leaves unconverged, even with load continuation, is re-solved by
+      Newton's.
 
     **Returns:**
 
