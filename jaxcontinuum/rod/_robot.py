@@ -124,7 +124,8 @@ class TendonRobot(AbstractEquilibriumModel):
       equilibrium). False is the convention of Rucker & Webster (2011) and of
       tdcr-modeling (only terminating tendons load an interface), whose solutions miss
       global equilibrium by tau |t+ - t-| per pass (about 1e-4 N at 5 N) and whose tips
-      differ from ours by up to ~0.2 mm on rao2021 when a tip force twists the rod.
+      differ from ours by up to 0.53 mm on rao2021 when a tip force twists the rod (4 of
+      the 12 tip-force cases of `benchmarks/bench_rod.py` above 0.1 mm).
     - `solver`: any explicit Runge-Kutta method with a diffrax `tableau` (e.g.
       `diffrax.Tsit5()`) taking the fixed steps (static; default classical `RK4()`,
       which is about twice as fast per step as Tsit5 under Newton's forward mode here).
