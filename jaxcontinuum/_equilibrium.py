@@ -144,8 +144,7 @@ def _residual_fn(v, args):
 
 
 def _residual_norm(model, v, phi):
-    w = model.residual(v, phi)
-    return jnp.where(jnp.all(jnp.isfinite(w)), jnp.max(jnp.abs(w)), jnp.inf)
+    return _inf_norm(model.residual(v, phi))
 
 
 def has_residual_jacobian(model) -> bool:
@@ -278,13 +277,22 @@ def batch_solver(kind: str, model=None):
     raise ValueError(f"solver must be 'auto', 'broyden' or 'newton', got {kind!r}.")
 
 
-def _attempt(model, phi, guess, solver, max_steps, tol):
+def _own_loop(solver) -> bool:
+    """Whether `solve` runs `solver` by its own loop (`_newton`), not by optimistix."""
+    return _runs_own_newton(solver) or isinstance(solver, Broyden)
+
+
+def _inf_norm(f):
+    return jnp.where(jnp.all(jnp.isfinite(f)), jnp.max(jnp.abs(f)), jnp.inf)
+
+
+def _attempt(model, phi, guess, f0, solver, max_steps, tol):
     """One root find from `guess`; returns (value, ok, steps, norm) with an honest `ok`:
-    `norm` is the residual's infinity norm at `value` (inf if not finite)."""
-    if _runs_own_newton(solver) or isinstance(solver, Broyden):
-        f0 = model.residual(guess, phi)
+    `norm` is the residual's infinity norm at `value` (inf if not finite). `f0` is the
+    residual at `guess` under `phi` for a solver run by `_newton` (ignored otherwise)."""
+    if _own_loop(solver):
         value, f, steps = _newton(model, phi, guess, f0, solver, max_steps)
-        norm = jnp.where(jnp.all(jnp.isfinite(f)), jnp.max(jnp.abs(f)), jnp.inf)
+        norm = _inf_norm(f)
     else:
         sol = optx.root_find(
             _residual_fn,
@@ -319,20 +327,30 @@ def _primal(inputs):
     # with tendon loads only, whose guess is exact) costs one residual per element.
     # The residual norm at the full load is carried along where it is known (the guess;
     # the final, converged attempt), so that `solve` need not evaluate it again.
-    norm0 = _residual_norm(model, guess, phi)
+    # For a solver run by `_newton`, the residual at the start of the next attempt is
+    # carried too: the first attempt reuses the residual of the guess, and each later one
+    # the residual the previous body evaluated, only where the loop goes on (a `cond`;
+    # under `vmap` a select, which costs what evaluating it in the attempt did). So a
+    # direct solve costs one residual at its guess, not two.
+    own = _own_loop(solver)
+    f0 = model.residual(guess, phi)
+    norm0 = _inf_norm(f0)
     solved = norm0 <= tol
     init = (zero, jnp.ones((), dtype), guess, solved, jnp.array(0), jnp.array(0),
-            jnp.array(0), jnp.array(True), norm0)
+            jnp.array(0), jnp.array(True), norm0, f0)
 
-    def cond(carry):
-        _, step, _, done, _, tries, _, _, _ = carry
+    def keep_going(done, step, tries):
         return (~done) & (tries <= max_continuation) & (step > 1e-4)
 
+    def cond(carry):
+        _, step, _, done, _, tries, _, _, _, _ = carry
+        return keep_going(done, step, tries)
+
     def body(carry):
-        lam, step, y, _, nsteps, tries, accepted, direct, norm = carry
+        lam, step, y, _, nsteps, tries, accepted, direct, norm, f = carry
         lam_try = jnp.minimum(lam + step, 1.0)
         y_new, good, k, norm_new = _attempt(
-            model, model.homotopy(phi, lam_try), y, solver, max_steps, tol
+            model, model.homotopy(phi, lam_try), y, f, solver, max_steps, tol
         )
         done = good & (lam_try >= 1.0)
         norm = jnp.where(done, norm_new, norm)
@@ -342,9 +360,16 @@ def _primal(inputs):
         y = jnp.where(good, y_new, jnp.where(restart, start, y))
         step = jnp.where(good, 2.0 * step, jnp.where(restart, 0.25, 0.5 * step))
         accepted = accepted + (good & ~direct).astype(int)
-        return lam, step, y, done, nsteps + k, tries + 1, accepted, jnp.array(False), norm
+        tries = tries + 1
+        if own and max_continuation > 0:
+            f = lax.cond(
+                keep_going(done, step, tries),
+                lambda: model.residual(y, model.homotopy(phi, jnp.minimum(lam + step, 1.0))),
+                lambda: f,
+            )
+        return lam, step, y, done, nsteps + k, tries, accepted, jnp.array(False), norm, f
 
-    _, _, value, converged, steps, _, accepted, _, norm = lax.while_loop(cond, body, init)
+    _, _, value, converged, steps, _, accepted, _, norm, _ = lax.while_loop(cond, body, init)
     # `norm` is the residual at `value` only where the solve converged (see `solve`).
     return value, (converged, steps, accepted, norm)
 

@@ -159,3 +159,42 @@ def test_reported_residual_is_the_residual_at_the_value():
     assert float(honest.residual) == expected
     assert float(cheap.residual) == np.inf
     np.testing.assert_array_equal(honest.value, cheap.value)
+
+
+class _CountedChain(type(HOOKED)):
+    """The hooked chain, counting its residual evaluations at run time (its Jacobian
+    comes from the hook, so forward mode never calls the residual)."""
+
+    def residual(self, v, phi):
+        jax.debug.callback(_count)
+        return super().residual(v, phi)
+
+
+_CALLS = []
+
+
+def _count():
+    _CALLS.append(1)
+
+
+def test_a_direct_newton_solve_evaluates_the_residual_once_per_point():
+    """A direct Newton solve of k steps evaluates the residual at the guess, at each of
+    the k iterates and at the chord-polished point: k + 2 times (the first attempt
+    reuses the residual of the guess instead of evaluating it again), and a converged
+    solve reports the residual of its loop (no extra evaluation)."""
+    model = _CountedChain(HOOKED.stiffness, HOOKED.hardening)
+    sol = _solve(model, SMALL, NEWTON)
+    jax.block_until_ready(sol.value)  # compiled and run once: count the next run only
+    _CALLS.clear()
+    sol = _solve(model, SMALL, NEWTON)
+    jax.block_until_ready(sol.value)
+    jax.effects_barrier()
+    assert bool(sol.converged) and int(sol.num_continuation_steps) == 0
+    assert int(sol.num_steps) >= 2
+    assert len(_CALLS) == int(sol.num_steps) + 2
+    # At a guess that is already the solution: one residual, no iteration.
+    _CALLS.clear()
+    again = jc.solve(model, SMALL, guess=sol.value, solver=NEWTON)
+    jax.block_until_ready(again.value)
+    jax.effects_barrier()
+    assert int(again.num_steps) == 0 and len(_CALLS) == 1
