@@ -335,7 +335,67 @@ def _neighbour_guesses(values, ok, guess):
     return out, changed
 
 
-def predict_chunked(system, plist, keep, z, phi, chunk, steps, retries: int = 2, return_values=False):
+@eqx.filter_jit
+def _walk_step(system, plist, keep, z, phi_a, phi_b, t, guess, steps):
+    """One substep of `_walk`: the equilibrium at the actuation `phi_a + t (phi_b - phi_a)`
+    (inexact leaves interpolated, others taken from `phi_b`; exactly `phi_b` at `t = 1`)
+    by a direct solve from `guess` (`steps[0]` iterations, no load continuation)."""
+    s = _apply(system, plist, z, keep)
+
+    def mix(a, b):
+        if not jnp.issubdtype(jnp.asarray(b).dtype, jnp.inexact):
+            return b
+        return jnp.where(t >= 1.0, b, a + t * (b - a))
+
+    p = jtu.tree_map(mix, phi_a, phi_b)
+    sol = solve(s.model, p, guess=guess, solver=batch_solver("auto", s.model),
+                max_steps=steps[0], max_continuation_steps=0)
+    return s.predict(sol.outputs), jax.lax.stop_gradient(sol.value), sol.converged
+
+
+def _walk(system, plist, keep, z, phi, pred, ok, vals, steps, min_substep, max_attempts):
+    """Actuation continuation along the order of `phi` for the samples still failing:
+    in recorded order, each failed sample is reached from the nearest converged sample
+    before it (the one just walked to, if it converged) by substeps of the interpolated
+    actuation, each a direct solve warm-started from the last, the substep doubling
+    after a success and halving after a failure down to `min_substep` (or
+    `max_attempts` solves per sample); failures before the first converged sample
+    are walked backwards from the next one. Updates `pred`, `ok`, `vals` in place;
+    returns the number of samples it converged."""
+    row = lambda i: jtu.tree_map(lambda x: jnp.asarray(x)[i], phi)
+    zj = jnp.asarray(z)
+    gained = 0
+
+    def reach(i, k):
+        pa, pb = row(k), row(i)
+        v = jnp.asarray(vals[k])
+        t, h, tries = 0.0, 1.0, 0
+        while t < 1.0 and h >= min_substep and tries < max_attempts:
+            tt = min(t + h, 1.0)
+            p_i, v_new, c = _walk_step(system, plist, keep, zj, pa, pb, jnp.asarray(tt), v, steps)
+            tries += 1
+            if bool(c):
+                t, v, h = tt, v_new, min(2.0 * h, 1.0)
+            else:
+                h *= 0.5
+        if t >= 1.0:
+            pred[i], vals[i], ok[i] = np.asarray(p_i), np.asarray(v), True
+            return 1
+        return 0
+
+    for i in np.nonzero(~ok)[0]:
+        before = np.nonzero(ok[:i])[0]
+        if before.size:
+            gained += reach(i, before[-1])
+    for i in np.nonzero(~ok)[0][::-1]:
+        after = np.nonzero(ok[i + 1 :])[0]
+        if after.size:
+            gained += reach(i, i + 1 + after[0])
+    return gained
+
+
+def predict_chunked(system, plist, keep, z, phi, chunk, steps, retries: int = 2, return_values=False,
+                    walk: bool = True, min_substep: float = 1.0 / 256, max_attempts: int = 64):
     """Predictions and convergence flags of every sample of `phi` with the parameters `z`,
     in chunks of `chunk` samples (the last one padded by repetition) so that the compiled
     function of the fit (same shapes and static arguments) is reused.
@@ -344,7 +404,15 @@ def predict_chunked(system, plist, keep, z, phi, chunk, steps, retries: int = 2,
     is then retried (up to `retries` passes) warm-started from the converged equilibrium
     of its nearest neighbour in the order of `phi` (for a recording in time order, the
     previous sample: a quasi-static trajectory moves little between rows), again through
-    the same compiled chunks. With `return_values`, the equilibria (N, unknowns) are
+    the same compiled chunks. With `walk`, samples still failing after that are reached
+    by actuation continuation along the order of `phi` (`_walk`: from the nearest
+    converged sample, by adaptive substeps of the interpolated actuation, each a direct
+    solve from the last; `min_substep`, `max_attempts` bound it): a direct Newton solve
+    from a neighbour's equilibrium can miss, through a strongly nonlinear stretch (the
+    gravity-loaded FTDCR v4 fit: 69 of 443 validation samples in runs of up to 17
+    consecutive rows), what small steps along the recording follow. Samples that
+    converge before the walk are not touched by it; one compiled single-sample solve
+    serves every substep. With `return_values`, the equilibria (N, unknowns) are
     returned too."""
     m = _batch_size(phi)
     # The cold start of the model *with these parameters*: the prior's start is poor once
@@ -379,6 +447,8 @@ def predict_chunked(system, plist, keep, z, phi, chunk, steps, retries: int = 2,
         ok[redo[ok2]] = True
         if not ok2.any():
             break
+    if walk and ok.any() and not ok.all():
+        _walk(system, plist, keep, z, phi, pred, ok, vals, steps, min_substep, max_attempts)
     if return_values:
         return pred, ok, vals
     return pred, ok

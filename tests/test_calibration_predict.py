@@ -59,3 +59,32 @@ def test_cold_start_uses_the_evaluated_parameters():
     pred, ok = predict_chunked(system, plist, keep, z_true, jnp.asarray(FORCES), 4, STEPS, retries=0)
     assert np.all(ok)
     np.testing.assert_allclose(pred, springs_root(FORCES, k=TRUE_K), rtol=0, atol=1e-9)
+
+
+# The walk: samples whose cold start and neighbour warm starts both fail are reached by
+# actuation continuation along the recording. With k = 1 and six iterations of the batch
+# solver (Broyden from an exact first Jacobian), the cold start f / k converges for
+# |f| <= 0.6 but not for f >= 10 (the cubic's iterates from f fall by about a third per
+# step), and neither does a direct solve warm-started from the small-force root (its first
+# step overshoots far past the root); small steps of the interpolated force each converge.
+WALK_FORCES = np.array([[0.5, 0.4, 0.3], [20.0, 15.0, 10.0], [25.0, 18.0, 12.0], [0.6, 0.5, 0.4]])
+WALK_STEPS = (6, 0)
+
+
+def test_walk_reaches_what_warm_starts_miss():
+    system = jc.MountedModel(GuessedSprings(jnp.asarray(1.0)), point=_point)
+    plist = _make_params(system, {"k": lambda s: s.model.k}, {"k": "positive"}, {})
+    keep = ((True,),)
+    z = jnp.zeros(1)
+    phi = jnp.asarray(WALK_FORCES)
+    pred0, ok0 = predict_chunked(system, plist, keep, z, phi, 4, WALK_STEPS, walk=False)
+    # The failure the walk removes: cold starts and the two neighbour retries miss 1, 2.
+    np.testing.assert_array_equal(ok0, [True, False, False, True])
+    pred, ok, vals = predict_chunked(system, plist, keep, z, phi, 4, WALK_STEPS, return_values=True)
+    assert np.all(ok)
+    # Every root to within the solve's tolerance (residual 1e-9 (1 + f) over a slope
+    # k + 3 v^2 >= 1: below 3e-8 for these forces).
+    np.testing.assert_allclose(pred, springs_root(WALK_FORCES, k=1.0), rtol=0, atol=3e-8)
+    np.testing.assert_allclose(vals, springs_root(WALK_FORCES, k=1.0), rtol=0, atol=3e-8)
+    # Samples that converged before the walk are untouched (bitwise).
+    np.testing.assert_array_equal(pred[ok0], pred0[ok0])
