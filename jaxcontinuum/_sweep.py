@@ -16,38 +16,94 @@ from collections.abc import Callable, Iterator
 
 import equinox as eqx
 import jax
+import jax.lax as lax
 import jax.numpy as jnp
 import jax.tree_util as jtu
 import numpy as np
 from jaxtyping import PyTree
 
 from . import _export_cache
-from ._equilibrium import AbstractEquilibriumModel, batch_solver, solve, Solution
+from ._equilibrium import AbstractEquilibriumModel, RESULTS, batch_solver, default_tol, solve, Solution
 
 
 def _solve_chunk_impl(model, phi, warm, max_steps, max_continuation_steps, kind="auto"):
     solver = batch_solver(kind, model)
-    # The direct pass (no continuation) is followed by a re-solve of its failures, so
-    # it does not evaluate their residuals (one residual per element under vmap).
-    failure_residual = max_continuation_steps > 0
     if warm is None:
-        return eqx.filter_vmap(
-            lambda p: solve(
-                model, p, solver=solver, max_steps=max_steps,
-                max_continuation_steps=max_continuation_steps,
-                failure_residual=failure_residual,
-            )
-        )(phi)
-    guesses, use = warm
-
-    def one(p, g, u):
+        guesses = eqx.filter_vmap(lambda p: model.initial_guess(model.check_actuation(p)))(phi)
+    else:
+        guesses, use = warm
         # A sample without a usable warm start begins at the model's own guess.
-        g = jnp.where(u, g, model.initial_guess(model.check_actuation(p)))
-        return solve(model, p, guess=g, solver=solver, max_steps=max_steps,
-                     max_continuation_steps=max_continuation_steps,
-                     failure_residual=failure_residual)
+        guesses = eqx.filter_vmap(
+            lambda p, g, u: jnp.where(u, g, model.initial_guess(model.check_actuation(p)))
+        )(phi, guesses, use)
+    if max_continuation_steps == 0:
+        return _direct_pass(model, phi, guesses, solver, max_steps)
+    return eqx.filter_vmap(
+        lambda p, g: solve(model, p, guess=g, solver=solver, max_steps=max_steps,
+                           max_continuation_steps=max_continuation_steps)
+    )(phi, guesses)
 
-    return eqx.filter_vmap(one)(phi, guesses, use)
+
+# Under `vmap` a solver's loop runs its body for every element of the batch until the
+# slowest one is done (a batched `while_loop` computes every element and selects), so in
+# a chunk where a third of the actuations iterate (rao2021 with a tip force) and the rest
+# are solved at their guess (tendon loads only), all of them pay the iterations. The
+# direct pass therefore first evaluates every residual at its guess, and then solves only
+# the unsolved elements, `DIRECT_BLOCK` of them at a time, in order of decreasing
+# residual (so that a block holds cases of similar difficulty): a loop over as many
+# blocks as there are unsolved elements, inside the one compiled program.
+def _direct_block_size(size: int) -> int:
+    return max(8, min(size, size // 4))
+
+
+def _direct_pass(model, phi, guesses, solver, max_steps):
+    """`solve` of every element of the chunk `phi` from `guesses`, without continuation
+    and without the residual of failures (`failure_residual=False`: they are solved
+    again), iterating only on the elements whose guess is not already a solution."""
+    size = guesses.shape[0]
+    dtype = guesses.dtype
+    tol = default_tol(dtype)
+    phi = eqx.filter_vmap(model.check_actuation)(phi)
+    f0 = eqx.filter_vmap(lambda p, g: model.residual(g, p))(phi, guesses)
+    norm0 = jnp.where(jnp.all(jnp.isfinite(f0), axis=-1), jnp.max(jnp.abs(f0), axis=-1), jnp.inf)
+    solved0 = norm0 <= tol
+    num_open = jnp.sum(~solved0)
+    # Unsolved elements first, the largest residual first; `order` is padded by one
+    # block (with a valid index, marked invalid below) so that every slice is in bounds.
+    order = jnp.argsort(jnp.where(solved0, jnp.inf, -norm0))
+    width = _direct_block_size(size)
+    order = jnp.concatenate([order, jnp.broadcast_to(order[:1], (width,))])
+
+    def solve_block(b, state):
+        values, converged, steps, norms = state
+        idx = lax.dynamic_slice(order, (b * width,), (width,))
+        valid = b * width + jnp.arange(width) < num_open
+        sol = eqx.filter_vmap(
+            lambda p, g: solve(model, p, guess=g, solver=solver, max_steps=max_steps,
+                               max_continuation_steps=0, outputs=False,
+                               failure_residual=False)
+        )(jtu.tree_map(lambda x: x[idx], phi), guesses[idx])
+        # Invalid (padding) slots scatter out of bounds and are dropped.
+        put = jnp.where(valid, idx, size)
+        values = values.at[put].set(sol.value, mode="drop")
+        converged = converged.at[put].set(sol.converged, mode="drop")
+        steps = steps.at[put].set(sol.num_steps, mode="drop")
+        norms = norms.at[put].set(sol.residual.astype(norms.dtype), mode="drop")
+        return values, converged, steps, norms
+
+    num_blocks = (num_open + width - 1) // width
+    init = (guesses, solved0, jnp.zeros(size, int), jnp.where(solved0, norm0, jnp.inf))
+    values, converged, steps, norms = lax.fori_loop(0, num_blocks, solve_block, init)
+    return Solution(
+        value=values,
+        outputs=eqx.filter_vmap(model.outputs)(values, phi),
+        result=eqx.filter_vmap(
+            lambda c: RESULTS.where(c, RESULTS.successful, RESULTS.continuation_failed)
+        )(converged),
+        residual=norms,
+        num_steps=steps,
+        num_continuation_steps=jnp.zeros(size, int),
+    )
 
 
 # One function object for the whole process: `filter_jit` caches its compilations by the

@@ -47,3 +47,41 @@ def test_gradient_at_a_solved_guess_is_the_implicit_function_theorem():
     v = jnp.asarray(springs_root(np.asarray(f)))
     grad = jax.grad(lambda x: jnp.sum(_solve(x, v).value))(f)
     np.testing.assert_allclose(grad, 1.0 / (2.0 + 3.0 * v**2), rtol=1e-12)
+
+
+def test_direct_pass_of_a_batch_iterates_only_where_the_guess_fails():
+    """`solve_batch`'s direct pass evaluates every residual at its guess and solves only
+    the elements it does not already satisfy, a block at a time (here 10 unsolved of 16:
+    two blocks of 8). Every element must come out as its own `jc.solve` with the same
+    solver and budgets: the same code, iterations and value; the solved ones unchanged."""
+    from jaxcontinuum._equilibrium import batch_solver
+    from jaxcontinuum._sweep import _direct_block_size, _solve_chunk_jit, DIRECT_STEPS
+
+    rng = np.random.default_rng(0)
+    f = rng.uniform(-20.0, 20.0, (16, 2))
+    exact = springs_root(f)
+    use = np.ones(16, bool)
+    use[[0, 1, 3, 5, 6, 8, 9, 11, 12, 14]] = False  # these start cold (from 0)
+    assert (~use).sum() > _direct_block_size(16)  # more than one block
+    direct = _solve_chunk_jit(MODEL, jnp.asarray(f), (jnp.asarray(exact), jnp.asarray(use)),
+                              DIRECT_STEPS, 0, "auto")
+    solver = batch_solver("auto", MODEL)
+    one = jax.jit(jax.vmap(lambda p, g: jc.solve(MODEL, p, guess=g, solver=solver,
+                                                 max_steps=DIRECT_STEPS,
+                                                 max_continuation_steps=0,
+                                                 failure_residual=False)))
+    ref = one(jnp.asarray(f), jnp.where(use[:, None], exact, 0.0))
+    np.testing.assert_array_equal(direct.converged, ref.converged)
+    # Not vacuous: of the cold starts, the short direct budget solves some and fails
+    # others (Broyden's method without refresh from v = 0 on a cubic).
+    assert 0 < int(np.sum(direct.converged[~use])) < int(np.sum(~use))
+    np.testing.assert_array_equal(direct.num_steps, ref.num_steps)
+    np.testing.assert_array_equal(np.asarray(direct.num_steps) == 0, use)
+    np.testing.assert_array_equal(direct.value[use], exact[use])
+    np.testing.assert_allclose(direct.value, ref.value, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(direct.residual, ref.residual)  # inf where failed
+    np.testing.assert_array_equal(direct.outputs["v"], direct.value)
+    # The whole of solve_batch: the failures are solved again, with continuation.
+    full = jc.solve_batch(MODEL, jnp.asarray(f))
+    assert np.all(full.converged)
+    assert np.all(np.abs(full.value - exact) <= 1e-9 * (1.0 + np.abs(f)) / 2.0)
