@@ -15,7 +15,7 @@ Samples: `jaxcontinuum.sample_tensions(robot, N, seed)` (each tendon slack with
 probability 1/2, else uniform in [0, 5] N), no tip load. Without a tip load the rod's
 initial guess (the base wrench balancing the tendon pulls, exact by global equilibrium)
 already solves the equations: `solve` checks the guess and returns it without iterating
-(0 Newton steps), so the figure measures two residual evaluations and the outputs per
+(0 Newton steps), so the figure measures one residual evaluation and the outputs per
 sample. (Before that check, each solve ran one Newton iteration with its 6-tangent
 Jacobian.)
 

@@ -166,7 +166,8 @@ class Broyden(eqx.Module):
     """Newton's method with Jacobian reuse, as a `solver` for `jaxcontinuum.solve`.
 
     The first step of each attempt uses the exact `dw/dv` (the model's
-    `residual_jacobian`, else forward mode); later steps update it by Broyden's
+    `residual_jacobian`, else forward mode; or forward differences, see
+    `initial_jacobian`); later steps update it by Broyden's
     ("good") rank-one formula, `J += (dw - J dv) dv^T / (dv^T dv)`, which costs nothing
     next to a residual, where a new forward-mode Jacobian of an `n`-unknown model costs
     `n` JVPs (about 6 residuals for the Cosserat rod; 13 under `vmap`). It converges
@@ -183,12 +184,39 @@ class Broyden(eqx.Module):
       continuation, each of whose attempts starts from an exact Jacobian again.
     - `norm`: the norm of the stopping test (default the infinity norm).
     - `linear_solver`: the `lineax` solver of each step (default LU).
+    - `initial_jacobian`: `"exact"` (default: the model's `residual_jacobian`, else
+      forward mode) or `"forward_difference"`: one residual per unknown at steps
+      `sqrt(eps) max(1, |v_j|)` (the unknowns are dimensionless), for a model without
+      the hook. Broyden's updates start from an approximation anyway, and a difference
+      quotient's relative error (~1e-8 in float64) is far below what they correct, while
+      under `vmap` it costs `n` residuals where forward mode costs more (the rod: 6
+      residuals against 13.6). Refreshes, where enabled, stay exact. The result codes and
+      gradients do not depend on it.
     """
 
     atol: float
     refresh: float | None = 0.5
     norm: Callable = eqx.field(static=True, default=optx.max_norm)
     linear_solver: lx.AbstractLinearSolver = eqx.field(static=True, default=lx.LU())
+    initial_jacobian: str = eqx.field(static=True, default="exact")
+
+    def __check_init__(self):
+        if self.initial_jacobian not in ("exact", "forward_difference"):
+            raise ValueError(
+                "Broyden.initial_jacobian must be 'exact' or 'forward_difference', got "
+                f"{self.initial_jacobian!r}."
+            )
+
+
+def _forward_difference_jacobian(model, y, f, phi):
+    """`dw/dv` at `y` (where the residual is `f`) by forward differences, one residual
+    per unknown (vmapped over the columns)."""
+    eps = jnp.finfo(y.dtype).eps
+    h = jnp.sqrt(eps) * jnp.maximum(1.0, jnp.abs(y))
+    # The step actually taken, after rounding of y + h.
+    h = (y + h) - y
+    cols = jax.vmap(lambda e: model.residual(y + e, phi))(jnp.diag(h))
+    return ((cols - f[None, :]) / h[:, None]).T
 
 
 def _newton(model, phi, y0, f0, solver, max_steps):
@@ -238,7 +266,12 @@ def _newton(model, phi, y0, f0, solver, max_steps):
 
     # Broyden's exact first Jacobian is evaluated unconditionally: `solve` runs an
     # attempt only where the start is not yet a solution.
-    jac0 = _dw_dv(model, y0, phi) if broyden else jnp.eye(y0.shape[0], dtype=y0.dtype)
+    if not broyden:
+        jac0 = jnp.eye(y0.shape[0], dtype=y0.dtype)
+    elif solver.initial_jacobian == "forward_difference" and not has_residual_jacobian(model):
+        jac0 = _forward_difference_jacobian(model, y0, f0, phi)
+    else:
+        jac0 = _dw_dv(model, y0, phi)
     y, f, jac, steps = lax.while_loop(cond, body, (y0, f0, jac0, jnp.array(0)))
     y_chord, f_chord = step_from(jac, y, f)
     better = (steps > 0) & jnp.all(jnp.isfinite(f_chord)) & (
@@ -252,8 +285,9 @@ def _newton(model, phi, y0, f0, solver, max_steps):
 def batch_solver(kind: str, model=None):
     """The root finder of `solve_batch`'s vmapped solves, by name:
 
-    - `"broyden"`: Broyden's method from an exact first Jacobian, without refreshes
-      (`Broyden(refresh=None)`, see there why not under `vmap`);
+    - `"broyden"`: Broyden's method without refreshes (`Broyden(refresh=None)`, see
+      there why not under `vmap`), from a forward-difference first Jacobian (exact where
+      the model has its own `residual_jacobian`);
     - `"newton"`: `solve`'s default Newton;
     - `"auto"` (the default of `solve_batch`): `"newton"` for a model with its own
       `residual_jacobian` (an exact Jacobian that is cheap), else `"broyden"`, whose
@@ -273,7 +307,11 @@ def batch_solver(kind: str, model=None):
         # residual), in float32 a tenth (a thousandth would be near rounding).
         dtype = jnp.result_type(float)
         factor = 0.1 if jnp.finfo(dtype).bits < 64 else 1e-3
-        return Broyden(atol=factor * default_tol(dtype), refresh=None)
+        # Its first Jacobian by forward differences: under `vmap` 6 residuals for the
+        # rod where forward mode costs 13.6 (measured on 64 rao2021 tip-force cases: the
+        # same iterations, 3413 -> 3059 us per element, compile 37.7 -> 20.6 s).
+        return Broyden(atol=factor * default_tol(dtype), refresh=None,
+                       initial_jacobian="forward_difference")
     raise ValueError(f"solver must be 'auto', 'broyden' or 'newton', got {kind!r}.")
 
 

@@ -22,6 +22,7 @@ TOL = 1e-9
 NEWTON = optx.Newton(rtol=0.1 * TOL, atol=0.1 * TOL)
 BROYDEN = jc.Broyden(atol=0.1 * TOL, refresh=None)
 BROYDEN_REFRESH = jc.Broyden(atol=0.1 * TOL)
+BROYDEN_FD = jc.Broyden(atol=0.1 * TOL, refresh=None, initial_jacobian="forward_difference")
 
 
 @eqx.filter_jit
@@ -56,7 +57,8 @@ def test_newton_stops_at_the_first_converged_iterate(model):
     np.testing.assert_allclose(sol.value, v_np, rtol=0, atol=1e-10)
 
 
-@pytest.mark.parametrize("solver", [BROYDEN, BROYDEN_REFRESH], ids=["no-refresh", "refresh"])
+@pytest.mark.parametrize("solver", [BROYDEN, BROYDEN_REFRESH, BROYDEN_FD],
+                         ids=["no-refresh", "refresh", "forward-difference"])
 @pytest.mark.parametrize("phi", [SMALL, LARGE], ids=["direct", "continuation"])
 def test_broyden_finds_newtons_root(solver, phi):
     ref = _solve(PLAIN, phi, NEWTON)
@@ -117,7 +119,27 @@ def test_broyden_gradients_are_newtons():
         np.testing.assert_allclose(a, b, rtol=1e-7, atol=1e-10)
 
 
+def test_forward_difference_first_jacobian():
+    """A difference quotient's first Jacobian (relative error ~sqrt(eps)) leaves
+    Broyden's iterations those of the exact one on the chain; a model with its own
+    `residual_jacobian` keeps using it. A bad name is refused."""
+    from jaxcontinuum._equilibrium import _forward_difference_jacobian
+
+    v = jnp.linspace(-0.4, 0.7, 5)
+    fd = _forward_difference_jacobian(PLAIN, v, PLAIN.residual(v, SMALL), SMALL)
+    exact = jax.jacfwd(PLAIN.residual)(v, SMALL)
+    # Truncation error ~ h |w''| with h = sqrt(eps) and the chain's second derivatives O(10).
+    np.testing.assert_allclose(fd, exact, rtol=0, atol=1e-6)
+    exact_sol, fd_sol = _solve(PLAIN, SMALL, BROYDEN), _solve(PLAIN, SMALL, BROYDEN_FD)
+    assert int(fd_sol.num_steps) == int(exact_sol.num_steps)
+    wrong = eqx.tree_at(lambda m: m.jac_factor, HOOKED, jnp.asarray(1.3))
+    assert int(_solve(wrong, SMALL, BROYDEN_FD).num_steps) == int(_solve(wrong, SMALL, BROYDEN).num_steps)
+    with pytest.raises(ValueError, match="initial_jacobian"):
+        jc.Broyden(atol=1e-10, initial_jacobian="central")
+
+
 def test_batch_solver_names():
+    assert batch_solver("broyden", PLAIN).initial_jacobian == "forward_difference"
     assert batch_solver("newton", PLAIN) is None
     assert isinstance(batch_solver("broyden", HOOKED), jc.Broyden)
     assert batch_solver("broyden", HOOKED).refresh is None
