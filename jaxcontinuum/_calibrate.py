@@ -359,9 +359,10 @@ def _walk(system, plist, keep, z, phi, pred, ok, vals, steps, min_substep, max_a
     before it (the one just walked to, if it converged) by substeps of the interpolated
     actuation, each a direct solve warm-started from the last, the substep doubling
     after a success and halving after a failure down to `min_substep` (or
-    `max_attempts` solves per sample); failures before the first converged sample
-    are walked backwards from the next one. Updates `pred`, `ok`, `vals` in place;
-    returns the number of samples it converged."""
+    `max_attempts` solves per sample); then the samples still failing (those before
+    the first converged sample, and those the forward walk missed) are walked
+    backwards, in reverse order, from the nearest converged sample after them. Updates
+    `pred`, `ok`, `vals` in place; returns the number of samples it converged."""
     row = lambda i: jtu.tree_map(lambda x: jnp.asarray(x)[i], phi)
     zj = jnp.asarray(z)
     gained = 0
@@ -414,6 +415,9 @@ def predict_chunked(system, plist, keep, z, phi, chunk, steps, retries: int = 2,
     converge before the walk are not touched by it; one compiled single-sample solve
     serves every substep. With `return_values`, the equilibria (N, unknowns) are
     returned too."""
+    if walk and not (0.0 < min_substep <= 1.0 and max_attempts >= 1):
+        raise ValueError(f"predict_chunked: min_substep must be in (0, 1] and max_attempts >= 1, "
+                         f"got {min_substep!r} and {max_attempts!r}.")
     m = _batch_size(phi)
     # The cold start of the model *with these parameters*: the prior's start is poor once
     # the fitted tendon stiffness and offsets have moved (a 40-iteration FTDCR v4 fit

@@ -10,6 +10,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import jaxcontinuum as jc
 from jaxcontinuum._calibrate import _make_params, predict_chunked
@@ -88,3 +89,16 @@ def test_walk_reaches_what_warm_starts_miss():
     np.testing.assert_allclose(vals, springs_root(WALK_FORCES, k=1.0), rtol=0, atol=3e-8)
     # Samples that converged before the walk are untouched (bitwise).
     np.testing.assert_array_equal(pred[ok0], pred0[ok0])
+    # Failures before the first converged sample are walked backwards from it.
+    order = np.array([1, 2, 0, 3])
+    pred_b, ok_b = predict_chunked(system, plist, keep, z, phi[order], 4, WALK_STEPS)
+    assert np.all(ok_b)
+    np.testing.assert_allclose(pred_b, springs_root(WALK_FORCES[order], k=1.0), rtol=0, atol=3e-8)
+
+
+@pytest.mark.parametrize("bad", [dict(min_substep=0.0), dict(min_substep=2.0), dict(max_attempts=0)])
+def test_walk_bounds_are_checked(bad):
+    system = jc.MountedModel(GuessedSprings(jnp.asarray(1.0)), point=_point)
+    plist = _make_params(system, {"k": lambda s: s.model.k}, {"k": "positive"}, {})
+    with pytest.raises(ValueError, match="min_substep"):
+        predict_chunked(system, plist, ((True,),), jnp.zeros(1), jnp.asarray(WALK_FORCES), 4, WALK_STEPS, **bad)
