@@ -49,9 +49,11 @@ def _solve_chunk_impl(model, phi, warm, max_steps, max_continuation_steps, kind=
 # a chunk where a third of the actuations iterate (rao2021 with a tip force) and the rest
 # are solved at their guess (tendon loads only), all of them pay the iterations. The
 # direct pass therefore first evaluates every residual at its guess, and then solves only
-# the unsolved elements, `DIRECT_BLOCK` of them at a time, in order of decreasing
-# residual (so that a block holds cases of similar difficulty): a loop over as many
-# blocks as there are unsolved elements, inside the one compiled program.
+# the unsolved elements, a block of `_direct_block_size` (a quarter of the chunk, at
+# least 8) at a time, in order of decreasing residual (so that a block holds cases of
+# similar difficulty): a loop over as many blocks as the unsolved elements fill, inside
+# the one compiled program. (On 256 typical rao2021 cases, load ~3: 169 -> 296 solves/s;
+# blocks of an eighth or a half of the chunk: 281 and 220.)
 def _direct_block_size(size: int) -> int:
     return max(8, min(size, size // 4))
 
