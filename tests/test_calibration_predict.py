@@ -64,7 +64,7 @@ def test_cold_start_uses_the_evaluated_parameters():
 
 # The walk: samples whose cold start and neighbour warm starts both fail are reached by
 # actuation continuation along the recording. With k = 1 and six iterations of the batch
-# solver (Broyden from an exact first Jacobian), the cold start f / k converges for
+# solver (Broyden's method), the cold start f / k converges for
 # |f| <= 0.6 but not for f >= 10 (the cubic's iterates from f fall by about a third per
 # step), and neither does a direct solve warm-started from the small-force root (its first
 # step overshoots far past the root); small steps of the interpolated force each converge.
