@@ -860,7 +860,8 @@ def main(argv=None) -> dict:
             "max_tip_difference_to_newton_m": float(max(
                 np.max(np.abs(a["tip_position"] - b["tip_position"]))
                 for a, b in zip(broyden["per_case"], single["per_case"]))),
-            "note": "jc.solve(..., solver=jc.Broyden(atol=1e-12, refresh=None)), the batched default",
+            "note": "jc.solve(..., solver=batch_solver('broyden')): jc.Broyden(atol=1e-12, refresh=None, "
+                    "initial_jacobian='forward_difference'), the batched default",
         }
         sb = result["single_broyden"]
         log(f"  median {sb['median_ms']:.2f} ms, p90 {sb['p90_ms']:.2f} ms, converged "

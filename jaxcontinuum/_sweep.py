@@ -23,7 +23,9 @@ import numpy as np
 from jaxtyping import PyTree
 
 from . import _export_cache
-from ._equilibrium import AbstractEquilibriumModel, RESULTS, batch_solver, default_tol, solve, Solution
+from ._equilibrium import (
+    _inf_norm, AbstractEquilibriumModel, RESULTS, batch_solver, default_tol, solve, Solution,
+)
 
 
 def _solve_chunk_impl(model, phi, warm, max_steps, max_continuation_steps, kind="auto"):
@@ -67,7 +69,7 @@ def _direct_pass(model, phi, guesses, solver, max_steps):
     tol = default_tol(dtype)
     phi = eqx.filter_vmap(model.check_actuation)(phi)
     f0 = eqx.filter_vmap(lambda p, g: model.residual(g, p))(phi, guesses)
-    norm0 = jnp.where(jnp.all(jnp.isfinite(f0), axis=-1), jnp.max(jnp.abs(f0), axis=-1), jnp.inf)
+    norm0 = jax.vmap(_inf_norm)(f0)
     solved0 = norm0 <= tol
     num_open = jnp.sum(~solved0)
     # Unsolved elements first, the largest residual first; `order` is padded by one
