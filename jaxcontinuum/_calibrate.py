@@ -336,51 +336,35 @@ def _neighbour_guesses(values, ok, guess):
 
 
 @eqx.filter_jit
-def _walk_step(system, plist, keep, z, phi_a, phi_b, t, guess, steps):
-    """One substep of `_walk`: the equilibrium at the actuation `phi_a + t (phi_b - phi_a)`
-    (inexact leaves interpolated, others taken from `phi_b`; exactly `phi_b` at `t = 1`)
-    by a direct solve from `guess` (`steps[0]` iterations, no load continuation)."""
+def _walk_solve(system, plist, keep, z, phi_a, phi_b, v_a, max_steps, max_attempts):
+    """The equilibrium at `phi_b`, by the shared layer's continuation of the actuation
+    from the equilibrium `v_a` at `phi_a` (`solve(..., continuation_start=phi_a)`):
+    a direct solve from `v_a`, then adaptive steps of the interpolated actuation,
+    `max_steps` iterations each, at most `max_attempts` of them."""
     s = _apply(system, plist, z, keep)
-
-    def mix(a, b):
-        if not jnp.issubdtype(jnp.asarray(b).dtype, jnp.inexact):
-            return b
-        return jnp.where(t >= 1.0, b, a + t * (b - a))
-
-    p = jtu.tree_map(mix, phi_a, phi_b)
-    sol = solve(s.model, p, guess=guess, solver=batch_solver("auto", s.model),
-                max_steps=steps[0], max_continuation_steps=0)
+    sol = solve(s.model, phi_b, guess=v_a, continuation_start=phi_a,
+                solver=batch_solver("auto", s.model), max_steps=max_steps,
+                max_continuation_steps=max_attempts)
     return s.predict(sol.outputs), jax.lax.stop_gradient(sol.value), sol.converged
 
 
-def _walk(system, plist, keep, z, phi, pred, ok, vals, steps, min_substep, max_attempts):
+def _walk(system, plist, keep, z, phi, pred, ok, vals, steps, max_attempts):
     """Actuation continuation along the order of `phi` for the samples still failing:
     in recorded order, each failed sample is reached from the nearest converged sample
-    before it (the one just walked to, if it converged) by substeps of the interpolated
-    actuation, each a direct solve warm-started from the last, the substep doubling
-    after a success and halving after a failure down to `min_substep` (or
-    `max_attempts` solves per sample); then the samples still failing (those before
-    the first converged sample, and those the forward walk missed) are walked
-    backwards, in reverse order, from the nearest converged sample after them. Updates
-    `pred`, `ok`, `vals` in place; returns the number of samples it converged."""
+    before it (the one just walked to, if it converged) by `_walk_solve`; then the
+    samples still failing (those before the first converged sample, and those the
+    forward walk missed) are walked backwards, in reverse order, from the nearest
+    converged sample after them. Updates `pred`, `ok`, `vals` in place; returns the
+    number of samples it converged."""
     row = lambda i: jtu.tree_map(lambda x: jnp.asarray(x)[i], phi)
     zj = jnp.asarray(z)
     gained = 0
 
     def reach(i, k):
-        pa, pb = row(k), row(i)
-        v = jnp.asarray(vals[k])
-        t, h, tries = 0.0, 1.0, 0
-        while t < 1.0 and h >= min_substep and tries < max_attempts:
-            tt = min(t + h, 1.0)
-            p_i, v_new, c = _walk_step(system, plist, keep, zj, pa, pb, jnp.asarray(tt), v, steps)
-            tries += 1
-            if bool(c):
-                t, v, h = tt, v_new, min(2.0 * h, 1.0)
-            else:
-                h *= 0.5
-        if t >= 1.0:
-            pred[i], vals[i], ok[i] = np.asarray(p_i), np.asarray(v), True
+        p_i, v_i, c = _walk_solve(system, plist, keep, zj, row(k), row(i), jnp.asarray(vals[k]),
+                                  steps[0], max_attempts)
+        if bool(c):
+            pred[i], vals[i], ok[i] = np.asarray(p_i), np.asarray(v_i), True
             return 1
         return 0
 
@@ -396,7 +380,7 @@ def _walk(system, plist, keep, z, phi, pred, ok, vals, steps, min_substep, max_a
 
 
 def predict_chunked(system, plist, keep, z, phi, chunk, steps, retries: int = 2, return_values=False,
-                    walk: bool = True, min_substep: float = 1.0 / 256, max_attempts: int = 64):
+                    walk: bool = True, max_attempts: int = 64):
     """Predictions and convergence flags of every sample of `phi` with the parameters `z`,
     in chunks of `chunk` samples (the last one padded by repetition) so that the compiled
     function of the fit (same shapes and static arguments) is reused.
@@ -407,17 +391,16 @@ def predict_chunked(system, plist, keep, z, phi, chunk, steps, retries: int = 2,
     previous sample: a quasi-static trajectory moves little between rows), again through
     the same compiled chunks. With `walk`, samples still failing after that are reached
     by actuation continuation along the order of `phi` (`_walk`: from the nearest
-    converged sample, by adaptive substeps of the interpolated actuation, each a direct
-    solve from the last; `min_substep`, `max_attempts` bound it): a direct Newton solve
+    converged sample, by the shared layer's `solve(..., continuation_start=...)`, with at
+    most `max_attempts` adaptive steps of the interpolated actuation): a direct solve
     from a neighbour's equilibrium can miss, through a strongly nonlinear stretch (the
     gravity-loaded FTDCR v4 fit: 69 of 443 validation samples in runs of up to 17
     consecutive rows), what small steps along the recording follow. Samples that
     converge before the walk are not touched by it; one compiled single-sample solve
-    serves every substep. With `return_values`, the equilibria (N, unknowns) are
+    serves every walked sample. With `return_values`, the equilibria (N, unknowns) are
     returned too."""
-    if walk and not (0.0 < min_substep <= 1.0 and max_attempts >= 1):
-        raise ValueError(f"predict_chunked: min_substep must be in (0, 1] and max_attempts >= 1, "
-                         f"got {min_substep!r} and {max_attempts!r}.")
+    if walk and not (isinstance(max_attempts, int) and max_attempts >= 1):
+        raise ValueError(f"predict_chunked: max_attempts must be an integer >= 1, got {max_attempts!r}.")
     m = _batch_size(phi)
     # The cold start of the model *with these parameters*: the prior's start is poor once
     # the fitted tendon stiffness and offsets have moved (a 40-iteration FTDCR v4 fit
@@ -452,7 +435,7 @@ def predict_chunked(system, plist, keep, z, phi, chunk, steps, retries: int = 2,
         if not ok2.any():
             break
     if walk and ok.any() and not ok.all():
-        _walk(system, plist, keep, z, phi, pred, ok, vals, steps, min_substep, max_attempts)
+        _walk(system, plist, keep, z, phi, pred, ok, vals, steps, max_attempts)
     if return_values:
         return pred, ok, vals
     return pred, ok

@@ -117,7 +117,7 @@ class Solution(eqx.Module):
     - `result`: a `RESULTS` code; `RESULTS[sol.result]` is its message.
     - `residual`: the infinity norm of the dimensionless residual at `value`.
     - `num_steps`: solver iterations spent, over all attempts.
-    - `num_continuation_steps`: accepted load-continuation steps (0 if the direct solve
+    - `num_continuation_steps`: accepted continuation steps (0 if the direct solve
       converged).
     """
 
@@ -349,14 +349,33 @@ def _attempt(model, phi, guess, f0, solver, max_steps, tol):
     return value, ok, steps, norm
 
 
+def _interpolate(phi_a, phi_b, lam):
+    """The actuation `phi_a + lam (phi_b - phi_a)` on inexact leaves (exactly `phi_b` at
+    `lam >= 1`); other leaves (flags, indices) are `phi_b`'s."""
+
+    def mix(a, b):
+        if not jnp.issubdtype(jnp.asarray(b).dtype, jnp.inexact):
+            return b
+        return jnp.where(lam >= 1.0, b, a + lam * (b - a))
+
+    return jtu.tree_map(mix, phi_a, phi_b)
+
+
 def _primal(inputs):
-    """Direct solve from the guess, then, if it failed, adaptive load continuation from
-    the unloaded state; one loop, so the root find is traced (and compiled) once."""
-    model, phi, guess, static, _ = inputs
+    """Direct solve from the guess, then, if it failed, adaptive continuation: of the
+    load from the unloaded state, or, given a start actuation `phi_a` at which the guess
+    is an equilibrium, of the actuation from `phi_a` to `phi`; one loop, so the root find
+    is traced (and compiled) once."""
+    model, phi, (guess, phi_a), static, _ = inputs
     solver, max_steps, max_continuation, tol = static.value
     dtype = guess.dtype
     zero = jnp.zeros((), dtype)
-    start = model.initial_guess(model.homotopy(phi, zero))
+    if phi_a is None:
+        path = lambda lam: model.homotopy(phi, lam)  # noqa: E731
+        start = model.initial_guess(path(zero))
+    else:
+        path = lambda lam: _interpolate(phi_a, phi, lam)  # noqa: E731
+        start = guess
     # State: (lam, step, y, done, steps, tries, accepted, direct). The first pass tries
     # the full load (lam = 1) from the guess; on failure we restart from lam = 0.
     # A guess that already satisfies the tolerance is the solution: no iteration runs
@@ -387,12 +406,11 @@ def _primal(inputs):
     def body(carry):
         lam, step, y, _, nsteps, tries, accepted, direct, norm, f = carry
         lam_try = jnp.minimum(lam + step, 1.0)
-        y_new, good, k, norm_new = _attempt(
-            model, model.homotopy(phi, lam_try), y, f, solver, max_steps, tol
-        )
+        y_new, good, k, norm_new = _attempt(model, path(lam_try), y, f, solver, max_steps, tol)
         done = good & (lam_try >= 1.0)
         norm = jnp.where(done, norm_new, norm)
-        # After a failed direct attempt: back to the unloaded state with a quarter step.
+        # After a failed direct attempt: back to the start (the unloaded state, or `phi_a`
+        # and the guess) with a quarter step.
         restart = direct & ~good
         lam = jnp.where(good, lam_try, jnp.where(restart, zero, lam))
         y = jnp.where(good, y_new, jnp.where(restart, start, y))
@@ -402,7 +420,7 @@ def _primal(inputs):
         if own and max_continuation > 0:
             f = lax.cond(
                 keep_going(done, step, tries),
-                lambda: model.residual(y, model.homotopy(phi, jnp.minimum(lam + step, 1.0))),
+                lambda: model.residual(y, path(jnp.minimum(lam + step, 1.0))),
                 lambda: f,
             )
         return lam, step, y, done, nsteps + k, tries, accepted, jnp.array(False), norm, f
@@ -429,8 +447,8 @@ class _Static(eqx.Module):
 # (the guess has no tangent: the root does not depend on it).
 @eqx.filter_custom_jvp
 def _solve_supplied(inputs):
-    model, phi, guess, static = inputs
-    return _primal((model, phi, guess, static, None))
+    model, phi, start, static = inputs
+    return _primal((model, phi, start, static, None))
 
 
 @_solve_supplied.def_jvp
@@ -463,6 +481,7 @@ def solve(
     tol: float | None = None,
     max_steps: int = 32,
     max_continuation_steps: int = 24,
+    continuation_start: PyTree | None = None,
     outputs: bool = True,
     throw: bool = False,
     failure_residual: bool = True,
@@ -485,7 +504,18 @@ def solve(
     - `tol`: the convergence tolerance on the infinity norm of the dimensionless residual;
       default `default_tol` of the working precision (1e-9 in float64).
     - `max_steps`: iterations per solver attempt.
-    - `max_continuation_steps`: load-continuation attempts if the direct solve fails.
+    - `max_continuation_steps`: continuation attempts if the direct solve fails.
+    - `continuation_start`: an actuation `phi_a` (the same pytree structure and shapes
+      as `phi`) at which `guess` is an equilibrium, e.g. the previous sample of a
+      recording or the previous point of a path. If the direct solve fails, the
+      continuation then follows the actuation `phi_a + lam (phi - phi_a)` from
+      `(phi_a, guess)` at `lam = 0` to `phi` at `lam = 1` (inexact leaves interpolated,
+      others `phi`'s), instead of the load from the unloaded state: it stays on the
+      branch of equilibria through `guess` (a bistable model, or a strongly bent robot
+      whose load continuation from straight would need far more steps). Requires
+      `guess`. The result is checked at `phi` as always, so a `guess` that is not an
+      equilibrium at `phi_a` costs iterations but not honesty; gradients do not depend
+      on `phi_a`.
     - `outputs`: whether to evaluate `model.outputs` at the solution.
     - `throw`: raise if the solve failed. Leave `False` under `vmap`, where one failure
       would fail the whole batch; each element then carries its own `result`.
@@ -505,6 +535,24 @@ def solve(
     gradients (see `AbstractEquilibriumModel`).
     """
     phi = model.check_actuation(phi)
+    if continuation_start is not None:
+        if guess is None:
+            raise ValueError(
+                "solve: continuation_start needs guess, the equilibrium at that actuation "
+                "(e.g. the previous solution's value)."
+            )
+        phi_a = model.check_actuation(continuation_start)
+        struct_a, struct = jtu.tree_structure(phi_a), jtu.tree_structure(phi)
+        shapes_a = [jnp.shape(x) for x in jtu.tree_leaves(phi_a)]
+        shapes = [jnp.shape(x) for x in jtu.tree_leaves(phi)]
+        if struct_a != struct or shapes_a != shapes:
+            raise ValueError(
+                "solve: continuation_start must have the structure and shapes of phi, got "
+                f"{struct_a} with shapes {shapes_a} against {struct} with shapes {shapes}."
+            )
+        phi_a = lax.stop_gradient(phi_a)
+    else:
+        phi_a = None
     if guess is None:
         guess = model.initial_guess(phi)
     guess = jnp.asarray(guess)
@@ -515,11 +563,11 @@ def solve(
         solver = optx.Newton(rtol=0.1 * tol, atol=0.1 * tol)
     static = _Static((solver, max_steps, max_continuation_steps, tol))
     if has_residual_jacobian(model):
-        value, (converged, steps, used, norm) = _solve_supplied((model, phi, guess, static))
+        value, (converged, steps, used, norm) = _solve_supplied((model, phi, (guess, phi_a), static))
     else:
         value, (converged, steps, used, norm) = optx.ImplicitAdjoint(
             linear_solver=lx.LU()
-        ).apply(_primal, _rewrite, (model, phi, guess, static), frozenset())
+        ).apply(_primal, _rewrite, (model, phi, (guess, phi_a), static), frozenset())
     norm = lax.stop_gradient(norm)
     if failure_residual:
         norm = lax.cond(

@@ -120,7 +120,8 @@ def track_path(
     """Follow a sequence of output targets by resolved-rate steps (seed 000, sec. 4.2).
 
     Each step solves the equilibrium at the current actuation, warm-started from the
-    previous solution, and steps the actuation by `resolved_rate_step` towards the next
+    previous solution (with continuation of the actuation from the previous point if the
+    direct solve fails), and steps the actuation by `resolved_rate_step` towards the next
     target from the *reached* output (so errors do not accumulate). One solve and two
     Jacobians per step, in one compiled `lax.scan`.
 
@@ -145,8 +146,10 @@ def track_path(
         dphi = resolved_rate_step(model, sol, phi, target - p, output, potential,
                                   null_gain=null_gain, max_null_step=max_null_step,
                                   damping=damping)
-        phi = jax.tree_util.tree_map(lambda a, b: a + b, phi, dphi)
-        sol = solve(model, phi, guess=sol.value, max_steps=max_steps)
+        phi_prev, phi = phi, jax.tree_util.tree_map(lambda a, b: a + b, phi, dphi)
+        # Should the direct solve from the previous equilibrium fail, continue the
+        # actuation from there (the branch the path is on), not the load from zero.
+        sol = solve(model, phi, guess=sol.value, continuation_start=phi_prev, max_steps=max_steps)
         p = output(sol.outputs)
         record = (phi, sol.outputs, p, sol.converged)
         return (phi, sol, p), record

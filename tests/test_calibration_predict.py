@@ -96,9 +96,9 @@ def test_walk_reaches_what_warm_starts_miss():
     np.testing.assert_allclose(pred_b, springs_root(WALK_FORCES[order], k=1.0), rtol=0, atol=3e-8)
 
 
-@pytest.mark.parametrize("bad", [dict(min_substep=0.0), dict(min_substep=2.0), dict(max_attempts=0)])
+@pytest.mark.parametrize("bad", [dict(max_attempts=0), dict(max_attempts=2.5)])
 def test_walk_bounds_are_checked(bad):
     system = jc.MountedModel(GuessedSprings(jnp.asarray(1.0)), point=_point)
     plist = _make_params(system, {"k": lambda s: s.model.k}, {"k": "positive"}, {})
-    with pytest.raises(ValueError, match="min_substep"):
+    with pytest.raises(ValueError, match="max_attempts"):
         predict_chunked(system, plist, ((True,),), jnp.zeros(1), jnp.asarray(WALK_FORCES), 4, WALK_STEPS, **bad)
