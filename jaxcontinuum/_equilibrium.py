@@ -60,6 +60,12 @@ class AbstractEquilibriumModel(eqx.Module):
       codes, continuation, `max_steps` and tolerances are unchanged; other solvers
       (Levenberg-Marquardt, ...) run through optimistix. Check it against
       `jax.jacfwd(residual)` in a test.
+    - optionally `residual_and_outputs(v, phi)`: `(residual(v, phi), outputs(v, phi))`
+      from one evaluation (a rod integrates once for both). When it exists (and
+      `residual_jacobian` does not), `solve` differentiates the solve and its outputs
+      under one tangent rule, so that reverse mode makes one reverse pass through it
+      instead of one through `residual` and one through `outputs`; every output leaf
+      must then be floating point. It must agree with the two methods.
     """
 
     @abc.abstractmethod
@@ -82,10 +88,10 @@ class AbstractEquilibriumModel(eqx.Module):
 
 
 class ForwardModeJacobian(AbstractEquilibriumModel):
-    """`model` with its `residual_jacobian` hook hidden, everything else forwarded:
-    `solve` then takes the default path (forward-mode `dw/dv` in Newton, optimistix's
-    implicit adjoint for gradients). For checking or timing a supplied Jacobian against
-    the path that needs none.
+    """`model` with its `residual_jacobian` and `residual_and_outputs` hooks hidden,
+    everything else forwarded: `solve` then takes the default path (forward-mode `dw/dv`
+    in Newton, optimistix's implicit adjoint for gradients, outputs differentiated on
+    their own). For checking or timing a hook against the path that needs none.
     """
 
     model: AbstractEquilibriumModel
@@ -150,6 +156,19 @@ def _residual_norm(model, v, phi):
 def has_residual_jacobian(model) -> bool:
     """Whether `model` supplies the optional `residual_jacobian(v, phi)` hook."""
     return callable(getattr(model, "residual_jacobian", None))
+
+
+def has_residual_and_outputs(model) -> bool:
+    """Whether `model` supplies the optional `residual_and_outputs(v, phi)` hook."""
+    return callable(getattr(model, "residual_and_outputs", None))
+
+
+def joint_residual_outputs(model, v, phi):
+    """`(residual, outputs)` at `(v, phi)`: by the model's `residual_and_outputs` hook
+    where it has one (one evaluation), else by its two methods."""
+    if has_residual_and_outputs(model):
+        return model.residual_and_outputs(v, phi)
+    return model.residual(v, phi), model.outputs(v, phi)
 
 
 def _runs_own_newton(solver) -> bool:
@@ -471,6 +490,53 @@ def _solve_supplied_jvp(primals, tangents):
     return (value, aux), (t_value, jtu.tree_map(lambda _: None, aux))
 
 
+# For models with `residual_and_outputs` (one evaluation giving `w` and `p`, e.g. one
+# integration of a rod) and no `residual_jacobian`: the solve and its outputs under one
+# tangent rule. With `(dw, dp) = d(w, p)/dx dx` by one JVP of the joint function in the
+# parameters and the actuation, and `J = dw/dv`, `P = dp/dv` by forward mode at the root,
+#
+#     dv = -J^-1 dw,      dp_total = dp + P dv.
+#
+# Reverse mode transposes that rule: one reverse pass through the joint function, with
+# the cotangent `(-J^-T (v_bar + P^T p_bar), p_bar)`, plus small matrix products. The
+# plain path (`ImplicitAdjoint`, then `model.outputs` differentiated on its own) makes
+# two reverse passes, one through the residual and one through the outputs; for a rod,
+# each is a reverse integration that costs several forward ones.
+@eqx.filter_custom_jvp
+def _solve_joint(inputs):
+    model, phi, start, static = inputs
+    value, aux = _primal((model, phi, start, static, None))
+    _, out = model.residual_and_outputs(value, phi)
+    return value, aux, out
+
+
+@_solve_joint.def_jvp
+def _solve_joint_jvp(primals, tangents):
+    (inputs,) = primals
+    (t_inputs,) = tangents
+    model, phi, start, static = inputs
+    value, aux = _primal((model, phi, start, static, None))
+    t_model, t_phi, _, _ = t_inputs
+    none = jtu.tree_map(lambda t: t is None, (t_model, t_phi), is_leaf=lambda t: t is None)
+    nondiff, diff = eqx.partition((model, phi), none, is_leaf=lambda t: t is None)
+
+    def joint_x(d):
+        m, p = eqx.combine(d, nondiff)
+        return m.residual_and_outputs(value, p)
+
+    def joint_v(v):
+        return model.residual_and_outputs(v, phi)
+
+    # `J` and `P` by one batched JVP per unknown; the primal outputs come with them.
+    eye = jnp.eye(value.shape[0], dtype=value.dtype)
+    (_, out), (jac_t, p_t) = jax.vmap(lambda t: jax.jvp(joint_v, (value,), (t,)), out_axes=(None, 0))(eye)
+    (_, (dw, dp)) = jax.jvp(joint_x, (diff,), ((t_model, t_phi),))
+    # `jac_t[i]` is column i of `J` (the JVP along unknown i).
+    t_value = -lx.linear_solve(lx.MatrixLinearOperator(jac_t.T), dw, lx.LU()).value
+    t_out = jtu.tree_map(lambda d, pc: d + jnp.tensordot(t_value, pc, axes=(0, 0)), dp, p_t)
+    return (value, aux, out), (t_value, jtu.tree_map(lambda _: None, aux), t_out)
+
+
 @eqx.filter_jit
 def solve(
     model: AbstractEquilibriumModel,
@@ -562,7 +628,10 @@ def solve(
     if solver is None:
         solver = optx.Newton(rtol=0.1 * tol, atol=0.1 * tol)
     static = _Static((solver, max_steps, max_continuation_steps, tol))
-    if has_residual_jacobian(model):
+    out = None
+    if outputs and has_residual_and_outputs(model) and not has_residual_jacobian(model):
+        value, (converged, steps, used, norm), out = _solve_joint((model, phi, (guess, phi_a), static))
+    elif has_residual_jacobian(model):
         value, (converged, steps, used, norm) = _solve_supplied((model, phi, (guess, phi_a), static))
     else:
         value, (converged, steps, used, norm) = optx.ImplicitAdjoint(
@@ -579,7 +648,8 @@ def solve(
     result = RESULTS.where(converged, RESULTS.successful, RESULTS.continuation_failed)
     if throw:
         value = result.error_if(value, result != RESULTS.successful)
-    out = model.outputs(value, phi) if outputs else None
+    if outputs and out is None:
+        out = model.outputs(value, phi)
     return Solution(
         value=value,
         outputs=out,

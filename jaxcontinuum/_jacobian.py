@@ -16,7 +16,13 @@ import jax.flatten_util
 import jax.numpy as jnp
 from jaxtyping import Array, Float, PyTree
 
-from ._equilibrium import AbstractEquilibriumModel, Solution, residual_jacobians
+from ._equilibrium import (
+    AbstractEquilibriumModel,
+    has_residual_and_outputs,
+    has_residual_jacobian,
+    residual_jacobians,
+    Solution,
+)
 
 
 @eqx.filter_jit
@@ -43,9 +49,18 @@ def actuation_jacobian(
     v = jax.lax.stop_gradient(solution.value)
     flat, unravel = jax.flatten_util.ravel_pytree(phi)
 
-    def p(v, f):
-        return output(model.outputs(v, unravel(f)))
+    if has_residual_and_outputs(model) and not has_residual_jacobian(model):
+        # One forward-mode pass through the joint evaluation gives all four blocks.
+        def both(v, f):
+            w, out = model.residual_and_outputs(v, unravel(f))
+            return w, output(out)
 
-    dp_dv, dp_dphi = jax.jacfwd(p, argnums=(0, 1))(v, flat)
-    dw_dv, dw_dphi = residual_jacobians(model, v, phi)
+        (dw_dv, dw_dphi), (dp_dv, dp_dphi) = jax.jacfwd(both, argnums=(0, 1))(v, flat)
+    else:
+
+        def p(v, f):
+            return output(model.outputs(v, unravel(f)))
+
+        dp_dv, dp_dphi = jax.jacfwd(p, argnums=(0, 1))(v, flat)
+        dw_dv, dw_dphi = residual_jacobians(model, v, phi)
     return dp_dphi - dp_dv @ jnp.linalg.solve(dw_dv, dw_dphi)

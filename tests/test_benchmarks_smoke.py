@@ -34,7 +34,7 @@ TIMEOUT_S = 1500
 XLA_FLAGS = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
 # Longest first (slow-stage durations of the last verification), so the two workers
 # finish at about the same time.
-BENCHES = ["rod", "dong2025", "calibration", "takobot", "sweep", "snake", "arc"]
+BENCHES = ["rod", "dong2025", "calibration", "gradient", "takobot", "sweep", "snake", "arc"]
 
 
 def _run(name: str, workdir: Path):
@@ -211,6 +211,18 @@ def test_bench_takobot_quick(bench_runs):
         # (measured: tips equal to 4e-15 m up to n = 100).
         assert row["forward_mode_tip_max_difference_m"] < 1e-12
         assert row["solve_median_cpu_ms"] > 0 and row["mean_continuation_steps"] >= 0
+
+
+@pytest.mark.slow
+def test_bench_gradient_quick(bench_runs):
+    """One reverse pass against two: the same gradient (the two paths differ only in the
+    order of the linear algebra; agreement measured 2e-10 relative on 6 rao2021 cases)."""
+    r, stdout = bench_runs.json("gradient")
+    assert r["config"]["cases"] == 2
+    for name in ("one_pass", "two_pass"):
+        assert r[name]["ok"] and r[name]["num_parameters"] == 69 and r[name]["median_ms"] > 0
+    assert r["max_relative_difference"] < 1e-7
+    assert "speed-up of the median" in stdout
 
 
 @pytest.mark.slow

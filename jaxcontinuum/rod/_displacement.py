@@ -301,6 +301,10 @@ class DisplacementControlledRobot(AbstractEquilibriumModel):
         return self._evaluate(v, phi)[0]
 
     def outputs(self, v, phi):
-        _, out, tensions, stretch = self._evaluate(v, phi)
+        return self.residual_and_outputs(v, phi)[1]
+
+    def residual_and_outputs(self, v, phi):
+        # One integration gives both (the shared layer's one-reverse-pass gradients).
+        w, out, tensions, stretch = self._evaluate(v, phi)
         mask = jnp.asarray(np.asarray(self.controlled), stretch.dtype)
-        return DisplacementOutputs(out, tensions, stretch * mask)
+        return w, DisplacementOutputs(out, tensions, stretch * mask)

@@ -302,6 +302,10 @@ class TendonRobot(AbstractEquilibriumModel):
         _, out = self._shoot(v, phi, record=True)
         return out
 
+    def residual_and_outputs(self, v, phi):
+        # One integration gives both (the shared layer's one-reverse-pass gradients).
+        return self._shoot(v, phi, record=True)
+
     # ---- shooting ----------------------------------------------------------------------
 
     def _integrate(self, seg, s0, y, tensions, present, f_dist, length, num_steps, record):

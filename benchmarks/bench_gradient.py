@@ -1,0 +1,118 @@
+"""Gradient benchmark of `jaxcontinuum` on the rao2021 tendon robot: one reverse pass
+against two.
+
+In one process (float64, default JAX device), on bench_rod's typical cases:
+
+1. single solves (`jc.solve`, Newton, from the default guess): the median they are
+   compared with;
+2. the gradient of sum(tip position) with respect to every parameter of the robot
+   (`eqx.filter_grad`, implicit function theorem through the solve) on the rod itself,
+   whose `residual_and_outputs` hook lets `solve` differentiate the solve and its
+   outputs under one tangent rule (one reverse pass through one integration);
+3. the same gradient on `jc.ForwardModeJacobian(robot)`, which hides the hook: the
+   two-pass path (`optx.ImplicitAdjoint` for the solve, a second reverse pass for the
+   outputs), as the baseline; and the largest relative difference between the two
+   gradients, case by case (the same derivative, in another order of operations).
+
+Usage::
+
+    python benchmarks/bench_gradient.py            # 40 cases, 3 repeats (~6 min idle)
+    python benchmarks/bench_gradient.py --quick    # smoke run (2 cases, 1 repeat)
+
+Writes JSON to benchmarks/results/bench_gradient.json (or --out).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+DEFAULT_OUT = HERE / "results" / "bench_gradient.json"
+sys.path.insert(0, str(HERE))
+
+
+def _relative_difference(a, b) -> float:
+    import equinox as eqx
+    import jax
+
+    la = jax.tree_util.tree_leaves(eqx.filter(a, eqx.is_inexact_array))
+    lb = jax.tree_util.tree_leaves(eqx.filter(b, eqx.is_inexact_array))
+    scale = max(float(np.max(np.abs(np.asarray(y)))) for y in lb if np.size(y))
+    return max(float(np.max(np.abs(np.asarray(x) - np.asarray(y)))) for x, y in zip(la, lb) if np.size(y)) / scale
+
+
+def main(argv=None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="smoke run: 2 cases, 1 repeat")
+    p.add_argument("--cases", type=int, default=None, help="typical cases (40; quick 2)")
+    p.add_argument("--reps", type=int, default=None, help="timed repeats per case (3; quick 1)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    args = p.parse_args(argv)
+
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import bench_rod as br
+    import jaxcontinuum as jc
+
+    n = args.cases or (2 if args.quick else 40)
+    reps = args.reps or (1 if args.quick else 3)
+    log = lambda m: print(m, flush=True)  # noqa: E731
+    t_start = time.perf_counter()
+    load_start = os.getloadavg()
+    robot = jc.presets.rao2021()
+    cases = br.make_cases(n, args.seed)
+    guesses = br.default_guesses(robot, cases)
+    log(f"rao2021, {n} typical cases, {reps} repeats; load {load_start[0]:.2f}")
+    single = br.bench_single(robot, cases, guesses, reps, log, "single solve (Newton)")
+    solve_ms = float(np.median([c["time_ms"] for c in single["per_case"]]))
+    result = {
+        "machine": br.machine_info(),
+        "config": {"cases": n, "reps": reps, "seed": args.seed, "quick": args.quick},
+        "solve_median_ms": solve_ms,
+        "solve_compile_s": single["compile_s"],
+    }
+    grads = {}
+    for name, model in (("one_pass", robot), ("two_pass", jc.ForwardModeJacobian(robot))):
+        log(f"gradient, {name.replace('_', ' ')}...")
+        info, g = br.bench_gradient(model, cases, reps, log)
+        if not info.get("ok"):
+            raise SystemExit(f"gradient ({name}) failed: {info.get('error', 'non-finite')}")
+        info["ratio_to_single_solve"] = info["median_ms"] / solve_ms
+        result[name] = info
+        grads[name] = g
+    diffs = [_relative_difference(a, b) for a, b in zip(grads["one_pass"], grads["two_pass"])]
+    result["max_relative_difference"] = float(max(diffs))
+    result["speedup_median"] = result["two_pass"]["median_ms"] / result["one_pass"]["median_ms"]
+    result["load_start"], result["load_end"] = load_start, os.getloadavg()
+    result["total_s"] = time.perf_counter() - t_start
+
+    one, two = result["one_pass"], result["two_pass"]
+    rows = [
+        ("single solve median", f"{solve_ms:.2f} ms"),
+        ("gradient, one reverse pass: median / p90", f"{one['median_ms']:.2f} / {one['p90_ms']:.2f} ms "
+         f"= {one['ratio_to_single_solve']:.1f} x solve; compile {one['compile_s']:.0f} s"),
+        ("gradient, two passes (baseline): median / p90", f"{two['median_ms']:.2f} / {two['p90_ms']:.2f} ms "
+         f"= {two['ratio_to_single_solve']:.1f} x solve; compile {two['compile_s']:.0f} s"),
+        ("speed-up of the median", f"{result['speedup_median']:.2f} x"),
+        ("largest relative difference of the gradients", f"{result['max_relative_difference']:.1e}"),
+        ("load average start / end", f"{load_start[0]:.2f} / {result['load_end'][0]:.2f}"),
+    ]
+    width = max(len(r[0]) for r in rows)
+    print("\n".join(f"{a:<{width}}  {b}" for a, b in rows))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(br._jsonable(result), indent=1))
+    log(f"wrote {args.out}")
+    return result
+
+
+if __name__ == "__main__":
+    main()
