@@ -458,6 +458,17 @@ class _Static(eqx.Module):
     value: Any = eqx.field(static=True)
 
 
+def _jvp_in_model_and_actuation(fn, inputs, t_inputs):
+    """`jax.jvp` of `fn(model, phi)` along the tangents of the model's parameters and of
+    the actuation in `t_inputs` (leaves without a tangent held fixed); the guess and the
+    start carry no tangent (the root does not depend on them)."""
+    model, phi, _, _ = inputs
+    t_model, t_phi, _, _ = t_inputs
+    none = jtu.tree_map(lambda t: t is None, (t_model, t_phi), is_leaf=lambda t: t is None)
+    nondiff, diff = eqx.partition((model, phi), none, is_leaf=lambda t: t is None)
+    return jax.jvp(lambda d: fn(*eqx.combine(d, nondiff)), (diff,), ((t_model, t_phi),))[1]
+
+
 # For models with `residual_jacobian`: the implicit function theorem with the supplied
 # `dw/dv`. `optx.ImplicitAdjoint` would materialise `dw/dv` by `jacfwd` of the rewrite
 # (one JVP per unknown, or, through a supplied JVP, an n^3 product with the identity),
@@ -476,15 +487,7 @@ def _solve_supplied_jvp(primals, tangents):
     (t_inputs,) = tangents
     value, aux = _solve_supplied(inputs)
     model, phi, _, _ = inputs
-    t_model, t_phi, _, _ = t_inputs
-    none = jtu.tree_map(lambda t: t is None, (t_model, t_phi), is_leaf=lambda t: t is None)
-    nondiff, diff = eqx.partition((model, phi), none, is_leaf=lambda t: t is None)
-
-    def w(d):
-        m, p = eqx.combine(d, nondiff)
-        return m.residual(value, p)
-
-    _, dw = jax.jvp(w, (diff,), ((t_model, t_phi),))
+    dw = _jvp_in_model_and_actuation(lambda m, p: m.residual(value, p), inputs, t_inputs)
     jac = lx.MatrixLinearOperator(model.residual_jacobian(value, phi))
     t_value = -lx.linear_solve(jac, dw, lx.LU()).value
     return (value, aux), (t_value, jtu.tree_map(lambda _: None, aux))
@@ -516,13 +519,6 @@ def _solve_joint_jvp(primals, tangents):
     (t_inputs,) = tangents
     model, phi, start, static = inputs
     value, aux = _primal((model, phi, start, static, None))
-    t_model, t_phi, _, _ = t_inputs
-    none = jtu.tree_map(lambda t: t is None, (t_model, t_phi), is_leaf=lambda t: t is None)
-    nondiff, diff = eqx.partition((model, phi), none, is_leaf=lambda t: t is None)
-
-    def joint_x(d):
-        m, p = eqx.combine(d, nondiff)
-        return m.residual_and_outputs(value, p)
 
     def joint_v(v):
         return model.residual_and_outputs(v, phi)
@@ -530,7 +526,7 @@ def _solve_joint_jvp(primals, tangents):
     # `J` and `P` by one batched JVP per unknown; the primal outputs come with them.
     eye = jnp.eye(value.shape[0], dtype=value.dtype)
     (_, out), (jac_t, p_t) = jax.vmap(lambda t: jax.jvp(joint_v, (value,), (t,)), out_axes=(None, 0))(eye)
-    (_, (dw, dp)) = jax.jvp(joint_x, (diff,), ((t_model, t_phi),))
+    dw, dp = _jvp_in_model_and_actuation(lambda m, p: m.residual_and_outputs(value, p), inputs, t_inputs)
     # `jac_t[i]` is column i of `J` (the JVP along unknown i).
     t_value = -lx.linear_solve(lx.MatrixLinearOperator(jac_t.T), dw, lx.LU()).value
     t_out = jtu.tree_map(lambda d, pc: d + jnp.tensordot(t_value, pc, axes=(0, 0)), dp, p_t)
