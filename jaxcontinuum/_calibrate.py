@@ -402,7 +402,7 @@ def predict_chunked(system, plist, keep, z, phi, chunk, steps, retries: int = 2,
     converge before the walk are not touched by it; one compiled single-sample solve
     serves every walked sample. With `return_values`, the equilibria (N, unknowns) are
     returned too."""
-    if walk and not (isinstance(max_attempts, int) and max_attempts >= 1):
+    if walk and not (isinstance(max_attempts, (int, np.integer)) and max_attempts >= 1):
         raise ValueError(f"predict_chunked: max_attempts must be an integer >= 1, got {max_attempts!r}.")
     m = _batch_size(phi)
     # The cold start of the model *with these parameters*: the prior's start is poor once
