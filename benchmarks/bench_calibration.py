@@ -5,7 +5,8 @@ In one process (float64, default JAX device):
 1. Levenberg-Marquardt through the implicit function theorem (`jaxcontinuum._calibrate.
    calibrate`, vmapped warm-started solves) of `ftdcr_v4_calibration()` (39 parameter
    entries: tendon stiffness and zero offsets, friction, pattern twists, base pose,
-   marker) on `--samples` training samples evenly spaced along the recording; the time to
+   marker) on `--samples` training samples (`--select`: evenly spaced along the
+   recording, or half of them spread over the measured workspace); the time to
    the first iteration includes compilation, reported separately;
 2. the gradient-free baseline the way opencr-mujoco calibrates: SciPy Powell on the same
    model and the same loss (our compiled batched prediction, so the model evaluation is
@@ -50,8 +51,16 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--samples", type=int, default=None)
     ap.add_argument("--iterations", type=int, default=None)
+    ap.add_argument("--select", choices=("even", "spread"), default="even",
+                    help="which training rows: evenly spaced, or half evenly spaced and half "
+                         "spread over the measured workspace (jaxcontinuum.select_samples)")
     ap.add_argument("--time-limit", type=float, default=None, help="seconds for the LM fit")
     ap.add_argument("--no-friction", action="store_true")
+    ap.add_argument("--friction-memory", action="store_true",
+                    help="friction direction with memory (motion_direction(memory=True)): "
+                         "an actuator that holds still keeps its friction state")
+    ap.add_argument("--internal-friction", action="store_true",
+                    help="also fit friction at the disks inside the robot (per radian of bend)")
     ap.add_argument("--gravity", action="store_true",
                     help="backbone weight (the source's effective density) and a fitted gravity vector")
     ap.add_argument("--powell-time", type=float, default=None,
@@ -71,7 +80,7 @@ def main(argv=None):
     from jaxcontinuum._calibrate import (
         _make_params, _residuals, aligned_rmse, calibrate, predict_chunked,
     )
-    from jaxcontinuum._data import load_motion_csv, pattern_family
+    from jaxcontinuum._data import load_motion_csv, pattern_family, select_samples
     from jaxcontinuum.presets._ftdcr_v4 import LENGTH, ftdcr_v4_calibration, ftdcr_v4_loads
 
     quick = args.quick
@@ -82,17 +91,18 @@ def main(argv=None):
     friction = not args.no_friction
     tr = load_motion_csv(DATA / (PREFIX + "train.csv"), num_inputs=9)
     va = load_motion_csv(DATA / (PREFIX + "val.csv"), num_inputs=9)
-    idx = np.linspace(0, len(tr) - 1, n).astype(int)
+    idx = select_samples(tr.points, n, args.select)
     take = lambda phi, i: jax.tree_util.tree_map(lambda x: jnp.asarray(x)[i], phi)
     # Friction directions come from the whole recordings (previous row), then subsets.
-    phi_tr = take(ftdcr_v4_loads(tr, friction), idx)
+    phi_tr = take(ftdcr_v4_loads(tr, friction, memory=args.friction_memory), idx)
     meas_tr = tr.points[idx]
-    phi_va = ftdcr_v4_loads(va, friction)
+    phi_va = ftdcr_v4_loads(va, friction, memory=args.friction_memory)
     if quick:
         iva = np.linspace(0, len(va) - 1, n).astype(int)
         va = va.subset(iva)
         phi_va = take(phi_va, iva)
-    system, params, bounds, scales = ftdcr_v4_calibration(friction=friction, gravity=args.gravity)
+    system, params, bounds, scales = ftdcr_v4_calibration(friction=friction, gravity=args.gravity,
+                                                     internal_friction=args.internal_friction)
 
     t0 = time.perf_counter()
     res = calibrate(system, phi_tr, meas_tr, params, bounds=bounds, scales=scales,
@@ -182,8 +192,8 @@ def main(argv=None):
     powell_train = 1e3 * aligned_rmse(np.asarray(pred_p)[w > 0], meas_tr[w > 0])
     powell_val = 1e3 * aligned_rmse(pred_pv[ok_pv], va.points[ok_pv])
     result = {
-        "config": {"quick": quick, "samples": n, "iterations": iters, "time_limit_s": limit,
-                   "friction": friction, "gravity": args.gravity, "device": str(jax.devices()[0]), "python": sys.version.split()[0],
+        "config": {"quick": quick, "samples": n, "select": args.select, "iterations": iters, "time_limit_s": limit,
+                   "friction": friction, "internal_friction": args.internal_friction, "friction_memory": args.friction_memory, "gravity": args.gravity, "device": str(jax.devices()[0]), "python": sys.version.split()[0],
                    "jax": jax.__version__, "machine": platform.machine(),
                    "load_average_start": load_start, "load_average_end": list(os.getloadavg()),
                    "note": "2 CPU cores shared with other sessions (see the load averages)"},

@@ -22,7 +22,11 @@ from ._calibrate import (
     CalibrationResult as CalibrationResult,
     MountedModel as MountedModel,
 )
-from ._data import load_motion_csv as load_motion_csv, motion_direction as motion_direction
+from ._data import (
+    load_motion_csv as load_motion_csv,
+    motion_direction as motion_direction,
+    select_samples as select_samples,
+)
 from ._jacobian import actuation_jacobian as actuation_jacobian
 from ._sweep import sample_tensions as sample_tensions, solve_batch as solve_batch
 from ._trajectory import optimise_trajectory as optimise_trajectory, TrajectoryResult as TrajectoryResult

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ._data import select_samples
+
 
 def _calibrations():
     from .presets._ftdcr_v4 import ftdcr_v4_calibration, ftdcr_v4_loads, LENGTH
@@ -34,10 +36,10 @@ def _mappings(robot):
 CALIBRATIONS = ("ftdcr_v4",)
 
 
-def _subsample(data, max_samples):
+def _subsample(data, max_samples, select="even"):
     if max_samples is None or len(data) <= max_samples:
         return np.arange(len(data))
-    return np.linspace(0, len(data) - 1, max_samples).astype(int)
+    return select_samples(data.points, max_samples, select)
 
 
 def mapping_names(robot: str) -> list[str]:
@@ -60,7 +62,9 @@ def calibrate_command(
     *,
     friction: bool = True,
     gravity: bool = False,
+    internal_friction: bool = False,
     max_samples: int | None = None,
+    select: str = "even",
     max_iterations: int = 30,
     time_limit: float | None = 540.0,
     loss: str = "linear",
@@ -75,9 +79,12 @@ def calibrate_command(
     **Arguments:** `friction`: fit the friction-hysteresis law (else friction is 0);
     `gravity`: give the backbone its weight and fit the gravity vector (see the robot's
     calibration description, e.g. `ftdcr_v4_calibration(gravity=True)`);
-    `max_samples`: fit on at most this many training samples, evenly spaced along the
-    recording (the friction directions are computed on the full recording first; all
-    validation samples are evaluated); `max_iterations`, `time_limit` [s], `loss`: passed
+    `internal_friction`: also fit friction at the disks inside the robot (e.g.
+    `ftdcr_v4_calibration(internal_friction=True)`; needs `friction`);
+    `max_samples`: fit on at most this many training samples, chosen by `select`
+    (`select_samples`: `"even"`, evenly spaced along the recording, or `"spread"`, half of
+    them spread over the measured workspace; the friction directions are computed on the
+    full recording first; all validation samples are evaluated); `max_iterations`, `time_limit` [s], `loss`: passed
     to `calibrate`. `mapping`: how the servo columns drive the model's tendons: `"given"`
     (the data's column order), a candidate name of the robot's mappings (for ftdcr_v4:
     `"mirrored"`, or `"mirrored_0"`, ... per segment), `"search"` (fit each of `given` and
@@ -96,6 +103,8 @@ def calibrate_command(
     from ._calibrate import calibrate
     from ._data import load_motion_csv, pattern_family
 
+    if select not in ("even", "spread"):
+        raise ValueError(f"select must be 'even' or 'spread', got {select!r}.")
     table = _calibrations()
     if robot not in table:
         raise ValueError(f"no calibration description for {robot!r}; calibratable robots: {', '.join(CALIBRATIONS)}.")
@@ -104,9 +113,10 @@ def calibrate_command(
     out.mkdir(parents=True, exist_ok=True)
     tr = load_motion_csv(train, num_inputs=num_inputs)
     va = load_motion_csv(val, num_inputs=num_inputs) if val is not None else None
-    system, params, bounds, scales = describe(friction=friction, gravity=gravity)
+    system, params, bounds, scales = describe(friction=friction, gravity=gravity,
+                                              internal_friction=internal_friction)
     take = lambda phi, i: jax.tree_util.tree_map(lambda x: jnp.asarray(x)[i], phi)
-    itr = _subsample(tr, max_samples)
+    itr = _subsample(tr, max_samples, select)
     loads_tr = to_loads(tr, friction)
     loads_va = to_loads(va, friction) if va is not None else None
     candidates_fn, permute = _mappings(robot)
@@ -114,7 +124,7 @@ def calibrate_command(
     mapping_report = None
     if mapping in ("search", "search_segments"):
         cands = candidates_fn(per_segment=mapping == "search_segments")
-        ims = itr if mapping_samples is None else _subsample(tr, mapping_samples)
+        ims = itr if mapping_samples is None else _subsample(tr, mapping_samples, select)
         errors = {}
         for name, perm in cands.items():
             r = calibrate(
@@ -158,6 +168,8 @@ def calibrate_command(
         "skipped_rows": {"train": tr.skipped_rows, "val": None if va is None else va.skipped_rows},
         "friction": friction,
         "gravity": gravity,
+        "internal_friction": internal_friction,
+        "select": select,
         "metric": "Euclidean tip RMSE after removing the mean offset (opencr-mujoco)",
         "train_rmse_mm": res.train_rmse_mm,
         "val_rmse_mm": res.val_rmse_mm,

@@ -184,16 +184,68 @@ def pattern_family(label: str) -> str:
     return s
 
 
-def motion_direction(inputs, patterns=None, smoothing: float = 0.05e-3) -> np.ndarray:
-    """The direction of the last motion of every actuator, for friction hysteresis:
-    `s = tanh((u_t - u_{t-1}) / smoothing)` per column (+1 pulling, -1 releasing), 0 for
-    the first sample of a recording and where the pattern label changes family is *not*
-    a reset (the robot moves on from where it was); rows must be in recorded order.
+def motion_direction(
+    inputs, patterns=None, smoothing: float = 0.05e-3, memory: bool = False
+) -> np.ndarray:
+    """The direction of the last motion of every actuator, for friction hysteresis, per
+    column (+1 pulling, -1 releasing), 0 for the first sample of a recording; a change of
+    pattern label is *not* a reset (the robot moves on from where it was); rows must be in
+    recorded order.
+
+    - `memory=False`: `s_t = tanh((u_t - u_{t-1}) / smoothing)`, the last step alone (an
+      actuator that holds still has `s = 0`, no friction).
+    - `memory=True`: a friction state that remembers (the exponential, Dahl-type law):
+      `s_t = sign(du) + (s_{t-1} - sign(du)) exp(-|du| / smoothing)`, `du = u_t - u_{t-1}`.
+      A motion of a few `smoothing` saturates it at +-1; an actuator that holds still
+      keeps its state (static friction holds the cable where the last motion left it); a
+      reversal sweeps it through 0 after `ln 2 smoothing` of travel.
 
     **Arguments:** `inputs` (N, k) [m], `patterns` unused but accepted for symmetry,
-    `smoothing` [m] (default 0.05 mm, about 3 servo counts of the opencr data).
+    `smoothing` [m] (default 0.05 mm, about 3 servo counts of the opencr data), `memory`.
     """
     u = np.asarray(inputs, float)
     du = np.zeros_like(u)
     du[1:] = u[1:] - u[:-1]
-    return np.tanh(du / smoothing)
+    if not memory:
+        return np.tanh(du / smoothing)
+    s = np.zeros_like(u)
+    sign = np.sign(du)
+    decay = np.exp(-np.abs(du) / smoothing)
+    for t in range(1, u.shape[0]):
+        s[t] = sign[t] + (s[t - 1] - sign[t]) * decay[t]
+    return s
+
+
+def select_samples(points, n: int, method: str = "even") -> np.ndarray:
+    """Indices (sorted, unique) of `n` rows of a recording to fit on.
+
+    - `"even"`: evenly spaced along the recording (every pattern, in proportion to its
+      length).
+    - `"spread"`: half of them evenly spaced, the rest chosen greedily, each the row whose
+      measured point is farthest from every row chosen so far (farthest-point sampling,
+      deterministic). Recordings spend most rows near the straight pose, so evenly spaced
+      rows hold few of the largest deflections; this covers the measured workspace out to
+      its edges as well.
+
+    **Arguments:** `points` (N, 3) measured points (any unit), `n` (>= 1; all rows if
+    `n >= N`), `method` as above.
+    """
+    p = np.asarray(points, float)
+    if p.ndim != 2 or p.shape[0] == 0:
+        raise ValueError(f"select_samples needs a non-empty (N, 3) array of points, got shape {p.shape}.")
+    if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 1:
+        raise ValueError(f"select_samples: n must be an integer >= 1, got {n!r}.")
+    if method not in ("even", "spread"):
+        raise ValueError(f"select_samples: method must be 'even' or 'spread', got {method!r}.")
+    total = p.shape[0]
+    if n >= total:
+        return np.arange(total)
+    if method == "even":
+        return np.unique(np.linspace(0, total - 1, n).astype(int))
+    chosen = list(np.unique(np.linspace(0, total - 1, max((n + 1) // 2, 1)).astype(int)))
+    dist = np.min(np.linalg.norm(p[:, None, :] - p[None, chosen, :], axis=-1), axis=1)
+    while len(chosen) < n:
+        i = int(np.argmax(dist))
+        chosen.append(i)
+        dist = np.minimum(dist, np.linalg.norm(p - p[i], axis=-1))
+    return np.sort(np.asarray(chosen))

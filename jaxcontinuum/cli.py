@@ -723,7 +723,8 @@ def _cmd_calibrate(args) -> int:
         try:
             report = _calibrate_cli.calibrate_command(
                 args.robot, args.train, tmp, args.val, friction=not args.no_friction,
-                gravity=args.gravity, max_samples=args.samples, max_iterations=args.iterations,
+                gravity=args.gravity, internal_friction=args.internal_friction,
+                max_samples=args.samples, select=args.select, max_iterations=args.iterations,
                 time_limit=args.time_limit, loss=args.loss, verbose=True, mapping=args.mapping,
             )
         except ValueError as e:
@@ -995,8 +996,11 @@ Rows with NaN are skipped and reported; missing or extra columns and positions t
     p.add_argument("--val", default=None, metavar="VAL.csv", help="a recording to evaluate on (optional)")
     p.add_argument("--out", "-o", required=True, metavar="DIR", help="output directory (created if missing)")
     p.add_argument("--samples", type=_positive_int, default=None, metavar="N",
-                   help="fit on at most N training samples, evenly spaced along the recording "
-                   "(default: all)")
+                   help="fit on at most N training samples, chosen by --select (default: all)")
+    p.add_argument("--select", choices=("even", "spread"), default="even",
+                   help="which N: evenly spaced along the recording, or half of them evenly "
+                        "spaced and half spread over the measured workspace, out to its "
+                        "largest deflections (default: %(default)s)")
     p.add_argument("--iterations", type=_positive_int, default=30, metavar="K",
                    help="Levenberg-Marquardt iterations at most (default: %(default)s)")
     p.add_argument("--time-limit", type=_positive_float, default=540.0, metavar="SECONDS",
@@ -1005,6 +1009,9 @@ Rows with NaN are skipped and reported; missing or extra columns and positions t
                    help="least-squares loss; huber and cauchy down-weight outliers (default: %(default)s)")
     p.add_argument("--no-friction", action="store_true",
                    help="fit without the tendon friction-hysteresis model (friction 0)")
+    p.add_argument("--internal-friction", action="store_true",
+                   help="also fit capstan friction at the disks inside the robot, per radian "
+                        "of bend (needs the friction model)")
     p.add_argument("--gravity", action="store_true",
                    help="give the backbone its weight (ftdcr_v4: the source's effective density) "
                         "and fit the gravity vector [m/s^2, base frame], starting at 0")

@@ -174,6 +174,11 @@ def test_calibrate_command_bad_mapping(tmp_path):
     train = _write(tmp_path, HEADER, [_row(servo=0.1 * i) for i in range(20)])
     with pytest.raises(ValueError, match="mapping must be"):
         calibrate_command("ftdcr_v4", train, tmp_path / "out", mapping="sideways", verbose=False)
+    with pytest.raises(ValueError, match="select must be"):
+        calibrate_command("ftdcr_v4", train, tmp_path / "out", select="random", verbose=False)
+    with pytest.raises(ValueError, match="internal_friction=True needs friction=True"):
+        calibrate_command("ftdcr_v4", train, tmp_path / "out", friction=False,
+                          internal_friction=True, verbose=False)
 
 
 def test_neighbour_guesses_follow_recorded_order():
@@ -188,3 +193,58 @@ def test_neighbour_guesses_follow_recorded_order():
     np.testing.assert_array_equal(changed, [True, False, True, True, False])
     g, changed = _neighbour_guesses(values, np.zeros(5, bool), cold)
     assert not changed.any() and np.all(g == cold)
+
+
+def test_select_samples():
+    from jaxcontinuum import select_samples
+
+    # A recording that stays near the origin but for a few far excursions.
+    rng = np.random.default_rng(0)
+    p = rng.normal(scale=1e-3, size=(200, 3))
+    far = np.array([17, 83, 150])
+    p[far] += np.array([[0.1, 0, 0], [0, -0.1, 0], [0, 0, 0.1]])
+    even = select_samples(p, 10)
+    np.testing.assert_array_equal(even, np.linspace(0, 199, 10).astype(int))
+    spread = select_samples(p, 10, "spread")
+    assert spread.size == 10 and np.all(np.diff(spread) > 0)
+    # Half evenly spaced, then the farthest rows first: the three excursions.
+    assert set(np.linspace(0, 199, 5).astype(int)) <= set(spread)
+    assert set(far) <= set(spread) and not set(far) & set(even)
+    np.testing.assert_array_equal(select_samples(p, 500, "spread"), np.arange(200))
+    with pytest.raises(ValueError, match="method"):
+        select_samples(p, 10, "random")
+    with pytest.raises(ValueError, match="integer >= 1"):
+        select_samples(p, 0)
+    with pytest.raises(ValueError, match="non-empty"):
+        select_samples(np.zeros((0, 3)), 3)
+
+
+def test_internal_friction_needs_friction():
+    with pytest.raises(ValueError, match="internal_friction=True needs friction=True"):
+        ftdcr_v4_calibration(friction=False, internal_friction=True)
+    system, params, bounds, _ = ftdcr_v4_calibration(internal_friction=True)
+    assert "internal_friction" in params and bounds["internal_friction"] == (0.0, 1.0)
+    assert system.model.internal_friction.shape == (9,)
+    assert ftdcr_v4().internal_friction is None
+
+
+def test_motion_direction_with_memory():
+    # Pull 1 mm, hold twice, release by one smoothing length (0.05 mm), hold, release far.
+    u = np.array([0.0, 1.0, 1.0, 1.0, 0.95, 0.95, 0.0])[:, None] * 1e-3
+    s = motion_direction(u, memory=True)
+    e = np.exp(-1.0)
+    expected = [0.0, 1 - np.exp(-20.0), 0, 0, 0, 0, 0]
+    expected[2] = expected[3] = expected[1]          # holding keeps the state
+    expected[4] = -1 + (expected[3] + 1) * e         # one smoothing length of release
+    expected[5] = expected[4]
+    expected[6] = -1 + (expected[5] + 1) * np.exp(-19.0)
+    np.testing.assert_allclose(s[:, 0], expected, rtol=0, atol=1e-15)
+    assert -0.3 < s[4, 0] < 0  # ln 2 smoothing lengths of reversal sweep it through 0
+    # Without memory a hold has no direction.
+    assert motion_direction(u)[2, 0] == 0.0
+    # Columns are independent and the state stays in [-1, 1].
+    rng = np.random.default_rng(1)
+    w = np.cumsum(rng.normal(scale=0.1e-3, size=(200, 3)), axis=0)
+    m = motion_direction(w, memory=True)
+    assert np.all(np.abs(m) <= 1)
+    np.testing.assert_allclose(m[:, 1], motion_direction(w[:, 1:2], memory=True)[:, 0])

@@ -48,6 +48,7 @@ LENGTH = sum(SEGMENT_LENGTHS)  # 186.5 mm
 STIFFNESS = 3000.0  # N/m: a polymer braid of ~0.3 m between servo and tip (our guess)
 OFFSET = 0.5e-3  # m: the session starts pretensioned (source fits 1.7-7.3 N of pretension)
 FRICTION = 0.05  # lumped capstan exponent mu * wrap angle, small prior
+INTERNAL_FRICTION = 0.05  # capstan coefficient at the disks, per radian of bend, small prior
 DENSITY = 37708.0  # kg/m^3, README: "effective density of 37708 kg/m^3 that lumps the disks onto the rod"
 
 
@@ -74,11 +75,16 @@ class PatternRouting(AbstractRouting):
         return r, jnp.zeros_like(r), jnp.zeros_like(r)
 
 
-def ftdcr_v4(steps_per_segment: int = 4, density: float = 0.0) -> DisplacementControlledRobot:
+def ftdcr_v4(
+    steps_per_segment: int = 4, density: float = 0.0, internal_friction: bool = False
+) -> DisplacementControlledRobot:
     """The FTDCR v4 robot (module docstring) at the priors of its unknowns; tendon
     displacements [m] (positive = pulled) in the data's column order (tendon k: segment
     k // 3). `density` [kg/m^3]: the backbone's (0: weightless; `DENSITY` is the source's
-    effective value); the gravity vector is zero either way (set `robot.gravity`)."""
+    effective value); the gravity vector is zero either way (set `robot.gravity`).
+    `internal_friction`: also model capstan friction at the disks inside the robot
+    (`DisplacementControlledRobot.internal_friction`, prior `INTERNAL_FRICTION` per
+    radian of bend for every tendon)."""
     segments = tuple(
         FlexibleSegment(
             length=length,
@@ -103,10 +109,14 @@ def ftdcr_v4(steps_per_segment: int = 4, density: float = 0.0) -> DisplacementCo
         stiffness=np.full(9, STIFFNESS),
         offset=np.full(9, OFFSET),
         friction=np.full(9, FRICTION),
+        internal_friction=np.full(9, INTERNAL_FRICTION) if internal_friction else None,
     )
 
 
-def ftdcr_v4_calibration(friction: bool = True, steps_per_segment: int = 4, gravity: bool = False):
+def ftdcr_v4_calibration(
+    friction: bool = True, steps_per_segment: int = 4, gravity: bool = False,
+    internal_friction: bool = False,
+):
     """`(system, params, bounds, scales)` for `jaxcontinuum.calibrate` on FTDCR v4 data:
     the robot mounted in the motion-capture frame with the marker 8 mm above the last disk
     (README), and every unknown as a parameter:
@@ -116,6 +126,10 @@ def ftdcr_v4_calibration(friction: bool = True, steps_per_segment: int = 4, grav
     - `friction` (9,) [-] in (0, 1) (only if `friction`),
     - `twist` (3,) [rad] per segment group (tied over the 3 segments' routings),
     - `base_rotation` (3,) [rad], `base_translation` (3,) [m], `marker_offset` (3,) [m],
+    - `internal_friction` (9,) [-] in (0, 1) (only if `internal_friction`, which needs
+      `friction`): friction at the disks inside the robot, per radian of bend. Tendons of
+      the first segment cross no bend before their own, so theirs has no effect: the
+      calibration reports those three as unidentifiable and keeps them at the prior.
     - `gravity` (3,) [m/s^2] in the robot's base frame (only if `gravity`; free, starting
       at 0, scale 1 m/s^2): the backbone then carries the source's effective density
       (README: 37708 kg/m^3, disks lumped onto the rod) and the fitted vector's direction
@@ -124,7 +138,11 @@ def ftdcr_v4_calibration(friction: bool = True, steps_per_segment: int = 4, grav
     """
     from .._calibrate import MountedModel
 
-    model = ftdcr_v4(steps_per_segment, density=DENSITY if gravity else 0.0)
+    if internal_friction and not friction:
+        raise ValueError("ftdcr_v4_calibration: internal_friction=True needs friction=True "
+                         "(both are direction-dependent friction; without friction there is none).")
+    model = ftdcr_v4(steps_per_segment, density=DENSITY if gravity else 0.0,
+                     internal_friction=internal_friction)
     if not friction:
         model = eqx.tree_at(lambda m: m.friction, model, jnp.zeros(9))
     system = MountedModel(model, marker_offset=np.array([0.0, 0.0, MARKER]))
@@ -143,6 +161,9 @@ def ftdcr_v4_calibration(friction: bool = True, steps_per_segment: int = 4, grav
     if friction:
         params["friction"] = lambda s: s.model.friction
         bounds["friction"] = (0.0, 1.0)
+    if internal_friction:
+        params["internal_friction"] = lambda s: s.model.internal_friction
+        bounds["internal_friction"] = (0.0, 1.0)
     if gravity:
         params["gravity"] = lambda s: s.model.robot.gravity
         scales["gravity"] = 1.0
@@ -206,17 +227,17 @@ def _preset():
 FTDCR_V4 = _preset()
 
 
-def ftdcr_v4_loads(data, friction: bool = True) -> DisplacementLoads:
+def ftdcr_v4_loads(data, friction: bool = True, memory: bool = False) -> DisplacementLoads:
     """The batched actuation of a `MotionData` recording of this robot: its tendon
     displacements [m] and, for the friction law, the direction of each tendon's last
-    motion from the previous row (`jaxcontinuum._data.motion_direction`; rows must be in
-    recorded order; zero if `friction` is False)."""
+    motion from the previous row (`jaxcontinuum._data.motion_direction`, with its
+    `memory`; rows must be in recorded order; zero if `friction` is False)."""
     from .._data import motion_direction
 
     d = np.asarray(data.inputs, float)
     if d.ndim != 2 or d.shape[1] != 9:
         raise ValueError(f"FTDCR v4 needs 9 tendon displacements per sample, got shape {d.shape}.")
-    s = motion_direction(d) if friction else np.zeros_like(d)
+    s = motion_direction(d, memory=memory) if friction else np.zeros_like(d)
     n = d.shape[0]
     return DisplacementLoads(d, np.zeros_like(d), s, np.zeros((n, 3)), np.zeros((n, 3)))
 

@@ -35,6 +35,16 @@ in (2). `s` is a per-case input (`DisplacementLoads.direction`), computed from t
 previous command (e.g. `jaxcontinuum.motion_direction`), so a pull and a release to the
 same displacement give different shapes, as recordings of real robots do.
 
+Friction inside the robot (optional `internal_friction`): the tendon also rubs at the
+holes of the disks it passes, with a normal force proportional to its tension times the
+angle it turns there, so by the same capstan law its tension falls by `exp(-mu_in s theta)`
+over a bend of `theta` radians. Lumped at the segment ends, a tendon carries
+`tau exp(-mu_in s Theta_j)` through flexible segment `j`, `Theta_j` the summed bend of the
+segments before `j`; each drop loads the backbone at the segment's end as a partial
+termination does. The outer friction `g` alone scales a tendon's tension equally along the
+whole robot; this one makes a distal segment's tendons carry less (pulling) or more
+(releasing) of it than the proximal ones, the more so the more the robot is bent.
+
 Tension-controlled tendons (mask `controlled[i] = False`) take their tension from
 `DisplacementLoads.tensions` directly, so one robot can mix both kinds.
 
@@ -93,7 +103,8 @@ class DisplacementOutputs(eqx.Module):
     """Outputs of a `DisplacementControlledRobot`: the rod's shape plus the tendons.
 
     - `rod`: the `RodOutputs` (tip frame, backbone, disks, tendon path lengths).
-    - `tensions` (tendons,): tension of every tendon in the robot [N].
+    - `tensions` (tendons,): tension of every tendon in the robot [N] (where it enters
+      the robot at the base, with `internal_friction`).
     - `stretch` (tendons,): stretch `e` of eq. (1) [m] (zero for tension-controlled ones).
     """
 
@@ -142,6 +153,12 @@ class DisplacementControlledRobot(AbstractEquilibriumModel):
     - `controlled`: `(tendons,)` static booleans, True for displacement-controlled tendons
       (default all).
     - `guess_iterations`: active-set passes of the small-deflection initial guess (static).
+    - `internal_friction`: `(tendons,)` capstan coefficient mu_in [-] of friction inside the
+      robot, or None (default: none). The tension a tendon carries through a flexible
+      segment is then its tension at the robot's base times `exp(-mu_in s theta)`, `theta`
+      [rad] the bend angle of the flexible segments before it, `s` its direction (see
+      `TendonRobot._shoot`): pulling, less tension reaches the distal segments; releasing,
+      more stays in them. Applies to tension-controlled tendons too.
     """
 
     robot: TendonRobot
@@ -150,8 +167,11 @@ class DisplacementControlledRobot(AbstractEquilibriumModel):
     friction: Float[Array, " tendons"] = eqx.field(converter=jnp.asarray)
     controlled: tuple[bool, ...] | None = eqx.field(default=None, static=True)
     guess_iterations: int = eqx.field(default=3, static=True)
+    internal_friction: Float[Array, " tendons"] | None = None
 
     def __post_init__(self):
+        if self.internal_friction is not None:
+            self.internal_friction = jnp.asarray(self.internal_friction)
         if self.controlled is None:
             self.controlled = (True,) * self.robot.num_tendons
         else:
@@ -169,7 +189,10 @@ class DisplacementControlledRobot(AbstractEquilibriumModel):
                 "DisplacementControlledRobot.controlled has no displacement-controlled "
                 "tendon; use the TendonRobot itself for tension control."
             )
-        for name in ("stiffness", "offset", "friction"):
+        names = ("stiffness", "offset", "friction")
+        if self.internal_friction is not None:
+            names = names + ("internal_friction",)
+        for name in names:
             if getattr(self, name).shape != (num,):
                 raise ValueError(
                     f"DisplacementControlledRobot.{name} must have shape ({num},), got "
@@ -289,7 +312,10 @@ class DisplacementControlledRobot(AbstractEquilibriumModel):
 
     def _evaluate(self, v, phi):
         loads = self._rod_loads(v, phi)
-        res_rod, out = self.robot._shoot(v[:6], loads, record=True)
+        wrap = None
+        if self.internal_friction is not None:
+            wrap = self.internal_friction * phi.direction
+        res_rod, out = self.robot._shoot(v[:6], loads, record=True, wrap_friction=wrap)
         idx = self._index
         stretch = phi.displacements + self.offset - out.tendon_displacements
         target = self._gain(phi)[idx] * stretch[idx]

@@ -99,6 +99,21 @@ class RodOutputs(eqx.Module):
     base_tendon_tangents: Float[Array, "tendons 3"]
 
 
+_WRAP_SMOOTHING = 1e-2  # rad
+
+
+def _bend_angle(h0, h1, eps=_WRAP_SMOOTHING):
+    """Angle [rad] between the tangents (local z axes) of the frames of quaternions `h0`
+    and `h1`, smoothed at zero: `atan2(sqrt(|z0 x z1|^2 + eps^2), z0 . z1) - atan2(eps, 1)`,
+    within `eps` of the true angle and differentiable everywhere (a straight robot
+    included, where the true angle has a kink)."""
+    z0 = quat_to_rot(h0)[:, 2]
+    z1 = quat_to_rot(h1)[:, 2]
+    c = jnp.cross(z0, z1)
+    sin = jnp.sqrt(jnp.sum(c * c) + eps**2)
+    return jnp.arctan2(sin, jnp.dot(z0, z1)) - np.arctan2(eps, 1.0)
+
+
 def _unit(x, eps=1e-300):
     n = jnp.linalg.norm(x, axis=-1, keepdims=True)
     return x / jnp.maximum(n, eps), n[..., 0]
@@ -368,14 +383,16 @@ class TendonRobot(AbstractEquilibriumModel):
         return last, (ys if record else None)
 
     def _interface(
-        self, y, seg_a, s_a, tensions, before, after, rigid, seg_b, s_b, tip_loads, weight
+        self, y, seg_a, s_a, tens_before, tens_after, after, rigid, seg_b, s_b, tip_loads, weight
     ):
         """Apply the point loads at an interface after segment `seg_a` (at its local arc
         length `s_a`), through the rigid segments `rigid` (possibly none), into `seg_b`
         at its local arc length `s_b` (or the tip if `seg_b is None`). Returns the new state, or the tip residual
         wrench `(n+ - F_tip, m+ - M_tip)` in world coordinates if at the tip.
 
-        `before`/`after`: masks of tendons present before and after the interface;
+        `tens_before`/`tens_after`: every tendon's tension just before and just after the
+        interface [N] (zero where a tendon is absent; a drop is the load of a termination,
+        or of friction at the interface); `after`: mask of the tendons present after it;
         `weight`: a point force at the backbone (a disk's weight) [N].
         """
         p, h, strain, u, lt, l0 = y  # strain = v - e3
@@ -421,13 +438,13 @@ class TendonRobot(AbstractEquilibriumModel):
         e = jnp.where(nonzero[:, None], d / root[:, None], 0.0)
         chain_length = jnp.where(after > 0, chain, 0.0)
         if self.pass_through_loads:
-            pass_through = after * tensions
-            f_a = pass_through[:, None] * e - (before * tensions)[:, None] * t_minus
+            pass_through = tens_after
+            f_a = pass_through[:, None] * e - tens_before[:, None] * t_minus
         else:
             # The convention of Rucker & Webster (2011) and tdcr-modeling: only tendons
-            # that end here load the interface.
-            pass_through = jnp.zeros_like(tensions)
-            f_a = -((before - after) * tensions)[:, None] * t_minus
+            # that end here (or lose tension here) load the interface.
+            pass_through = jnp.zeros_like(tens_after)
+            f_a = -(tens_before - tens_after)[:, None] * t_minus
         force = force + jnp.sum(f_a, axis=0)
         moment = moment + jnp.sum(jnp.cross(x_a, f_a), axis=0)
 
@@ -470,7 +487,18 @@ class TendonRobot(AbstractEquilibriumModel):
         y_new = (p + dp, h, v_b, u_b, lt + chain_length, l0 + chain_length)
         return y_new
 
-    def _shoot(self, v0, phi, record):
+    def _shoot(self, v0, phi, record, wrap_friction=None):
+        """Integrate from the base wrench unknowns `v0` to the tip; returns the scaled
+        tip residual and (if `record`) the `RodOutputs`.
+
+        `wrap_friction` (tendons,) or None: signed capstan exponents `c` per radian of
+        bending inside the robot. A tendon's tension in a flexible segment is then its
+        tension at the base (`phi.tensions`) times `exp(-c theta)`, `theta` the bend angle
+        of the flexible segments before it (the angle between the tangents at each one's
+        ends, summed; smoothed over `_WRAP_SMOOTHING` at zero, see `_bend_angle`): the friction at the disks,
+        lumped at each segment's end, where the tension drop loads the backbone as a
+        partial termination does. `c > 0` while pulling (less tension reaches the distal
+        segments), `c < 0` while releasing."""
         dtype = jnp.result_type(v0.dtype, float)
         f_unknown, length_total, f_res = self._scales(phi)
         first = self.segments[0]
@@ -497,6 +525,7 @@ class TendonRobot(AbstractEquilibriumModel):
             (y[0], y[1])
         ]
         s_offset = jnp.zeros((), dtype)
+        wrap = jnp.zeros((), dtype)  # bend angle of the flexible segments so far [rad]
         segs = self.segments
         j = 0
         tip = None
@@ -504,6 +533,9 @@ class TendonRobot(AbstractEquilibriumModel):
             seg = segs[j]
             before = self._active(j)
             tens = tensions * before
+            if wrap_friction is not None:
+                tens = tens * jnp.exp(-wrap_friction * wrap)
+                h_start = y[1]
             # Next flexible segment and the rigid ones in between.
             k = j + 1
             rigid = []
@@ -533,7 +565,7 @@ class TendonRobot(AbstractEquilibriumModel):
                     )
                     # The disk at the end of this piece: its weight, tendons pass through.
                     y = self._interface(
-                        y, seg, (i + 1) * h_len, tens, before, before, (), seg, (i + 1) * h_len, None, w * g
+                        y, seg, (i + 1) * h_len, tens, tens, before, (), seg, (i + 1) * h_len, None, w * g
                     )
                     return y, ys
 
@@ -549,8 +581,15 @@ class TendonRobot(AbstractEquilibriumModel):
                 idx = jnp.arange(1, seg.num_disks + 1) * seg.steps_per_disk - 1
                 disks.append((ys[0][idx], ys[1][idx]))
             s_offset = s_offset + seg.length
+            tens_after = tensions * after
+            if wrap_friction is not None:
+                # Capstan friction inside the robot, lumped at the segment's end: the
+                # tendons leave it with exp(-c theta_j) of the tension they entered with,
+                # theta_j its bend angle.
+                wrap = wrap + _bend_angle(h_start, y[1])
+                tens_after = tens_after * jnp.exp(-wrap_friction * wrap)
             res = self._interface(
-                y, seg, seg.length, tens, before, after, rigid, seg_b, 0.0, tip_loads,
+                y, seg, seg.length, tens, tens_after, after, rigid, seg_b, 0.0, tip_loads,
                 jnp.zeros(3, dtype),
             )
             chain = sum((rs.length for rs in rigid), jnp.zeros((), dtype))
