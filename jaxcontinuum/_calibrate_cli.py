@@ -65,7 +65,7 @@ def calibrate_command(
     internal_friction: bool = False,
     max_samples: int | None = None,
     select: str = "even",
-    max_iterations: int = 30,
+    max_iterations: int = 65,
     time_limit: float | None = 540.0,
     loss: str = "linear",
     verbose: bool = True,

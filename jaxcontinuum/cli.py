@@ -1001,8 +1001,10 @@ Rows with NaN are skipped and reported; missing or extra columns and positions t
                    help="which N: evenly spaced along the recording, or half of them evenly "
                         "spaced and half spread over the measured workspace, out to its "
                         "largest deflections (default: %(default)s)")
-    p.add_argument("--iterations", type=_positive_int, default=30, metavar="K",
-                   help="Levenberg-Marquardt iterations at most (default: %(default)s)")
+    p.add_argument("--iterations", type=_positive_int, default=65, metavar="K",
+                   help="Levenberg-Marquardt iterations at most (default: %(default)s; a "
+                        "96-sample ftdcr_v4 fit takes about 5 min for them on 2 cores, and "
+                        "--time-limit stops a longer one)")
     p.add_argument("--time-limit", type=_positive_float, default=540.0, metavar="SECONDS",
                    help="stop the fit after this wall time [s] (default: %(default)s)")
     p.add_argument("--loss", choices=("linear", "huber", "cauchy"), default="linear",
