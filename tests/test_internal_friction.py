@@ -132,13 +132,13 @@ def test_direction_orders_the_bend_and_zero_friction_is_none():
 def test_gradient_in_the_friction_coefficient_matches_finite_differences():
     direction = jnp.array([0.0, 1.0, 1.0])
 
-    def tip_x(m):
+    def tip_y(m):
         ok, out, _ = _solve(_model(jnp.stack([0.0, m, m])), direction)
         return out.tip_position[1]
 
-    g = float(jax.grad(tip_x)(jnp.asarray(0.3)))
+    g = float(jax.grad(tip_y)(jnp.asarray(0.3)))
     h = 1e-3
-    fd = (float(tip_x(jnp.asarray(0.3 + h))) - float(tip_x(jnp.asarray(0.3 - h)))) / (2 * h)
+    fd = (float(tip_y(jnp.asarray(0.3 + h))) - float(tip_y(jnp.asarray(0.3 - h)))) / (2 * h)
     # Central differences of a 1e-9-converged solve: truncation ~h^2 |f'''| / 6 (f''' of
     # the order of f'), noise ~1e-12 m / h = 1e-9.
     assert abs(g) > 5e-5
