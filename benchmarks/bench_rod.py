@@ -438,41 +438,47 @@ def bench_solve_batch(robot, pool, sizes, log):
     """Throughput of `jc.solve_batch`, the library's batched entry point: chunks of 256
     (one compiled shape), a direct pass by Broyden's method (`solver="auto"` for a model
     without a Jacobian hook) and a re-solve of its failures with continuation in chunks
-    of 8 (a second program). A first call on the largest batch compiles both programs
-    (timed as the compile, minus its solving time at the steady rate)."""
+    of 8 (a second program), one chunk at a time (`workers=1`) and with the default
+    number of chunks at once (`jc.default_workers()`, one per CPU core), alternating in
+    this process. A first call on the largest batch compiles both programs (timed as
+    the compile, minus its solving time at the steady rate)."""
     import jaxcontinuum as jc
 
     rows = []
     first_size = max(sizes)
     loads = _stack_loads(pool[:first_size])
     t0 = time.perf_counter()
-    jax_block(jc.solve_batch(robot, loads))
+    jax_block(jc.solve_batch(robot, loads, workers=1))
     first = time.perf_counter() - t0
+    counts = sorted({1, jc.default_workers()})
     for size in sizes:
         loads = _stack_loads(pool[:size])
-        t0 = time.perf_counter()
-        sol = jc.solve_batch(robot, loads)
-        dt = time.perf_counter() - t0
-        steps = np.asarray(sol.num_steps)
-        cont = np.asarray(sol.num_continuation_steps)
-        row = {
-            "batch_size": size,
-            "solver": "auto (Broyden for rao2021)",
-            "time_s": dt,
-            "solves_per_s": size / dt,
-            "time_per_solve_ms": 1e3 * dt / size,
-            "fraction_converged": float(np.mean(sol.converged)),
-            "mean_iterations": float(steps.mean()),
-            "max_iterations": int(steps.max()),
-            "cases_needing_continuation": int(np.sum(cont > 0)),
-        }
-        if size == first_size:
-            row["first_call_s"] = first
-            row["compile_s"] = first - dt
-        log(f"  solve_batch {size:>6}: {row['solves_per_s']:8.1f} solves/s ({dt:.2f} s), converged "
-            f"{row['fraction_converged']:.4f}, iterations mean {row['mean_iterations']:.2f} / max "
-            f"{row['max_iterations']}, {row['cases_needing_continuation']} continued")
-        rows.append(row)
+        for workers in counts:
+            t0 = time.perf_counter()
+            sol = jc.solve_batch(robot, loads, workers=workers)
+            dt = time.perf_counter() - t0
+            steps = np.asarray(sol.num_steps)
+            cont = np.asarray(sol.num_continuation_steps)
+            row = {
+                "batch_size": size,
+                "workers": workers,
+                "solver": "auto (Broyden for rao2021)",
+                "time_s": dt,
+                "solves_per_s": size / dt,
+                "time_per_solve_ms": 1e3 * dt / size,
+                "fraction_converged": float(np.mean(sol.converged)),
+                "mean_iterations": float(steps.mean()),
+                "max_iterations": int(steps.max()),
+                "cases_needing_continuation": int(np.sum(cont > 0)),
+            }
+            if size == first_size and workers == 1:
+                row["first_call_s"] = first
+                row["compile_s"] = first - dt
+            log(f"  solve_batch {size:>6}, workers {workers}: {row['solves_per_s']:8.1f} solves/s "
+                f"({dt:.2f} s), converged {row['fraction_converged']:.4f}, iterations mean "
+                f"{row['mean_iterations']:.2f} / max {row['max_iterations']}, "
+                f"{row['cases_needing_continuation']} continued")
+            rows.append(row)
     return rows
 
 
@@ -711,7 +717,7 @@ def print_report(r):
                      f"{sb['num_converged']}/{sb['num_cases']}, its {sb['mean_newton_iterations']:.2f}, "
                      f"hard case {sb['hard_case']['time_ms']:.2f} ms"))
     for row in r.get("solve_batch") if isinstance(r.get("solve_batch"), list) else []:
-        rows.append((f"solve_batch {row['batch_size']:>5}",
+        rows.append((f"solve_batch {row['batch_size']:>5}, workers {row.get('workers', 1)}",
                      f"{row['solves_per_s']:.1f} solves/s, conv {row['fraction_converged']:.4f}, its mean "
                      f"{row['mean_iterations']:.2f}, {row['cases_needing_continuation']} continued"
                      + (f", compile {row['compile_s']:.1f} s" if "compile_s" in row else "")))

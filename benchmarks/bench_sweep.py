@@ -3,7 +3,10 @@
 Reports, in one process (float64, every local device):
 
 - compile time (the first chunk, solved and timed on its own before the sweep);
-- the sweep: wall time, solves per second, fraction converged, mean Newton iterations;
+- the sweep: wall time, solves per second, fraction converged, mean Newton iterations,
+  with the library's default number of chunks at once (`jc.default_workers()`, one per
+  CPU core; `--workers` to choose), and in the same process the first
+  `--reference-n` samples one chunk at a time (`workers=1`), for the ratio;
 - peak resident memory of the process (`ru_maxrss`) before and after the sweep: the
   sweep streams chunks to disk and keeps only the tip positions, so the peak must not
   grow with N (compare two values of N);
@@ -54,11 +57,14 @@ def main(argv=None) -> dict:
     p.add_argument("--chunk-size", type=int, default=None, help="default: jaxcontinuum.auto_chunk_size")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--baseline-cases", type=int, default=5)
+    p.add_argument("--workers", type=int, default=None, help="chunks at once (default: jc.default_workers())")
+    p.add_argument("--reference-n", type=int, default=10_240,
+                   help="samples swept again with workers=1, for the ratio (0: skip)")
     p.add_argument("--quick", action="store_true", help="512 solves, 2 baseline cases")
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = p.parse_args(argv)
     if args.quick:
-        args.n, args.baseline_cases = 512, 2
+        args.n, args.baseline_cases, args.reference_n = 512, 2, 512
 
     import jax
 
@@ -86,12 +92,23 @@ def main(argv=None) -> dict:
     steady_first = time.perf_counter() - t0
     rss_compiled = _rss_mb()
 
+    workers = jc.default_workers(devices) if args.workers is None else args.workers
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        res = jc.sweep(robot, loads, out=Path(tmp) / "sweep", chunk_size=chunk, keep=keep, progress=True)
+        res = jc.sweep(robot, loads, out=Path(tmp) / "sweep", chunk_size=chunk, keep=keep, progress=True,
+                       workers=workers)
         wall = time.perf_counter() - t0
     rss_end = _rss_mb()
     converged = res["result"] == 0
+    reference = None
+    m = min(args.reference_n, n)
+    if m > 0:
+        part = jax.tree_util.tree_map(lambda x: x[:m], loads)
+        t0 = time.perf_counter()
+        one = jc.sweep(robot, part, chunk_size=chunk, keep=keep, workers=1)
+        ref_wall = time.perf_counter() - t0
+        reference = {"n": m, "workers": 1, "wall_s": ref_wall, "solves_per_s": m / ref_wall,
+                     "same_tips": bool(np.array_equal(one["outputs"], res["outputs"]["outputs"][:m]))}
 
     # The SciPy baseline on the first few samples.
     sys.path.insert(0, str(HERE))
@@ -110,6 +127,7 @@ def main(argv=None) -> dict:
                     "load_average_start": load_start, "load_average_end": os.getloadavg()},
         "n": n,
         "chunk_size": chunk,
+        "workers": workers,
         "compile_s": compile_and_first - steady_first,
         "sweep_wall_s": wall,
         "solves_per_s": n / wall,
@@ -119,15 +137,20 @@ def main(argv=None) -> dict:
         "baseline": {"cases": args.baseline_cases, "per_solve_s": baseline_per_solve,
                      "solves_per_s": 1.0 / baseline_per_solve},
         "ratio_vs_baseline": (n / wall) * baseline_per_solve,
+        "one_worker_reference": reference,
     }
     print(
         f"rao2021 sweep: {n} solves in {wall:.1f} s = {n / wall:.0f} solves/s "
-        f"(chunk {chunk}, {len(devices)} device(s)), {100 * converged.mean():.2f} % converged, "
+        f"(chunk {chunk}, {len(devices)} device(s), {workers} worker(s)), {100 * converged.mean():.2f} % converged, "
         f"{report['mean_iterations']:.2f} iterations/solve; compile {report['compile_s']:.1f} s; "
         f"peak RSS {rss_compiled:.0f} MB after compile, {rss_end:.0f} MB after the sweep; "
         f"SciPy baseline {1.0 / baseline_per_solve:.2f} solves/s -> ratio {report['ratio_vs_baseline']:.0f}x; "
         f"load average {load_start[0]:.1f} at the start, {os.getloadavg()[0]:.1f} at the end"
     )
+    if reference is not None:
+        print(f"  the first {m} samples with workers=1: {reference['solves_per_s']:.0f} solves/s "
+              f"(the sweep's rate is {n / wall / reference['solves_per_s']:.2f}x that); "
+              f"same tips: {reference['same_tips']}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=1) + "\n")
     return report

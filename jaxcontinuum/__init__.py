@@ -28,7 +28,11 @@ from ._data import (
     select_samples as select_samples,
 )
 from ._jacobian import actuation_jacobian as actuation_jacobian
-from ._sweep import sample_tensions as sample_tensions, solve_batch as solve_batch
+from ._sweep import (
+    default_workers as default_workers,
+    sample_tensions as sample_tensions,
+    solve_batch as solve_batch,
+)
 from ._trajectory import optimise_trajectory as optimise_trajectory, TrajectoryResult as TrajectoryResult
 from .rod import RodLoads as RodLoads, TendonRobot as TendonRobot
 

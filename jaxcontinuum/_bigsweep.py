@@ -33,7 +33,9 @@ import jax.tree_util as jtu
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from ._sweep import _batch_size, DEFAULT_CHUNK, host_arrays, iter_solve
+from ._sweep import (
+    _batch_size, _check_workers, DEFAULT_CHUNK, default_workers, host_arrays, in_order, iter_solve,
+)
 
 _MANIFEST = "manifest.json"
 _FORMAT = "jaxcontinuum-sweep"
@@ -139,6 +141,7 @@ def sweep(
     keep: Callable | None = None,
     progress: bool | Callable[[int, int], None] = False,
     warm_start: bool = False,
+    workers: int | None = None,
 ):
     """Solve a model at every actuation of a batch, in bounded memory, on every local
     device, optionally streaming the results to a directory that a rerun resumes from.
@@ -163,6 +166,9 @@ def sweep(
       flattened row by row, use `chunk_size=cols`, and each sample starts from the
       sample beside it in the previous row. A resumed sweep reads the previous chunk's
       solutions from `out`.
+    - `workers`: chunks solved at once, each in a thread (default
+      `default_workers(devices)`: on CPU devices the cores per device, else 1); 1 with
+      `warm_start`. The results do not depend on it.
 
     **Returns:**
 
@@ -177,6 +183,7 @@ def sweep(
     if not devices:
         raise ValueError("sweep: no devices.")
     nd = len(devices)
+    workers = default_workers(devices) if workers is None else _check_workers(workers)
     phi = jtu.tree_map(np.asarray, phi)
     model = host_arrays(model)
     if chunk_size is None:
@@ -224,7 +231,8 @@ def sweep(
     done = total - sum(min(chunk_size, total - starts[k]) for k in todo)
     if report is not None and done:
         report(done, total)
-    for k in todo:
+
+    def solve_chunk(k):
         lo = starts[k]
         hi = min(lo + chunk_size, total)
         part = jtu.tree_map(lambda x: x[lo:hi], phi)
@@ -243,22 +251,29 @@ def sweep(
                 guesses[:m], use[:m] = value[:m], ok[:m]
             warm = (guesses, use)
         # One chunk through the two-pass solve, on all devices.
-        for _, _, sol in iter_solve(model, part, chunk_size, pad_to=chunk_size, place=shard, warm=warm):
-            if warm_start:
-                previous[k] = (np.asarray(sol.value), np.asarray(sol.result._value) == 0)
-            arrays = {
-                "start": np.asarray(lo),
-                "stop": np.asarray(hi),
-                "result": np.asarray(sol.result._value),
-                "residual": np.asarray(sol.residual),
-                "num_steps": np.asarray(sol.num_steps),
-                "value": np.asarray(sol.value),
-                **_flatten_outputs(keep(sol.outputs)),
-            }
-            if directory is not None:
-                _write_atomic_npz(directory / f"chunk_{k:06d}.npz", arrays)
-            else:
-                results.append((arrays, keep(sol.outputs)))
+        ((_, _, sol),) = iter_solve(
+            model, part, chunk_size, pad_to=chunk_size, place=shard, warm=warm, workers=1
+        )
+        return k, lo, hi, sol
+
+    # Chunks run `workers` at a time (each in a thread), except with `warm_start`,
+    # where a chunk starts from the one before.
+    for k, lo, hi, sol in in_order(solve_chunk, todo, 1 if warm_start else workers):
+        if warm_start:
+            previous[k] = (np.asarray(sol.value), np.asarray(sol.result._value) == 0)
+        arrays = {
+            "start": np.asarray(lo),
+            "stop": np.asarray(hi),
+            "result": np.asarray(sol.result._value),
+            "residual": np.asarray(sol.residual),
+            "num_steps": np.asarray(sol.num_steps),
+            "value": np.asarray(sol.value),
+            **_flatten_outputs(keep(sol.outputs)),
+        }
+        if directory is not None:
+            _write_atomic_npz(directory / f"chunk_{k:06d}.npz", arrays)
+        else:
+            results.append((arrays, keep(sol.outputs)))
         done += hi - lo
         if report is not None:
             report(done, total)

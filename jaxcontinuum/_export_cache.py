@@ -34,6 +34,7 @@ import os
 import pickle
 import sys
 import tempfile
+import threading
 import warnings
 from collections.abc import Callable
 from pathlib import Path
@@ -48,6 +49,7 @@ _SOURCE_HASH: str | None = None
 # Per process: loaded programs by key, and the keys that failed (not retried).
 _LOADED: dict[str, tuple[Any, Any]] = {}
 _FAILED: set[str] = set()
+_LOCK = threading.Lock()
 _WARNED = False
 _SUFFIX = ".jcx"
 # Entries kept (least recently used dropped first); one is ~0.6 MB for a rod chunk.
@@ -153,9 +155,10 @@ def call(fn: Callable, name: str, args, static: tuple = ()):
     if key in _FAILED:
         return None
     try:
-        if key not in _LOADED:
-            _LOADED[key] = _load(key) or _export(key, fn, arrays, mask, treedef, statics, static)
-        exported, out_skeleton = _LOADED[key]
+        with _LOCK:  # chunks solved in threads (`_sweep.in_order`) load or export once
+            if key not in _LOADED:
+                _LOADED[key] = _load(key) or _export(key, fn, arrays, mask, treedef, statics, static)
+            exported, out_skeleton = _LOADED[key]
         flat = exported.call(*arrays)
         return jtu.tree_unflatten(jtu.tree_structure(out_skeleton), list(flat))
     except Exception as e:

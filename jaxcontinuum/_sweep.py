@@ -12,7 +12,12 @@ up to a power of two (at least 8), so that a session solving batches of varying 
 sizes compiles a handful of shapes, not one per size.
 """
 
+import itertools
+import os
+import threading
+from collections import deque
 from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 
 import equinox as eqx
 import jax
@@ -193,6 +198,7 @@ def iter_solve(
     place: Callable[[PyTree], PyTree] | None = None,
     warm: tuple[np.ndarray, np.ndarray] | None = None,
     solver: str = "auto",
+    workers: int | None = None,
 ) -> Iterator[tuple[int, int, Solution]]:
     """Solve a batch of actuations chunk by chunk, yielding as each chunk finishes.
 
@@ -210,6 +216,9 @@ def iter_solve(
     - `solver`: `"auto"`, `"broyden"` or `"newton"` (see `batch_solver`), for the direct
       pass and the re-solve of its failures with load continuation; what Broyden's method
       leaves unconverged is solved once more by Newton's.
+    - `workers`: chunks solved at once, each in its own thread (default
+      `default_workers()`: one per CPU core on a CPU, 1 on accelerators); the results
+      do not depend on it, only the time.
 
     **Yields:**
 
@@ -222,6 +231,7 @@ def iter_solve(
     size = compiled_chunk_size(num, chunk_size) if pad_to is None else pad_to
     if size < min(num, chunk_size):
         raise ValueError(f"pad_to={pad_to} is smaller than the chunks ({min(num, chunk_size)}).")
+    workers = _check_workers(workers)
     place = (lambda x: x) if place is None else place
     # Failures of the direct pass are re-solved with continuation by the same method, and
     # what Broyden's method still leaves unconverged, by Newton's (see `DIRECT_STEPS`).
@@ -229,11 +239,18 @@ def iter_solve(
     model = host_arrays(model)
     # Slice and pad on the host: a device array would be copied once per chunk anyway.
     phi = jtu.tree_map(np.asarray, phi)
-    for start in range(0, num, size):
+
+    # What selects the compiled programs of a chunk, but for its size and method.
+    key = _program_key(
+        model, jtu.tree_map(lambda x: x[:1], phi), warm is None, getattr(place, "sharding", None),
+        _export_cache.enabled(),
+    )
+
+    def one_chunk(start):
         stop = min(start + size, num)
         pad = size - (stop - start)
 
-        def take(x, start=start, stop=stop, pad=pad):
+        def take(x):
             x = x[start:stop]
             if pad:
                 # Repeat the last real actuation: it is valid for the model (zeros might
@@ -243,9 +260,10 @@ def iter_solve(
 
         real = stop - start
         start_at = None if warm is None else place(tuple(take(np.asarray(w)) for w in warm))
-        chunk = jax.device_get(
-            _solve_chunk(model, place(jtu.tree_map(take, phi)), DIRECT_STEPS, 0, start_at, solver)
-        )
+        chunk = jax.device_get(_compile_once(
+            _extend(key, "direct", size, solver),
+            lambda: _solve_chunk(model, place(jtu.tree_map(take, phi)), DIRECT_STEPS, 0, start_at, solver),
+        ))
         chunk = jtu.tree_map(lambda x: np.array(x)[:real], chunk)
         for again_by in fallbacks:
             failed = np.nonzero(~np.asarray(chunk.converged))[0]
@@ -254,7 +272,12 @@ def iter_solve(
                 fill = np.concatenate([idx, np.repeat(idx[-1:], FALLBACK_CHUNK - idx.size)])
                 sub = jtu.tree_map(lambda x, fill=fill: x[start + fill], phi)
                 sub_warm = None if warm is None else place(tuple(np.asarray(w)[start + fill] for w in warm))
-                again = jax.device_get(_solve_chunk(model, place(sub), 32, 24, sub_warm, again_by))
+                again = jax.device_get(_compile_once(
+                    _extend(key, "again", FALLBACK_CHUNK, again_by),
+                    lambda sub=sub, sub_warm=sub_warm, again_by=again_by: _solve_chunk(
+                        model, place(sub), 32, 24, sub_warm, again_by
+                    ),
+                ))
                 spent = np.asarray(chunk.num_steps)[idx]
 
                 def merge(x, y, idx=idx):
@@ -264,7 +287,102 @@ def iter_solve(
                 chunk = jtu.tree_map(merge, chunk, again)
                 # Iterations count every pass.
                 chunk.num_steps[idx] += spent
-        yield start, stop, chunk
+        return start, stop, chunk
+
+    yield from in_order(one_chunk, range(0, num, size), workers)
+
+
+# Signatures of the programs this process has run through `_compile_once`.
+_COMPILED: set = set()
+_COMPILE_LOCK = threading.RLock()
+
+
+def _compile_once(key, call):
+    """`call()`; the first time `key` is seen in this process, under a lock.
+
+    The first call of a compiled function traces and compiles it, and threads calling
+    it together before that (`in_order`) would each compile it (a minute for a rod's
+    chunk). Under the lock the other threads wait for that one compilation, then reuse
+    it; calls of programs already compiled never wait. `key` None (not hashable): no
+    lock.
+    """
+    if key is not None and key not in _COMPILED:
+        with _COMPILE_LOCK:
+            if key not in _COMPILED:
+                out = call()
+                _COMPILED.add(key)
+                return out
+    return call()
+
+
+def _extend(key, *more):
+    return None if key is None else key + more
+
+
+def _program_key(*tree):
+    """A tuple that tells compiled programs apart: the pytree structure of `tree`, the
+    shapes and dtypes of its arrays and its other (static) leaves; None if a static leaf
+    is not hashable."""
+    leaves, treedef = jtu.tree_flatten(tree)
+    sig = tuple(
+        (np.shape(x), np.result_type(x).str) if eqx.is_array(x) else x for x in leaves
+    )
+    try:
+        hash((treedef, sig))
+    except TypeError:
+        return None
+    return treedef, sig
+
+
+def default_workers(devices=None) -> int:
+    """How many chunks `iter_solve`, `solve_batch` and `sweep` solve at once by default:
+    on CPU devices, the cores this process may use divided by the number of devices a
+    chunk is sharded over (XLA runs the small operations of one batched rod solve on one
+    core: a chunk of 256 rao2021 solves kept 1.05 of 2 cores busy); on accelerators, 1.
+    """
+    devices = jax.local_devices() if devices is None else list(devices)
+    if not devices or any(d.platform != "cpu" for d in devices):
+        return 1
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    return max(1, cores // len(devices))
+
+
+def _check_workers(workers):
+    if workers is None:
+        return default_workers()
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1 (or None for the default), got {workers!r}.")
+    return int(workers)
+
+
+def in_order(fn: Callable, items, workers: int) -> Iterator:
+    """`fn(item)` for every item, up to `workers` of them at once in threads, yielded in
+    the order of `items`.
+
+    XLA releases the interpreter lock while a program runs, so the threads run in
+    parallel; `_compile_once` keeps them from compiling one program twice. With
+    `workers` 1, each item starts only when the consumer asks for it (after it has used
+    the one before). If the consumer stops early, the calls already started finish first.
+    """
+    items = iter(items)
+    if workers <= 1:
+        for item in items:
+            yield fn(item)
+        return
+    with ThreadPoolExecutor(workers, thread_name_prefix="jaxcontinuum") as pool:
+        pending = deque(pool.submit(fn, item) for item in itertools.islice(items, workers))
+        while pending:
+            done = pending.popleft().result()
+            item = next(items, _NOTHING)
+            if item is not _NOTHING:
+                pending.append(pool.submit(fn, item))
+            yield done
+
+
+_NOTHING = object()
 
 
 def solve_batch(
@@ -273,6 +391,7 @@ def solve_batch(
     chunk_size: int = DEFAULT_CHUNK,
     progress: Callable[[int, int], None] | None = None,
     solver: str = "auto",
+    workers: int | None = None,
 ) -> Solution:
     """Solve a batch of actuations of one model with a single compiled, vmapped solve.
 
@@ -289,6 +408,9 @@ def solve_batch(
     - `solver`: `"auto"` (default), `"broyden"` or `"newton"` (see `batch_solver`); what
       Broyden's method leaves unconverged, even with load continuation, is re-solved by
       Newton's.
+    - `workers`: chunks solved at once, in threads (default `default_workers()`: one
+      per CPU core on a CPU, where one chunk keeps one core busy; 1 on accelerators).
+      The solutions do not depend on it.
 
     **Returns:**
 
@@ -300,7 +422,7 @@ def solve_batch(
     if total == 0:
         raise ValueError("solve_batch: the batch is empty.")
     chunks = []
-    for _, stop, sol in iter_solve(model, phi, chunk_size, solver=solver):
+    for _, stop, sol in iter_solve(model, phi, chunk_size, solver=solver, workers=workers):
         chunks.append(sol)
         if progress is not None:
             progress(stop, total)
@@ -343,4 +465,4 @@ def sample_tensions(robot, n: int, seed: int = 0) -> np.ndarray:
     return np.where(slack, 0.0, tensions)
 
 
-__all__ = ["compiled_chunk_size", "iter_solve", "sample_tensions", "solve_batch"]
+__all__ = ["compiled_chunk_size", "default_workers", "iter_solve", "sample_tensions", "solve_batch"]

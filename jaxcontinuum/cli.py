@@ -356,7 +356,7 @@ def _cmd_solve(args) -> int:
                 "compiles, which takes a while)...",
                 flush=True,
             )
-            sol = solve_batch(robot, phi, chunk_size=args.chunk_size)
+            sol = solve_batch(robot, phi, chunk_size=args.chunk_size, workers=args.workers)
             report = {k: np.asarray(v) for k, v in preset.report(robot, sol.outputs).items()}
             converged = np.asarray(sol.converged)
             jac = None
@@ -435,7 +435,7 @@ def _cmd_workspace(args) -> int:
         progress = _Progress(n)
         # Every chunk is split over all local devices (one on a plain CPU machine).
         place = _Sharded(jax.local_devices())
-        for lo, hi, sol in iter_solve(robot, phi, size, pad_to=size, place=place):
+        for lo, hi, sol in iter_solve(robot, phi, size, pad_to=size, place=place, workers=args.workers):
             tips[lo:hi] = preset.report(robot, sol.outputs)["tip_position"]
             converged[lo:hi] = np.asarray(sol.converged)
             residual[lo:hi] = sol.residual
@@ -886,6 +886,11 @@ def _parser() -> argparse.ArgumentParser:
         help="cases per compiled batch (default: %(default)s)",
     )
     p.add_argument(
+        "--workers", type=_positive_int, default=None, metavar="W",
+        help="batches solved at once, each in a thread (default: one per CPU core on a CPU, "
+        "1 on a GPU; the results do not depend on it)",
+    )
+    p.add_argument(
         "--jacobian", action="store_true",
         help="add each case's actuation Jacobian d tip_position / d actuation [m per unit] "
         "(implicit function theorem)",
@@ -910,6 +915,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", "-o", required=True, metavar="DIR", help="output directory (created if missing)")
     p.add_argument("--chunk-size", type=_positive_int, default=128, metavar="C",
                    help="solves per compiled batch, one progress line each (default: %(default)s)")
+    p.add_argument(
+        "--workers", type=_positive_int, default=None, metavar="W",
+        help="batches solved at once, each in a thread (default: one per CPU core on a CPU, "
+        "1 on a GPU; the results do not depend on it)",
+    )
     p.add_argument("--shapes", type=_positive_int, default=5, metavar="K",
                    help="robot shapes drawn in the picture (default: %(default)s)")
     p.set_defaults(run=_cmd_workspace)

@@ -233,6 +233,13 @@ def test_bench_sweep_quick(bench_runs):
     assert r["solves_per_s"] > 0 and r["ratio_vs_baseline"] > 1.0
     assert r["rss_mb"]["after_sweep"] >= r["rss_mb"]["after_compile"] > 0
     assert "solves/s" in stdout
+    # The default number of chunks at once, and the one-chunk-at-a-time reference of the
+    # same samples: the same tips, bit for bit.
+    import jaxcontinuum as jc
+
+    assert r["workers"] == jc.default_workers()
+    ref = r["one_worker_reference"]
+    assert ref["n"] == 512 and ref["workers"] == 1 and ref["same_tips"] is True
 
 
 @pytest.mark.slow

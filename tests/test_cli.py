@@ -131,6 +131,15 @@ def test_solve_rejects_negative_tension(tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cases.json"]  # no temp files
 
 
+@pytest.mark.parametrize("command", ["solve", "workspace"])
+def test_workers_must_be_a_positive_integer(tmp_path, capsys, command):
+    files = ["-i", str(tmp_path / "c.json"), "-o", str(tmp_path / "r.json")] if command == "solve" else [
+        "--out", str(tmp_path / "ws")]
+    assert main([command, ROBOT, *files, "--workers", "0"]) == 2
+    assert "--workers: expected a positive integer, got 0" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
+
+
 def test_solve_wrong_tensions_length(tmp_path, capsys):
     cases = _write_cases(tmp_path / "cases.json", [GOOD_CASES[0], {"tensions": [1.0, 2.0]}])
     out = tmp_path / "results.json"
@@ -185,7 +194,8 @@ def test_unknown_preset_lists_known_names(tmp_path, capsys):
 
 def test_workspace(tmp_path, robot, capsys):
     out = tmp_path / "ws"
-    rc = main(["workspace", ROBOT, "--samples", "8", "--seed", "3", "--out", str(out), "--chunk-size", "8"])
+    rc = main(["workspace", ROBOT, "--samples", "8", "--seed", "3", "--out", str(out), "--chunk-size", "8",
+               "--workers", "1"])
     assert rc == 0
     stdout = capsys.readouterr().out
     assert "8/8" in stdout and "ETA" in stdout and "converged" in stdout
@@ -225,6 +235,11 @@ def test_solve_batch_chunks_pad_and_keep_order(robot):
     assert tips.shape == (11, 3) and np.asarray(sol.converged).all()
     for i, k in enumerate(order):
         np.testing.assert_array_equal(tips[i], tips[order.index(k)])
+    # The two chunks ran at once in two threads (the default on this 2-core machine);
+    # one at a time they give the same solutions, bit for bit.
+    one = _sweep.solve_batch(robot, loads, chunk_size=8, workers=1)
+    np.testing.assert_array_equal(one.outputs.tip_position, tips)
+    np.testing.assert_array_equal(one.num_steps, sol.num_steps)
 
 
 def test_compiled_chunk_size():

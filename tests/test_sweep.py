@@ -146,3 +146,109 @@ def test_warm_start_along_a_grid(tmp_path):
     jc.sweep(MODEL, forces[:20], out=tmp_path / "cold", chunk_size=10)
     with pytest.raises(ValueError, match="warm_start"):
         jc.sweep(MODEL, forces[:20], out=tmp_path / "cold", chunk_size=10, warm_start=True)
+
+
+# ---- chunks in threads ---------------------------------------------------------------
+
+
+def test_workers_do_not_change_the_results(tmp_path):
+    calls = {}
+    sols = {}
+    for w in (1, 2, 3):
+        calls[w] = []
+        sols[w] = jc.solve_batch(MODEL, FORCES, chunk_size=8, workers=w,
+                                 progress=lambda d, t, w=w: calls[w].append(d))
+    for w in (2, 3):
+        np.testing.assert_array_equal(sols[w].value, sols[1].value)
+        np.testing.assert_array_equal(sols[w].num_steps, sols[1].num_steps)
+        assert calls[w] == calls[1] == list(range(8, 50, 8)) + [50]
+    _near_roots(sols[2].value)
+    one = jc.sweep(MODEL, FORCES, chunk_size=8, workers=1)
+    two = jc.sweep(MODEL, FORCES, out=tmp_path / "two", chunk_size=8, workers=2)
+    for key in ("value", "result", "num_steps", "residual"):
+        np.testing.assert_array_equal(two[key], one[key])
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2"])
+def test_bad_workers_are_refused(bad):
+    with pytest.raises(ValueError, match="workers"):
+        jc.solve_batch(MODEL, FORCES[:4], workers=bad)
+    with pytest.raises(ValueError, match="workers"):
+        jc.sweep(MODEL, FORCES[:4], workers=bad)
+
+
+def test_in_order_runs_items_together_and_yields_them_in_order():
+    import threading
+    import time
+
+    from jaxcontinuum._sweep import in_order
+
+    barrier = threading.Barrier(2, timeout=30)
+    log = []
+
+    def fn(i):
+        log.append(("start", i))
+        if i in (1, 2):
+            barrier.wait()  # only passes if items 1 and 2 run at the same time
+            time.sleep(0.2 if i == 1 else 0.0)  # 2 finishes first ...
+        log.append(("end", i))
+        return i
+
+    assert list(in_order(fn, range(4), workers=2)) == [0, 1, 2, 3]  # ... yielded after 1
+    assert log.index(("end", 2)) < log.index(("end", 1))
+    # One at a time: each item starts after the one before has ended.
+    log.clear()
+    assert list(in_order(fn, [0, 3], workers=1)) == [0, 3]
+    assert log == [("start", 0), ("end", 0), ("start", 3), ("end", 3)]
+    assert list(in_order(fn, [], workers=2)) == []
+
+    def fails(i):
+        if i == 2:
+            raise RuntimeError("item 2")
+        return i
+
+    with pytest.raises(RuntimeError, match="item 2"):
+        list(in_order(fails, range(5), workers=2))
+
+
+def test_a_program_compiles_once_when_threads_first_call_it_together():
+    import threading
+    import time
+
+    from jaxcontinuum._sweep import _compile_once, in_order
+
+    key = ("test", object())  # never seen before
+    log = []
+    lock = threading.Lock()
+    running = [0]
+
+    def call():
+        with lock:
+            running[0] += 1
+            log.append(("start", running[0]))
+        time.sleep(0.2)
+        with lock:
+            running[0] -= 1
+            log.append(("end", running[0]))
+        return "done"
+
+    # Four threads call the program at once: the first call holds the others back until
+    # it is done (it would compile the program); after that they run together.
+    assert list(in_order(lambda i: _compile_once(key, call), range(8), workers=4)) == ["done"] * 8
+    assert log[:2] == [("start", 1), ("end", 0)]
+    assert max(n for what, n in log if what == "start") > 1
+    assert _compile_once(None, lambda: 3) == 3  # unhashable programs: no lock
+
+
+def test_default_workers():
+    import jax
+
+    cores = len(os.sched_getaffinity(0))
+    assert jc.default_workers() == cores  # one CPU device here
+    cpu = jax.local_devices()[0]
+    assert jc.default_workers([cpu] * 2) == max(1, cores // 2)
+
+    class Accelerator:
+        platform = "gpu"
+
+    assert jc.default_workers([Accelerator()]) == 1
