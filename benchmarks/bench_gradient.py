@@ -12,7 +12,10 @@ In one process (float64, default JAX device), on bench_rod's typical cases:
 3. the same gradient on `jc.ForwardModeJacobian(robot)`, which hides the hook: the
    two-pass path (`optx.ImplicitAdjoint` for the solve, a second reverse pass for the
    outputs), as the baseline; and the largest relative difference between the two
-   gradients, case by case (the same derivative, in another order of operations).
+   gradients, case by case (the same derivative, in another order of operations);
+4. the parts of the one-pass gradient, each compiled and timed on its own at the
+   solutions (`gradient_parts`), for the cases whose solve iterated and for those whose
+   guess was already exact.
 
 Usage::
 
@@ -46,6 +49,40 @@ def _relative_difference(a, b) -> float:
     lb = jax.tree_util.tree_leaves(eqx.filter(b, eqx.is_inexact_array))
     scale = max(float(np.max(np.abs(np.asarray(y)))) for y in lb if np.size(y))
     return max(float(np.max(np.abs(np.asarray(x) - np.asarray(y)))) for x, y in zip(la, lb) if np.size(y)) / scale
+
+
+def gradient_parts(robot, cases, solutions, reps) -> dict:
+    """What one gradient is made of, each part compiled and timed on its own at every
+    case's solution `v` (medians over the cases whose solve iterated, and over those
+    whose guess was exact): one joint evaluation of residual and outputs (one
+    integration); the forward-mode `dw/dv` and `dp/dv` (6 tangents), which the implicit
+    function theorem needs at the solution; one reverse pass through the joint
+    evaluation w.r.t. every parameter (the adjoint's cotangent `lambda` set to ones)."""
+    import equinox as eqx
+    import jax
+    import jax.numpy as jnp
+    import bench_rod as br
+
+    def joint(r, v, loads):
+        w, out = r.residual_and_outputs(v, loads)
+        return w, out.tip_position
+
+    def adjoint_objective(r, v, loads):
+        w, p = joint(r, v, loads)  # one integration
+        return jnp.sum(p) - jnp.sum(w)
+
+    parts = {
+        "joint_evaluation": eqx.filter_jit(joint),
+        "forward_mode_J_and_P": eqx.filter_jit(lambda r, v, loads: jax.jacfwd(lambda v: joint(r, v, loads))(v)),
+        "reverse_pass": eqx.filter_jit(eqx.filter_grad(adjoint_objective)),
+    }
+    times = {name: [] for name in parts}
+    for name, fn in parts.items():
+        br._timed(fn, robot, solutions[0], br._loads(cases[0]))  # compile
+        for case, v in zip(cases, solutions):
+            loads = br._loads(case)
+            times[name].append(float(np.median([br._timed(fn, robot, v, loads)[1] for _ in range(max(reps, 3))])))
+    return times
 
 
 def main(argv=None) -> dict:
@@ -89,6 +126,22 @@ def main(argv=None) -> dict:
         info["ratio_to_single_solve"] = info["median_ms"] / solve_ms
         result[name] = info
         grads[name] = g
+    log("the parts of a gradient, each on its own...")
+    solutions = [jc.solve(robot, br._loads(c), guess=g).value for c, g in zip(cases, guesses)]
+    part_s = gradient_parts(robot, cases, solutions, reps)
+    kinds = {"iterated": [c["num_steps"] > 0 for c in single["per_case"]],
+             "exact_guess": [c["num_steps"] == 0 for c in single["per_case"]]}
+    result["parts_ms"] = {}
+    for kind, mask in kinds.items():
+        idx = [i for i, m in enumerate(mask) if m]
+        if idx:
+            med = lambda xs: float(1e3 * np.median([xs[i] for i in idx]))  # noqa: E731
+            result["parts_ms"][kind] = {
+                "num_cases": len(idx),
+                "solve": float(np.median([single["per_case"][i]["time_ms"] for i in idx])),
+                "gradient_one_pass": float(np.median([result["one_pass"]["per_case_ms"][i] for i in idx])),
+                **{name: med(xs) for name, xs in part_s.items()},
+            }
     diffs = [_relative_difference(a, b) for a, b in zip(grads["one_pass"], grads["two_pass"])]
     result["max_relative_difference"] = float(max(diffs))
     result["speedup_median"] = result["two_pass"]["median_ms"] / result["one_pass"]["median_ms"]
@@ -103,6 +156,11 @@ def main(argv=None) -> dict:
         ("gradient, two passes (baseline): median / p90", f"{two['median_ms']:.2f} / {two['p90_ms']:.2f} ms "
          f"= {two['ratio_to_single_solve']:.1f} x solve; compile {two['compile_s']:.0f} s"),
         ("speed-up of the median", f"{result['speedup_median']:.2f} x"),
+        *[(f"parts, solves {kind.replace('_', ' ')} ({p['num_cases']} cases)",
+           f"solve {p['solve']:.2f}, gradient {p['gradient_one_pass']:.2f} = {p['gradient_one_pass'] / p['solve']:.1f} x; "
+           f"joint evaluation {p['joint_evaluation']:.2f}, forward-mode J and P {p['forward_mode_J_and_P']:.2f}, "
+           f"reverse pass {p['reverse_pass']:.2f} ms")
+          for kind, p in result["parts_ms"].items()],
         ("largest relative difference of the gradients", f"{result['max_relative_difference']:.1e}"),
         ("load average start / end", f"{load_start[0]:.2f} / {result['load_end'][0]:.2f}"),
     ]

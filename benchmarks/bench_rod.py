@@ -537,6 +537,23 @@ def bench_gradient(robot, cases, reps, log):
     return info, grads
 
 
+def gradient_by_solve_kind(solves, gradient_ms) -> dict:
+    """Median solve and gradient times, and their ratio, separately for the cases whose
+    solve iterated (a tip force: Newton builds Jacobians) and those whose default guess
+    already met the tolerance (the solve is one residual and the outputs, while the
+    gradient still needs the Jacobian at the solution and a reverse pass)."""
+    out = {}
+    for kind, pick in (("iterated", lambda c: c["num_steps"] > 0), ("exact_guess", lambda c: c["num_steps"] == 0)):
+        idx = [i for i, c in enumerate(solves) if pick(c)]
+        if not idx:
+            continue
+        solve_ms = float(np.median([solves[i]["time_ms"] for i in idx]))
+        grad_ms = float(np.median([gradient_ms[i] for i in idx]))
+        out[kind] = {"num_cases": len(idx), "median_solve_ms": solve_ms, "median_gradient_ms": grad_ms,
+                     "ratio": grad_ms / solve_ms}
+    return out
+
+
 def jax_grad_in_baseline_params(g, robot) -> np.ndarray:
     """Map the JAX gradient (per segment E, G, radius, length, offsets) onto the baseline's
     parameters `FD_PARAMS` (one E with G = E / (2 (1 + nu)), one nu, one radius, the two
@@ -724,6 +741,10 @@ def print_report(r):
     if g.get("ok"):
         rows.append(("gradient median (%d params)" % g["num_parameters"],
                      f"{_fmt(g['median_ms'])} ms = {g['ratio_to_single_solve']:.2f} x solve"))
+        for kind, row in g.get("by_solve_kind", {}).items():
+            rows.append((f"  gradient, solves {kind.replace('_', ' ')} ({row['num_cases']})",
+                         f"{_fmt(row['median_gradient_ms'])} ms against {_fmt(row['median_solve_ms'])} ms: "
+                         f"{row['ratio']:.2f} x"))
     else:
         rows.append(("gradient", f"FAILED: {g.get('error', 'non-finite')}"))
     rows += [
@@ -900,6 +921,7 @@ def main(argv=None) -> dict:
         grad_info["ratio_to_single_solve"] = grad_info["median_ms"] / float(
             np.median([c["time_ms"] for c in per_case[:n_grad]])
         )
+        grad_info["by_solve_kind"] = gradient_by_solve_kind(per_case[:n_grad], grad_info["per_case_ms"])
     result["gradient"] = grad_info
 
     # 7. Baseline.
@@ -998,8 +1020,11 @@ def main(argv=None) -> dict:
     # 8. Published reference and targets.
     s = result["single"]
     all_conv = s["num_converged"] == s["num_cases"] and bool(hard_jax["converged"])
-    best = max(ran + (result["solve_batch"] if isinstance(result["solve_batch"], list) else []),
-               key=lambda row: row["solves_per_s"])
+    # Throughput is judged on batches of at least 256 of the typical mix (batches of 1 and
+    # 10 measure latency: one case without a tip force solves at its guess); a quick run
+    # has none, and falls back to what it ran.
+    rows = ran + (result["solve_batch"] if isinstance(result["solve_batch"], list) else [])
+    best = max([row for row in rows if row["batch_size"] >= 256] or rows, key=lambda row: row["solves_per_s"])
     ratio = grad_info.get("ratio_to_single_solve")
     result["published_reference"] = {
         **PUBLISHED,
@@ -1018,8 +1043,9 @@ def main(argv=None) -> dict:
         },
         "batched_ge_2000_per_s": {
             "met": best["solves_per_s"] >= TARGETS["batched_solves_per_s_min"],
-            "detail": f"best {best['solves_per_s']:.1f} solves/s at batch {best['batch_size']} vs "
-                      f"{TARGETS['batched_solves_per_s_min']:.0f}",
+            "detail": f"best {best['solves_per_s']:.1f} solves/s at batch {best['batch_size']}"
+                      + (f" ({best['workers']} workers)" if "workers" in best else "")
+                      + f" vs {TARGETS['batched_solves_per_s_min']:.0f}",
         },
         "gradient_le_3x_solve": {
             "met": ratio is not None and ratio <= TARGETS["gradient_over_solve_max"],

@@ -363,7 +363,8 @@ def in_order(fn: Callable, items, workers: int) -> Iterator:
     the order of `items`.
 
     XLA releases the interpreter lock while a program runs, so the threads run in
-    parallel; `_compile_once` keeps them from compiling one program twice. With
+    parallel; `_compile_once` keeps them from compiling one program twice. At most
+    `2 * workers` items are started and not yet yielded (memory stays bounded). With
     `workers` 1, each item starts only when the consumer asks for it (after it has used
     the one before). If the consumer stops early, the calls already started finish first.
     """
@@ -373,7 +374,9 @@ def in_order(fn: Callable, items, workers: int) -> Iterator:
             yield fn(item)
         return
     with ThreadPoolExecutor(workers, thread_name_prefix="jaxcontinuum") as pool:
-        pending = deque(pool.submit(fn, item) for item in itertools.islice(items, workers))
+        # Twice as many items queued as threads: a thread that finishes early takes the
+        # next item instead of waiting for a slow item ahead of it to be yielded.
+        pending = deque(pool.submit(fn, item) for item in itertools.islice(items, 2 * workers))
         while pending:
             done = pending.popleft().result()
             item = next(items, _NOTHING)

@@ -138,6 +138,12 @@ def test_bench_rod_quick(bench_runs):
     grad = data["gradient"]
     assert grad["ok"] and grad["all_finite"], grad
     assert grad["ratio_to_single_solve"] > 0
+    # The ratio split by whether the solve iterated: every differentiated case in one.
+    kinds = grad["by_solve_kind"]
+    assert set(kinds) <= {"iterated", "exact_guess"} and kinds
+    assert sum(row["num_cases"] for row in kinds.values()) == grad["num_cases"]
+    for row in kinds.values():
+        assert row["ratio"] == pytest.approx(row["median_gradient_ms"] / row["median_solve_ms"])
 
     base = data["baseline"]
     assert base["num_cases"] == single["num_cases"]
@@ -223,6 +229,12 @@ def test_bench_gradient_quick(bench_runs):
         assert r[name]["ok"] and r[name]["num_parameters"] == 69 and r[name]["median_ms"] > 0
     assert r["max_relative_difference"] < 1e-7
     assert "speed-up of the median" in stdout
+    # The parts of the gradient, split by whether the solve iterated.
+    parts = r["parts_ms"]
+    assert set(parts) <= {"iterated", "exact_guess"} and sum(p["num_cases"] for p in parts.values()) == 2
+    for p in parts.values():
+        for key in ("solve", "gradient_one_pass", "joint_evaluation", "forward_mode_J_and_P", "reverse_pass"):
+            assert p[key] > 0
 
 
 @pytest.mark.slow
