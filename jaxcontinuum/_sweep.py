@@ -10,6 +10,10 @@ cores, against some 50 ms per solve), so every chunk is given the *same* shape: 
 one is padded and the padding dropped afterwards. Batches smaller than a chunk are padded
 up to a power of two (at least 8), so that a session solving batches of varying small
 sizes compiles a handful of shapes, not one per size.
+
+On a CPU, one chunk keeps one core busy, so `default_workers()` chunks (one per core) are
+solved at once, in threads (`in_order`); a batch of at most that many chunks is split
+into that many (`compiled_chunk_size`).
 """
 
 import itertools
@@ -179,13 +183,16 @@ def _batch_size(phi) -> int:
     return size
 
 
-def compiled_chunk_size(num: int, chunk_size: int) -> int:
-    """The batch shape `solve_batch` compiles for `num` actuations and `chunk_size`:
-    `chunk_size` itself for large batches, else the next power of two >= `num` (at least
-    8, at most `chunk_size`)."""
+def compiled_chunk_size(num: int, chunk_size: int, workers: int = 1) -> int:
+    """The batch shape `solve_batch` compiles for `num` actuations, `chunk_size` and
+    `workers` chunks at once: `chunk_size` itself for large batches, else the next power
+    of two >= `num / workers` (at least 8, at most `chunk_size`), so that a batch of at
+    most `workers` chunks is still split over the workers (256 rao2021 cases on 2 cores:
+    two chunks of 128 at once instead of one of 256 on one core)."""
     if chunk_size < 1:
         raise ValueError(f"chunk_size must be >= 1, got {chunk_size}.")
-    bucket = max(8, 1 << max(num - 1, 0).bit_length())
+    share = -(-num // max(int(workers), 1))
+    bucket = max(8, 1 << max(share - 1, 0).bit_length())
     return min(chunk_size, bucket)
 
 
@@ -228,10 +235,10 @@ def iter_solve(
     kilobytes per solve).
     """
     num = _batch_size(phi)
-    size = compiled_chunk_size(num, chunk_size) if pad_to is None else pad_to
-    if size < min(num, chunk_size):
-        raise ValueError(f"pad_to={pad_to} is smaller than the chunks ({min(num, chunk_size)}).")
     workers = _check_workers(workers)
+    size = compiled_chunk_size(num, chunk_size, workers) if pad_to is None else pad_to
+    if pad_to is not None and pad_to < min(num, chunk_size):
+        raise ValueError(f"pad_to={pad_to} is smaller than the chunks ({min(num, chunk_size)}).")
     place = (lambda x: x) if place is None else place
     # Failures of the direct pass are re-solved with continuation by the same method, and
     # what Broyden's method still leaves unconverged, by Newton's (see `DIRECT_STEPS`).

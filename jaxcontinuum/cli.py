@@ -29,7 +29,7 @@ import numpy as np
 from . import __version__, _export_cache, presets
 from ._bigsweep import _Sharded
 from ._equilibrium import solve
-from ._sweep import compiled_chunk_size, host_arrays, iter_solve, solve_batch
+from ._sweep import _check_workers, compiled_chunk_size, host_arrays, iter_solve, solve_batch
 from .io import load_robot
 
 _PROG = "jaxcontinuum"
@@ -350,7 +350,7 @@ def _cmd_solve(args) -> int:
     with _AtomicFile(args.output) as out:
         results = []
         if num:
-            size = compiled_chunk_size(num, args.chunk_size)
+            size = compiled_chunk_size(num, args.chunk_size, _check_workers(args.workers))
             print(
                 f"Solving {num} case(s) of {label} (batches of {size}; the first "
                 "compiles, which takes a while)...",
@@ -424,7 +424,7 @@ def _cmd_workspace(args) -> int:
     candidates = np.unique(np.linspace(0, n - 1, min(n, 4 * args.shapes)).round().astype(int))
     shapes = {}
 
-    size = compiled_chunk_size(n, args.chunk_size)
+    size = compiled_chunk_size(n, args.chunk_size, _check_workers(args.workers))
     print(
         f"Sampling {n} actuations of {label} (seed {args.seed}; {preset.sample_help}), "
         f"batches of {size}; the first batch compiles, which takes a while.",

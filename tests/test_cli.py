@@ -249,6 +249,13 @@ def test_compiled_chunk_size():
     assert _sweep.compiled_chunk_size(1000, 1024) == 1024
     assert _sweep.compiled_chunk_size(5000, 128) == 128
     assert _sweep.compiled_chunk_size(3, 2) == 2
+    # With workers, a batch of at most `workers` chunks is split over them.
+    assert _sweep.compiled_chunk_size(256, 256, 2) == 128
+    assert _sweep.compiled_chunk_size(200, 256, 2) == 128
+    assert _sweep.compiled_chunk_size(257, 256, 2) == 256
+    assert _sweep.compiled_chunk_size(1000, 256, 2) == 256
+    assert _sweep.compiled_chunk_size(11, 8, 2) == 8
+    assert _sweep.compiled_chunk_size(12, 1024, 3) == 8  # never below 8
 
 
 # ---- presets, help, console script ---------------------------------------------------

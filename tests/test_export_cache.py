@@ -84,9 +84,11 @@ def jax_leaves(tree):
 
 
 def test_shape_and_budget_are_part_of_the_key(cache):
-    jc.solve_batch(MODEL, FORCES, chunk_size=8, solver=NEWTON)
+    # One chunk at a time, so that the chunk shape is `chunk_size` (with two workers a
+    # batch this small is split over both; see `compiled_chunk_size`).
+    jc.solve_batch(MODEL, FORCES, chunk_size=8, solver=NEWTON, workers=1)
     assert len(_entries(cache)) == 1
-    jc.solve_batch(MODEL, FORCES, chunk_size=16, solver=NEWTON)  # another chunk shape
+    jc.solve_batch(MODEL, FORCES, chunk_size=16, solver=NEWTON, workers=1)  # another chunk shape
     assert len(_entries(cache)) == 2
     from jaxcontinuum._sweep import _solve_chunk
 
@@ -129,7 +131,7 @@ def test_unpicklable_static_field_falls_back_to_jit(cache):
 def test_too_many_entries_are_pruned(cache, monkeypatch):
     monkeypatch.setattr(_export_cache, "MAX_ENTRIES", 2)
     for size in (8, 16, 32):
-        jc.solve_batch(MODEL, np.tile(FORCES, (3, 1)), chunk_size=size)
+        jc.solve_batch(MODEL, np.tile(FORCES, (3, 1)), chunk_size=size, workers=1)
     assert len(_entries(cache)) == 2
 
 
