@@ -451,9 +451,16 @@ def bench_solve_batch(robot, pool, sizes, log):
     jax_block(jc.solve_batch(robot, loads, workers=1))
     first = time.perf_counter() - t0
     counts = sorted({1, jc.default_workers()})
+    compiled = {jc.compiled_chunk_size(first_size, 256, 1)}
     for size in sizes:
         loads = _stack_loads(pool[:size])
         for workers in counts:
+            shape = jc.compiled_chunk_size(size, 256, workers)
+            if shape not in compiled:
+                # A batch of at most `workers` chunks is split into smaller ones: another
+                # compiled shape, compiled here, outside the timed call.
+                jax_block(jc.solve_batch(robot, loads, workers=workers))
+                compiled.add(shape)
             t0 = time.perf_counter()
             sol = jc.solve_batch(robot, loads, workers=workers)
             dt = time.perf_counter() - t0
