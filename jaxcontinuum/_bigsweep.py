@@ -153,7 +153,8 @@ def sweep(
       are fine, and cheapest: chunks are sliced on the host).
     - `out`: a directory to stream chunks to (created if missing). With `out`, a rerun
       of the same sweep skips the chunks already there.
-    - `chunk_size`: solves per compiled call (default `auto_chunk_size`); rounded up to a
+    - `chunk_size`: solves per compiled call (default `auto_chunk_size`, with the
+      available memory shared by the `workers` chunks solved at once); rounded up to a
       multiple of the number of devices.
     - `devices`: the devices to shard each chunk over (default `jax.local_devices()`).
     - `keep`: `keep(outputs) -> pytree` of the (batched) outputs to keep, e.g.
@@ -186,8 +187,14 @@ def sweep(
     workers = default_workers(devices) if workers is None else _check_workers(workers)
     phi = jtu.tree_map(np.asarray, phi)
     model = host_arrays(model)
+    if warm_start:
+        workers = 1  # each chunk starts from the one before
     if chunk_size is None:
-        chunk_size = auto_chunk_size(model, jtu.tree_map(lambda x: x[0], phi), nd)
+        # The chunks solved at once share the memory.
+        memory = _available_memory()
+        chunk_size = auto_chunk_size(
+            model, jtu.tree_map(lambda x: x[0], phi), nd, memory=None if memory is None else memory // workers
+        )
     if chunk_size < 1:
         raise ValueError(f"sweep: chunk_size must be >= 1, got {chunk_size}.")
     chunk_size = -(-chunk_size // nd) * nd
@@ -258,7 +265,7 @@ def sweep(
 
     # Chunks run `workers` at a time (each in a thread), except with `warm_start`,
     # where a chunk starts from the one before.
-    for k, lo, hi, sol in in_order(solve_chunk, todo, 1 if warm_start else workers):
+    for k, lo, hi, sol in in_order(solve_chunk, todo, workers):
         if warm_start:
             previous[k] = (np.asarray(sol.value), np.asarray(sol.result._value) == 0)
         arrays = {

@@ -155,10 +155,15 @@ def call(fn: Callable, name: str, args, static: tuple = ()):
     if key in _FAILED:
         return None
     try:
-        with _LOCK:  # chunks solved in threads (`_sweep.in_order`) load or export once
-            if key not in _LOADED:
-                _LOADED[key] = _load(key) or _export(key, fn, arrays, mask, treedef, statics, static)
-            exported, out_skeleton = _LOADED[key]
+        entry = _LOADED.get(key)
+        if entry is None:
+            # Chunks solved in threads (`_sweep.in_order`) load or export an entry once;
+            # calls of entries already loaded do not wait for the lock.
+            with _LOCK:
+                if key not in _LOADED:
+                    _LOADED[key] = _load(key) or _export(key, fn, arrays, mask, treedef, statics, static)
+                entry = _LOADED[key]
+        exported, out_skeleton = entry
         flat = exported.call(*arrays)
         return jtu.tree_unflatten(jtu.tree_structure(out_skeleton), list(flat))
     except Exception as e:

@@ -252,3 +252,21 @@ def test_default_workers():
         platform = "gpu"
 
     assert jc.default_workers([Accelerator()]) == 1
+
+
+def test_default_chunks_share_the_memory_between_workers(tmp_path, monkeypatch):
+    from jaxcontinuum import _bigsweep
+
+    memory = 200_000  # bytes: small enough to bound the chunk below 256
+    monkeypatch.setattr(_bigsweep, "_available_memory", lambda: memory)
+    one = FORCES[0]
+    full, half = (jc.auto_chunk_size(MODEL, one, memory=m) for m in (memory, memory // 2))
+    assert full > half > 1
+    for workers, expected in ((1, full), (2, half)):
+        out = tmp_path / f"w{workers}"
+        res = jc.sweep(MODEL, FORCES, out=out, workers=workers)
+        assert json.loads((out / "manifest.json").read_text())["chunk_size"] == expected
+        _near_roots(res["value"])
+    # warm_start solves one chunk at a time: the whole memory for it.
+    jc.sweep(MODEL, FORCES, out=tmp_path / "warm", workers=2, warm_start=True)
+    assert json.loads((tmp_path / "warm" / "manifest.json").read_text())["chunk_size"] == full
