@@ -439,7 +439,7 @@ def bench_solve_batch(robot, pool, sizes, log):
     (one compiled shape), a direct pass by Broyden's method (`solver="auto"` for a model
     without a Jacobian hook) and a re-solve of its failures with continuation in chunks
     of 8 (a second program), one chunk at a time (`workers=1`) and with the default
-    number of chunks at once (`jc.default_workers()`, one per CPU core), alternating in
+    number of chunks at once (`jc.cpu_workers()`, one per CPU core), alternating in
     this process. A first call on the largest batch compiles both programs (timed as
     the compile, minus its solving time at the steady rate)."""
     import jaxcontinuum as jc
@@ -450,7 +450,7 @@ def bench_solve_batch(robot, pool, sizes, log):
     t0 = time.perf_counter()
     jax_block(jc.solve_batch(robot, loads, workers=1))
     first = time.perf_counter() - t0
-    counts = sorted({1, jc.default_workers()})
+    counts = sorted({1, jc.cpu_workers()})
     compiled = {jc.compiled_chunk_size(first_size, 256, 1)}
     for size in sizes:
         loads = _stack_loads(pool[:size])

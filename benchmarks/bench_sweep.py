@@ -4,8 +4,8 @@ Reports, in one process (float64, every local device):
 
 - compile time (the first chunk, solved and timed on its own before the sweep);
 - the sweep: wall time, solves per second, fraction converged, mean Newton iterations,
-  with the library's default number of chunks at once (`jc.default_workers()`, one per
-  CPU core; `--workers` to choose), and in the same process the first
+  with one chunk per CPU core at once (`workers=jc.cpu_workers()`; `--workers` to
+  choose), and in the same process the first
   `--reference-n` samples one chunk at a time (`workers=1`), for the ratio;
 - peak resident memory of the process (`ru_maxrss`) before and after the sweep: the
   sweep streams chunks to disk and keeps only the tip positions, so the peak must not
@@ -57,7 +57,7 @@ def main(argv=None) -> dict:
     p.add_argument("--chunk-size", type=int, default=None, help="default: jaxcontinuum.auto_chunk_size")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--baseline-cases", type=int, default=5)
-    p.add_argument("--workers", type=int, default=None, help="chunks at once (default: jc.default_workers())")
+    p.add_argument("--workers", type=int, default=None, help="chunks at once (default: jc.cpu_workers())")
     p.add_argument("--reference-n", type=int, default=10_240,
                    help="samples swept again with workers=1, for the ratio (0: skip)")
     p.add_argument("--quick", action="store_true", help="512 solves, 2 baseline cases")
@@ -92,7 +92,7 @@ def main(argv=None) -> dict:
     steady_first = time.perf_counter() - t0
     rss_compiled = _rss_mb()
 
-    workers = jc.default_workers(devices) if args.workers is None else args.workers
+    workers = jc.cpu_workers(devices) if args.workers is None else args.workers
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         res = jc.sweep(robot, loads, out=Path(tmp) / "sweep", chunk_size=chunk, keep=keep, progress=True,

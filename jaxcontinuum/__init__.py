@@ -30,7 +30,7 @@ from ._data import (
 from ._jacobian import actuation_jacobian as actuation_jacobian
 from ._sweep import (
     compiled_chunk_size as compiled_chunk_size,
-    default_workers as default_workers,
+    cpu_workers as cpu_workers,
     sample_tensions as sample_tensions,
     solve_batch as solve_batch,
 )

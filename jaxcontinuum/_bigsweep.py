@@ -34,7 +34,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ._sweep import (
-    _batch_size, _check_workers, DEFAULT_CHUNK, default_workers, host_arrays, in_order, iter_solve,
+    _batch_size, _check_workers, DEFAULT_CHUNK, host_arrays, in_order, iter_solve,
 )
 
 _MANIFEST = "manifest.json"
@@ -167,9 +167,9 @@ def sweep(
       flattened row by row, use `chunk_size=cols`, and each sample starts from the
       sample beside it in the previous row. A resumed sweep reads the previous chunk's
       solutions from `out`.
-    - `workers`: chunks solved at once, each in a thread (default
-      `default_workers(devices)`: on CPU devices the cores per device, else 1); 1 with
-      `warm_start`. The results do not depend on it.
+    - `workers`: chunks solved at once, each in a thread (default 1;
+      `cpu_workers(devices)` keeps every CPU core busy); 1 with `warm_start`. The
+      results do not depend on it. Opt-in, see `iter_solve`.
 
     **Returns:**
 
@@ -184,7 +184,7 @@ def sweep(
     if not devices:
         raise ValueError("sweep: no devices.")
     nd = len(devices)
-    workers = default_workers(devices) if workers is None else _check_workers(workers)
+    workers = _check_workers(workers)
     phi = jtu.tree_map(np.asarray, phi)
     model = host_arrays(model)
     if warm_start:

@@ -11,9 +11,11 @@ one is padded and the padding dropped afterwards. Batches smaller than a chunk a
 up to a power of two (at least 8), so that a session solving batches of varying small
 sizes compiles a handful of shapes, not one per size.
 
-On a CPU, one chunk keeps one core busy, so `default_workers()` chunks (one per core) are
-solved at once, in threads (`in_order`); a batch of at most that many chunks is split
-into that many (`compiled_chunk_size`).
+On a CPU, one chunk keeps one core busy; `workers=cpu_workers()` solves one chunk per
+core at once, in threads (`in_order`), and a batch of at most that many chunks is split
+into that many (`compiled_chunk_size`). It is not the default: two executions at once
+deadlocked inside XLA's CPU runtime on the snake model (both threads waiting in
+`BlockUntilReady`, seen once in a notebook run), though never in the rod's runs.
 """
 
 import itertools
@@ -223,9 +225,11 @@ def iter_solve(
     - `solver`: `"auto"`, `"broyden"` or `"newton"` (see `batch_solver`), for the direct
       pass and the re-solve of its failures with load continuation; what Broyden's method
       leaves unconverged is solved once more by Newton's.
-    - `workers`: chunks solved at once, each in its own thread (default
-      `default_workers()`: one per CPU core on a CPU, 1 on accelerators); the results
-      do not depend on it, only the time.
+    - `workers`: chunks solved at once, each in its own thread (default 1;
+      `cpu_workers()` is one per CPU core). The results do not depend on it, only the
+      time. Opt-in: two executions at once deadlocked inside XLA's CPU runtime on the
+      snake model once (see the module docstring); the rod ran correctly in every test
+      and benchmark.
 
     **Yields:**
 
@@ -341,11 +345,12 @@ def _program_key(*tree):
     return treedef, sig
 
 
-def default_workers(devices=None) -> int:
-    """How many chunks `iter_solve`, `solve_batch` and `sweep` solve at once by default:
-    on CPU devices, the cores this process may use divided by the number of devices a
-    chunk is sharded over (XLA runs the small operations of one batched rod solve on one
-    core: a chunk of 256 rao2021 solves kept 1.05 of 2 cores busy); on accelerators, 1.
+def cpu_workers(devices=None) -> int:
+    """The number of chunks to solve at once (`workers=` of `iter_solve`, `solve_batch`
+    and `sweep`) that keeps every CPU core busy: on CPU devices, the cores this process
+    may use divided by the number of devices a chunk is sharded over (XLA runs the small
+    operations of one batched rod solve on one core: a chunk of 256 rao2021 solves kept
+    1.05 of 2 cores busy); on accelerators, 1.
     """
     devices = jax.local_devices() if devices is None else list(devices)
     if not devices or any(d.platform != "cpu" for d in devices):
@@ -359,7 +364,7 @@ def default_workers(devices=None) -> int:
 
 def _check_workers(workers):
     if workers is None:
-        return default_workers()
+        return 1
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         raise ValueError(f"workers must be an integer >= 1 (or None for the default), got {workers!r}.")
     return int(workers)
@@ -418,9 +423,9 @@ def solve_batch(
     - `solver`: `"auto"` (default), `"broyden"` or `"newton"` (see `batch_solver`); what
       Broyden's method leaves unconverged, even with load continuation, is re-solved by
       Newton's.
-    - `workers`: chunks solved at once, in threads (default `default_workers()`: one
-      per CPU core on a CPU, where one chunk keeps one core busy; 1 on accelerators).
-      The solutions do not depend on it.
+    - `workers`: chunks solved at once, in threads (default 1; `cpu_workers()` is one
+      per CPU core, where one chunk keeps one core busy). The solutions do not depend on
+      it. Opt-in, see `iter_solve`.
 
     **Returns:**
 
@@ -475,4 +480,4 @@ def sample_tensions(robot, n: int, seed: int = 0) -> np.ndarray:
     return np.where(slack, 0.0, tensions)
 
 
-__all__ = ["compiled_chunk_size", "default_workers", "iter_solve", "sample_tensions", "solve_batch"]
+__all__ = ["compiled_chunk_size", "cpu_workers", "iter_solve", "sample_tensions", "solve_batch"]

@@ -887,8 +887,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--workers", type=_positive_int, default=None, metavar="W",
-        help="batches solved at once, each in a thread (default: one per CPU core on a CPU, "
-        "1 on a GPU; the results do not depend on it)",
+        help="batches solved at once, each in a thread (default: 1; 2 uses both cores of a "
+        "2-core CPU; the results do not depend on it; experimental: XLA deadlocked once with "
+        "2 on the snake model)",
     )
     p.add_argument(
         "--jacobian", action="store_true",
@@ -917,8 +918,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="solves per compiled batch, one progress line each (default: %(default)s)")
     p.add_argument(
         "--workers", type=_positive_int, default=None, metavar="W",
-        help="batches solved at once, each in a thread (default: one per CPU core on a CPU, "
-        "1 on a GPU; the results do not depend on it)",
+        help="batches solved at once, each in a thread (default: 1; 2 uses both cores of a "
+        "2-core CPU; the results do not depend on it; experimental: XLA deadlocked once with "
+        "2 on the snake model)",
     )
     p.add_argument("--shapes", type=_positive_int, default=5, metavar="K",
                    help="robot shapes drawn in the picture (default: %(default)s)")

@@ -249,7 +249,7 @@ def test_bench_sweep_quick(bench_runs):
     # same samples: the same tips, bit for bit.
     import jaxcontinuum as jc
 
-    assert r["workers"] == jc.default_workers()
+    assert r["workers"] == jc.cpu_workers()
     ref = r["one_worker_reference"]
     assert ref["n"] == 512 and ref["workers"] == 1 and ref["same_tips"] is True
 

@@ -229,15 +229,15 @@ def test_solve_batch_chunks_pad_and_keep_order(robot):
     cases = [GOOD_CASES[k] for k in order]
     loads = jax.tree_util.tree_map(lambda *x: np.stack(x), *(_loads(c) for c in cases))
     calls = []
-    sol = _sweep.solve_batch(robot, loads, chunk_size=8, progress=lambda d, t: calls.append((d, t)))
+    sol = _sweep.solve_batch(robot, loads, chunk_size=8, workers=2, progress=lambda d, t: calls.append((d, t)))
     assert calls == [(8, 11), (11, 11)]
     tips = sol.outputs.tip_position
     assert tips.shape == (11, 3) and np.asarray(sol.converged).all()
     for i, k in enumerate(order):
         np.testing.assert_array_equal(tips[i], tips[order.index(k)])
-    # The two chunks ran at once in two threads (the default on this 2-core machine);
-    # one at a time they give the same solutions, bit for bit.
-    one = _sweep.solve_batch(robot, loads, chunk_size=8, workers=1)
+    # The two chunks ran at once in two threads; one at a time (the default) they give
+    # the same solutions, bit for bit.
+    one = _sweep.solve_batch(robot, loads, chunk_size=8)
     np.testing.assert_array_equal(one.outputs.tip_position, tips)
     np.testing.assert_array_equal(one.num_steps, sol.num_steps)
 

@@ -240,18 +240,21 @@ def test_a_program_compiles_once_when_threads_first_call_it_together():
     assert _compile_once(None, lambda: 3) == 3  # unhashable programs: no lock
 
 
-def test_default_workers():
+def test_cpu_workers():
     import jax
 
     cores = len(os.sched_getaffinity(0))
-    assert jc.default_workers() == cores  # one CPU device here
+    assert jc.cpu_workers() == cores  # one CPU device here
     cpu = jax.local_devices()[0]
-    assert jc.default_workers([cpu] * 2) == max(1, cores // 2)
+    assert jc.cpu_workers([cpu] * 2) == max(1, cores // 2)
 
     class Accelerator:
         platform = "gpu"
 
-    assert jc.default_workers([Accelerator()]) == 1
+    assert jc.cpu_workers([Accelerator()]) == 1
+    from jaxcontinuum._sweep import _check_workers
+
+    assert _check_workers(None) == 1  # threads are opt-in
 
 
 def test_default_chunks_share_the_memory_between_workers(tmp_path, monkeypatch):
