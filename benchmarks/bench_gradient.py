@@ -129,19 +129,15 @@ def main(argv=None) -> dict:
     log("the parts of a gradient, each on its own...")
     solutions = [jc.solve(robot, br._loads(c), guess=g).value for c, g in zip(cases, guesses)]
     part_s = gradient_parts(robot, cases, solutions, reps)
-    kinds = {"iterated": [c["num_steps"] > 0 for c in single["per_case"]],
-             "exact_guess": [c["num_steps"] == 0 for c in single["per_case"]]}
     result["parts_ms"] = {}
-    for kind, mask in kinds.items():
-        idx = [i for i, m in enumerate(mask) if m]
-        if idx:
-            med = lambda xs: float(1e3 * np.median([xs[i] for i in idx]))  # noqa: E731
-            result["parts_ms"][kind] = {
-                "num_cases": len(idx),
-                "solve": float(np.median([single["per_case"][i]["time_ms"] for i in idx])),
-                "gradient_one_pass": float(np.median([result["one_pass"]["per_case_ms"][i] for i in idx])),
-                **{name: med(xs) for name, xs in part_s.items()},
-            }
+    for kind, idx in br.solve_kinds(single["per_case"]).items():
+        med = lambda xs: float(np.median([xs[i] for i in idx]))  # noqa: E731
+        result["parts_ms"][kind] = {
+            "num_cases": len(idx),
+            "solve": med([c["time_ms"] for c in single["per_case"]]),
+            "gradient_one_pass": med(result["one_pass"]["per_case_ms"]),
+            **{name: 1e3 * med(xs) for name, xs in part_s.items()},
+        }
     diffs = [_relative_difference(a, b) for a, b in zip(grads["one_pass"], grads["two_pass"])]
     result["max_relative_difference"] = float(max(diffs))
     result["speedup_median"] = result["two_pass"]["median_ms"] / result["one_pass"]["median_ms"]

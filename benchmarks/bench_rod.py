@@ -544,16 +544,22 @@ def bench_gradient(robot, cases, reps, log):
     return info, grads
 
 
+def solve_kinds(solves) -> dict:
+    """`{kind: case indices}` for the cases whose solve iterated ("iterated": a tip
+    force, Newton builds Jacobians) and those whose default guess already met the
+    tolerance ("exact_guess": the solve is one residual and the outputs); kinds without
+    a case are left out."""
+    kinds = {"iterated": [i for i, c in enumerate(solves) if c["num_steps"] > 0],
+             "exact_guess": [i for i, c in enumerate(solves) if c["num_steps"] == 0]}
+    return {kind: idx for kind, idx in kinds.items() if idx}
+
+
 def gradient_by_solve_kind(solves, gradient_ms) -> dict:
-    """Median solve and gradient times, and their ratio, separately for the cases whose
-    solve iterated (a tip force: Newton builds Jacobians) and those whose default guess
-    already met the tolerance (the solve is one residual and the outputs, while the
-    gradient still needs the Jacobian at the solution and a reverse pass)."""
+    """Median solve and gradient times, and their ratio, for each of `solve_kinds` (the
+    gradient of an exact-guess solve still needs the Jacobian at the solution and a
+    reverse pass)."""
     out = {}
-    for kind, pick in (("iterated", lambda c: c["num_steps"] > 0), ("exact_guess", lambda c: c["num_steps"] == 0)):
-        idx = [i for i, c in enumerate(solves) if pick(c)]
-        if not idx:
-            continue
+    for kind, idx in solve_kinds(solves).items():
         solve_ms = float(np.median([solves[i]["time_ms"] for i in idx]))
         grad_ms = float(np.median([gradient_ms[i] for i in idx]))
         out[kind] = {"num_cases": len(idx), "median_solve_ms": solve_ms, "median_gradient_ms": grad_ms,
