@@ -66,6 +66,13 @@ class AbstractEquilibriumModel(eqx.Module):
       under one tangent rule, so that reverse mode makes one reverse pass through it
       instead of one through `residual` and one through `outputs`; every output leaf
       must then be floating point. It must agree with the two methods.
+    - optionally `continuation_start(phi)`: an actuation near `phi` at which
+      `initial_guess` is an equilibrium, or close to one (the rod: the same tendon
+      tensions without the tip force and moment, where the guess is exact without
+      gravity), for `solve(..., continuation_start="model")`: `phi` is then solved from
+      that guess, continuing along the actuation from there where the direct solve
+      fails. `solve_batch` re-solves the failures of its direct pass this way before
+      it tries the load continuation from the unloaded state.
     - optionally `for_batches()`: the same model written in the form that is faster
       under `vmap` (same equations, results equal to rounding), which `solve_batch`,
       `sweep` and the command line's batched solves use. The Cosserat rod writes its
@@ -165,6 +172,11 @@ def has_residual_jacobian(model) -> bool:
 def has_residual_and_outputs(model) -> bool:
     """Whether `model` supplies the optional `residual_and_outputs(v, phi)` hook."""
     return callable(getattr(model, "residual_and_outputs", None))
+
+
+def has_continuation_start(model) -> bool:
+    """Whether `model` supplies the optional `continuation_start(phi)` hook."""
+    return callable(getattr(model, "continuation_start", None))
 
 
 def batch_form(model):
@@ -553,7 +565,7 @@ def solve(
     tol: float | None = None,
     max_steps: int = 32,
     max_continuation_steps: int = 24,
-    continuation_start: PyTree | None = None,
+    continuation_start: PyTree | str | None = None,
     outputs: bool = True,
     throw: bool = False,
     failure_residual: bool = True,
@@ -587,7 +599,12 @@ def solve(
       whose load continuation from straight would need far more steps). Requires
       `guess`. The result is checked at `phi` as always, so a `guess` that is not an
       equilibrium at `phi_a` costs iterations but not honesty; gradients do not depend
-      on `phi_a`.
+      on `phi_a`. `continuation_start="model"` takes `phi_a` from the model's
+      `continuation_start(phi)` hook and starts from the model's `initial_guess` there
+      (which the hook makes an equilibrium, or close to one), so it needs no `guess`.
+      On a rod robot with a tip load that is the tendon-only shape, which its guess
+      solves exactly without gravity (the figures are in the README, "Re-solves from
+      the tendon-only shape").
     - `outputs`: whether to evaluate `model.outputs` at the solution.
     - `throw`: raise if the solve failed. Leave `False` under `vmap`, where one failure
       would fail the whole batch; each element then carries its own `result`.
@@ -607,6 +624,24 @@ def solve(
     gradients (see `AbstractEquilibriumModel`).
     """
     phi = model.check_actuation(phi)
+    if isinstance(continuation_start, str):
+        if continuation_start != "model":
+            raise ValueError(
+                "solve: continuation_start must be an actuation, 'model' or None, got "
+                f"{continuation_start!r}."
+            )
+        if not has_continuation_start(model):
+            raise ValueError(
+                f"solve: continuation_start='model' needs the model's continuation_start(phi) "
+                f"hook, which {type(model).__name__} does not have."
+            )
+        if guess is not None:
+            raise ValueError(
+                "solve: continuation_start='model' starts from the model's guess at its start "
+                "actuation; pass no guess with it."
+            )
+        continuation_start = model.continuation_start(phi)
+        guess = model.initial_guess(model.check_actuation(continuation_start))
     if continuation_start is not None:
         if guess is None:
             raise ValueError(

@@ -35,12 +35,22 @@ from jaxtyping import PyTree
 
 from . import _export_cache
 from ._equilibrium import (
-    _inf_norm, AbstractEquilibriumModel, RESULTS, batch_form, batch_solver, default_tol, solve, Solution,
+    _inf_norm, AbstractEquilibriumModel, RESULTS, batch_form, batch_solver, default_tol,
+    has_continuation_start, solve, Solution,
 )
 
 
-def _solve_chunk_impl(model, phi, warm, max_steps, max_continuation_steps, kind="auto"):
+def _solve_chunk_impl(model, phi, warm, max_steps, max_continuation_steps, kind="auto",
+                      from_start=False):
     solver = batch_solver(kind, model)
+    if from_start:
+        # From the model's guess at its start actuation (its `continuation_start` hook),
+        # continuing along the actuation from there; warm starts are not used.
+        return eqx.filter_vmap(
+            lambda p: solve(model, p, solver=solver, max_steps=max_steps,
+                            max_continuation_steps=max_continuation_steps,
+                            continuation_start="model")
+        )(phi)
     if warm is None:
         guesses = eqx.filter_vmap(lambda p: model.initial_guess(model.check_actuation(p)))(phi)
     else:
@@ -128,28 +138,32 @@ def _direct_pass(model, phi, guesses, solver, max_steps):
 _solve_chunk_jit = eqx.filter_jit(_solve_chunk_impl)
 
 
-def _solve_chunk(model, phi, max_steps, max_continuation_steps, warm=None, kind="auto"):
+def _solve_chunk(model, phi, max_steps, max_continuation_steps, warm=None, kind="auto",
+                 from_start=False):
     """One vmapped chunk: through the command line's cache of exported programs where
     that is on (`_export_cache`), else the process's one jitted function."""
     if _export_cache.enabled():
         out = _export_cache.call(
             _solve_chunk_impl, "jaxcontinuum._sweep.solve_chunk", (model, phi, warm),
-            (max_steps, max_continuation_steps, kind),
+            (max_steps, max_continuation_steps, kind, from_start),
         )
         if out is not None:
             return out
-    return _solve_chunk_jit(model, phi, warm, max_steps, max_continuation_steps, kind)
+    return _solve_chunk_jit(model, phi, warm, max_steps, max_continuation_steps, kind, from_start)
 
 
 # Under `vmap` the solver's loops run until the *slowest* element of the chunk is done,
 # for every element: one case needing continuation made a chunk of 1000 cost 215 Newton
 # iterations instead of ~4 (measured on rao2021). So a chunk is first solved directly
 # with a short budget (by the chosen solver, Broyden's method by default), and only its
-# failures are re-solved with continuation, in small chunks of their own, by the same
-# method and then, for what Broyden's still leaves, by Newton's: the cheap method first,
-# the robust one where it failed. (On the first 1000 typical rao2021 cases, re-solving
+# failures are re-solved, in small chunks of their own: by the same method from the
+# model's guess at its start actuation where it has the hook (`continuation_start`; the
+# rod: the tendon-only shape, which that guess solves), then with load continuation from the unloaded state,
+# and then, for what Broyden's still leaves, by Newton's: the cheap method first, the
+# robust one where it failed. (On the first 1000 typical rao2021 cases, re-solving
 # Broyden's failures by Newton took 20.5 s in all against 10.2 s by Broyden, whose
-# continuation left one case unconverged that Newton solves.)
+# continuation left one case unconverged that Newton solves. The re-solve from the
+# tendon-only shape: see the README, "Re-solves from the tendon-only shape".)
 DIRECT_STEPS = 12
 FALLBACK_CHUNK = 8
 # A vmapped call of ~1000 rod solves deadlocked twice on 2 CPU cores inside jaxlib's
@@ -224,8 +238,10 @@ def iter_solve(
     - `warm`: `(guesses, use)`, a start `(batch, n)` per actuation and a `(batch,)` mask:
       where `use` is False the solve starts from the model's own guess.
     - `solver`: `"auto"`, `"broyden"` or `"newton"` (see `batch_solver`), for the direct
-      pass and the re-solve of its failures with load continuation; what Broyden's method
-      leaves unconverged is solved once more by Newton's.
+      pass and the re-solves of its failures: from the model's start actuation where it
+      has the `continuation_start` hook (`solve(..., continuation_start="model")`), then
+      with load continuation from the unloaded state; what Broyden's method leaves
+      unconverged is solved once more by Newton's.
     - `workers`: chunks solved at once, each in its own thread (default 1;
       `cpu_workers()` is one per CPU core). The results do not depend on it, only the
       time. Opt-in: two executions at once deadlocked inside XLA's CPU runtime on the
@@ -245,9 +261,13 @@ def iter_solve(
     if pad_to is not None and pad_to < min(num, chunk_size):
         raise ValueError(f"pad_to={pad_to} is smaller than the chunks ({min(num, chunk_size)}).")
     place = (lambda x: x) if place is None else place
-    # Failures of the direct pass are re-solved with continuation by the same method, and
-    # what Broyden's method still leaves unconverged, by Newton's (see `DIRECT_STEPS`).
-    fallbacks = [solver] + (["newton"] if batch_solver(solver, model) is not None else [])
+    # Failures of the direct pass are re-solved by the same method, first from the
+    # model's start actuation where it has one (`continuation_start`), then with load
+    # continuation from the unloaded state, and what Broyden's method still leaves
+    # unconverged, by Newton's (see `DIRECT_STEPS`).
+    fallbacks = [(solver, False)] + ([("newton", False)] if batch_solver(solver, model) is not None else [])
+    if has_continuation_start(model):
+        fallbacks.insert(0, (solver, True))
     # The model's form for vmapped solves (the rod's component-wise field), if it has one.
     model = host_arrays(batch_form(model))
     # Slice and pad on the host: a device array would be copied once per chunk anyway.
@@ -278,7 +298,7 @@ def iter_solve(
             lambda: _solve_chunk(model, place(jtu.tree_map(take, phi)), DIRECT_STEPS, 0, start_at, solver),
         ))
         chunk = jtu.tree_map(lambda x: np.array(x)[:real], chunk)
-        for again_by in fallbacks:
+        for again_by, from_start in fallbacks:
             failed = np.nonzero(~np.asarray(chunk.converged))[0]
             for k in range(0, failed.size, FALLBACK_CHUNK):
                 idx = failed[k : k + FALLBACK_CHUNK]
@@ -286,9 +306,9 @@ def iter_solve(
                 sub = jtu.tree_map(lambda x, fill=fill: x[start + fill], phi)
                 sub_warm = None if warm is None else place(tuple(np.asarray(w)[start + fill] for w in warm))
                 again = jax.device_get(_compile_once(
-                    _extend(key, "again", FALLBACK_CHUNK, again_by),
-                    lambda sub=sub, sub_warm=sub_warm, again_by=again_by: _solve_chunk(
-                        model, place(sub), 32, 24, sub_warm, again_by
+                    _extend(key, "again", FALLBACK_CHUNK, again_by, from_start),
+                    lambda sub=sub, sub_warm=sub_warm, again_by=again_by, from_start=from_start: _solve_chunk(
+                        model, place(sub), 32, 24, None if from_start else sub_warm, again_by, from_start
                     ),
                 ))
                 spent = np.asarray(chunk.num_steps)[idx]
@@ -424,8 +444,10 @@ def solve_batch(
       shape (so nothing recompiles) and the padding dropped; larger chunks vectorise
       better, smaller ones report progress more often and bound memory.
     - `progress`: called as `progress(done, total)` after every chunk, or `None`.
-    - `solver`: `"auto"` (default), `"broyden"` or `"newton"` (see `batch_solver`); what
-      Broyden's method leaves unconverged, even with load continuation, is re-solved by
+    - `solver`: `"auto"` (default), `"broyden"` or `"newton"` (see `batch_solver`). The
+      failures of the direct pass are re-solved from the model's start actuation where
+      it has the `continuation_start` hook (the rod: the tendon-only shape), then with
+      load continuation; what Broyden's method still leaves unconverged is re-solved by
       Newton's.
     - `workers`: chunks solved at once, in threads (default 1; `cpu_workers()` is one
       per CPU core, where one chunk keeps one core busy). The solutions do not depend on

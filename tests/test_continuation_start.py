@@ -10,6 +10,10 @@ slope vanishes and Newton steps grow). Load continuation from the unloaded state
 from `phi_a` stays on the upper branch. The roots are compared with numpy's, the
 gradients with the implicit function theorem in closed form,
 `dv/dphi = 1 / (3 v^2 - a)`, `dv/da = v / (3 v^2 - a)`.
+
+`continuation_start="model"` takes `phi_a` from the model's `continuation_start` hook
+and the guess from its `initial_guess` there: tested on the same cubic with the hook
+`phi_a = 0`, where the guess `v = 1` is the upper root.
 """
 
 import equinox as eqx
@@ -92,6 +96,17 @@ def test_unchanged_where_the_direct_solve_converges(model):
     assert int(sol.num_steps) == int(plain.num_steps)
 
 
+def _check_ift_gradients(v_of, a, phi):
+    """Reverse-mode `dv/dphi`, `dv/da` of `v_of(a, phi)` against the implicit function
+    theorem at the upper root at PHI_B."""
+    da, dphi = jax.jit(jax.grad(v_of, argnums=(0, 1)))(a, phi)
+    v = _roots(PHI_B)[-1]
+    slope = 3.0 * v**2 - A
+    np.testing.assert_allclose(float(dphi[0]), 1.0 / slope, rtol=1e-7)
+    np.testing.assert_allclose(float(da), v / slope, rtol=1e-7)
+    return slope
+
+
 def test_gradients_are_the_implicit_function_theorem(model):
     va, pa = _upper(PHI_A), jnp.array([PHI_A])
 
@@ -100,11 +115,7 @@ def test_gradients_are_the_implicit_function_theorem(model):
         return jc.solve(m, phi, guess=va, continuation_start=pa, max_steps=STEPS).value[0]
 
     a, phi = jnp.asarray(A), jnp.array([PHI_B])
-    da, dphi = jax.jit(jax.grad(v_of, argnums=(0, 1)))(a, phi)
-    v = _roots(PHI_B)[-1]
-    slope = 3.0 * v**2 - A
-    np.testing.assert_allclose(float(dphi[0]), 1.0 / slope, rtol=1e-7)
-    np.testing.assert_allclose(float(da), v / slope, rtol=1e-7)
+    slope = _check_ift_gradients(v_of, a, phi)
     # Forward mode composes too (the supplied-Jacobian path is a custom JVP).
     fwd = jax.jacfwd(v_of, argnums=1)(a, phi)
     np.testing.assert_allclose(float(fwd[0]), 1.0 / slope, rtol=1e-7)
@@ -139,3 +150,73 @@ def test_bad_input(model):
         jc.solve(model, pb, guess=_upper(PHI_A), continuation_start=jnp.array([PHI_A, 0.0]))
     with pytest.raises(ValueError, match="structure and shapes"):
         jc.solve(model, pb, guess=_upper(PHI_A), continuation_start=(jnp.array([PHI_A]),))
+
+
+class _StartHook:
+    """The `continuation_start` hook: `phi_a = 0`, where the guess `v = 1` is the upper
+    root (`1 - 1 - 0 = 0`)."""
+
+    def initial_guess(self, phi):
+        return jnp.ones_like(phi)
+
+    def continuation_start(self, phi):
+        return jnp.zeros_like(phi)
+
+
+class CubicWithStart(_StartHook, Cubic):
+    pass
+
+
+class CubicWithStartAndJacobian(_StartHook, CubicWithJacobian):
+    pass
+
+
+@pytest.fixture(scope="module", params=[CubicWithStart, CubicWithStartAndJacobian])
+def with_start(request):
+    return request.param(jnp.asarray(A))
+
+
+@eqx.filter_jit
+def _solve_from_model_start(model, phi):
+    return jc.solve(model, phi, continuation_start="model", max_steps=STEPS)
+
+
+def test_model_start_is_the_continuation_from_the_hook(with_start):
+    pb = jnp.array([PHI_B])
+    sol = _solve_from_model_start(with_start, pb)
+    # The same as the explicit call: the hook's actuation, the model's guess there.
+    pa = with_start.continuation_start(pb)
+    ref = jc.solve(with_start, pb, guess=with_start.initial_guess(pa), continuation_start=pa,
+                   max_steps=STEPS)
+    np.testing.assert_array_equal(sol.value, ref.value)
+    assert int(sol.num_steps) == int(ref.num_steps)
+    assert int(sol.num_continuation_steps) == int(ref.num_continuation_steps) > 0
+    # Three steps from v = 1 do not reach the root at -0.35; continuing from phi_a = 0 on
+    # the upper branch does (|dv| < 2e-9, see test_follows_the_branch_of_the_guess).
+    assert bool(sol.converged)
+    np.testing.assert_allclose(sol.value, [_roots(PHI_B)[-1]], rtol=0, atol=2e-9)
+
+
+def test_model_start_gradients_and_vmap(with_start):
+    def v_of(a, phi):
+        m = eqx.tree_at(lambda m: m.a, with_start, a)
+        return _solve_from_model_start(m, phi).value[0]
+
+    a, phi = jnp.asarray(A), jnp.array([PHI_B])
+    _check_ift_gradients(v_of, a, phi)
+    pbs = jnp.array([[-0.35], [-0.2], [0.1], [0.36]])
+    batch = eqx.filter_vmap(lambda p: _solve_from_model_start(with_start, p))(pbs)
+    for i, p in enumerate(np.asarray(pbs)[:, 0]):
+        one = _solve_from_model_start(with_start, pbs[i])
+        np.testing.assert_allclose(batch.value[i], one.value, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(batch.value[i], [_roots(p)[-1]], rtol=0, atol=2e-9)
+
+
+def test_model_start_bad_input(model, with_start):
+    pb = jnp.array([PHI_B])
+    with pytest.raises(ValueError, match="hook, which Cubic"):
+        jc.solve(model, pb, continuation_start="model")
+    with pytest.raises(ValueError, match="pass no guess"):
+        jc.solve(with_start, pb, guess=jnp.ones(1), continuation_start="model")
+    with pytest.raises(ValueError, match="'model' or None"):
+        jc.solve(with_start, pb, continuation_start="tendons")

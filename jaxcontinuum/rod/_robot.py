@@ -285,6 +285,16 @@ class TendonRobot(AbstractEquilibriumModel):
         )
         return jnp.concatenate([n0 / f_unknown, m0 / (f_unknown * length)])
 
+    def continuation_start(self, phi: RodLoads) -> RodLoads:
+        """The same tendon tensions without the tip force and moment (the shared
+        layer's hook for `solve(..., continuation_start="model")` and for
+        `solve_batch`'s re-solves). Without gravity, distributed or tip-body loads and
+        with straight routing, `initial_guess` solves it exactly; from that shape the tip
+        load is added. On rao2021 that reaches every case of the benchmark's mix that
+        the default guess misses (see the README, "Re-solves from the tendon-only
+        shape")."""
+        return RodLoads(phi.tensions, jnp.zeros_like(phi.tip_force), jnp.zeros_like(phi.tip_moment))
+
     def check_actuation(self, phi: RodLoads) -> RodLoads:
         num = self.num_tendons
         if phi.tensions.shape != (num,):
