@@ -489,23 +489,29 @@ def bench_solve_batch(robot, pool, sizes, log):
     return rows
 
 
+def _largest_batch_again(model, pool, rows):
+    """`solve_batch` of `bench_solve_batch`'s largest batch, with as many chunks at once
+    as there, for `model`: its programs compile in a first call, outside the timed one.
+    Returns `(row of the reference, seconds, solution)`."""
+    import jaxcontinuum as jc
+
+    ref = max(rows, key=lambda row: (row["batch_size"], row["workers"]))
+    loads = _stack_loads(pool[: ref["batch_size"]])
+    jax_block(jc.solve_batch(model, loads, workers=ref["workers"]))
+    t0 = time.perf_counter()
+    sol = jc.solve_batch(model, loads, workers=ref["workers"])
+    return ref, time.perf_counter() - t0, sol
+
+
 def bench_matrix_form(robot, pool, rows, log):
     """The largest batch of `bench_solve_batch` again, one core per chunk as there, with
     the rod's matrix-form vector field (`vector_field="matrix"`, the form of single
     solves) instead of the component form `solve_batch` takes by default: the ratio of
-    the two. Its programs compile first, outside the timed call."""
+    the two."""
     import dataclasses
 
-    import jaxcontinuum as jc
-
-    ref = max(rows, key=lambda row: (row["batch_size"], row["workers"]))
+    ref, dt, sol = _largest_batch_again(dataclasses.replace(robot, vector_field="matrix"), pool, rows)
     size, workers = ref["batch_size"], ref["workers"]
-    matrix = dataclasses.replace(robot, vector_field="matrix")
-    loads = _stack_loads(pool[:size])
-    jax_block(jc.solve_batch(matrix, loads, workers=workers))
-    t0 = time.perf_counter()
-    sol = jc.solve_batch(matrix, loads, workers=workers)
-    dt = time.perf_counter() - t0
     row = {
         "batch_size": size,
         "workers": workers,
@@ -518,6 +524,38 @@ def bench_matrix_form(robot, pool, rows, log):
     }
     log(f"  solve_batch {size:>6}, workers {workers}, matrix form: {row['solves_per_s']:8.1f} solves/s "
         f"({dt:.2f} s); the component form {row['speedup_of_component_form']:.2f}x that")
+    return row
+
+
+def bench_without_start_resolve(robot, pool, rows, log):
+    """The largest batch of `bench_solve_batch` again with the re-solve from the model's
+    start actuation switched off (the rod's `continuation_start` hook, the tendon-only
+    shape, hidden from `solve_batch`), so that the direct pass's failures go straight to
+    the load continuation from the unloaded robot, as before that re-solve existed: the
+    ratio of the two."""
+    from jaxcontinuum import _sweep
+
+    hook = _sweep.has_continuation_start
+    _sweep.has_continuation_start = lambda model: False
+    try:
+        ref, dt, sol = _largest_batch_again(robot, pool, rows)
+    finally:
+        _sweep.has_continuation_start = hook
+    size, workers = ref["batch_size"], ref["workers"]
+    row = {
+        "batch_size": size,
+        "workers": workers,
+        "resolve_from_start": False,
+        "time_s": dt,
+        "solves_per_s": size / dt,
+        "fraction_converged": float(np.mean(sol.converged)),
+        "cases_needing_continuation": int(np.sum(np.asarray(sol.num_continuation_steps) > 0)),
+        "with_resolve_solves_per_s": ref["solves_per_s"],
+        "speedup_of_resolve_from_start": ref["solves_per_s"] / (size / dt),
+    }
+    log(f"  solve_batch {size:>6}, workers {workers}, no re-solve from the start: "
+        f"{row['solves_per_s']:8.1f} solves/s ({dt:.2f} s, {row['cases_needing_continuation']} "
+        f"continued); with it {row['speedup_of_resolve_from_start']:.2f}x that")
     return row
 
 
@@ -788,6 +826,11 @@ def print_report(r):
         rows.append((f"solve_batch {mf['batch_size']:>5}, workers {mf['workers']}, matrix form",
                      f"{mf['solves_per_s']:.1f} solves/s: the component form is "
                      f"{mf['speedup_of_component_form']:.2f}x faster"))
+    ns = r.get("solve_batch_without_start_resolve")
+    if isinstance(ns, dict) and "solves_per_s" in ns:
+        rows.append((f"solve_batch {ns['batch_size']:>5}, workers {ns['workers']}, no start re-solve",
+                     f"{ns['solves_per_s']:.1f} solves/s ({ns['cases_needing_continuation']} continued): "
+                     f"the re-solve from the start is {ns['speedup_of_resolve_from_start']:.2f}x faster"))
     if g.get("ok"):
         rows.append(("gradient median (%d params)" % g["num_parameters"],
                      f"{_fmt(g['median_ms'])} ms = {g['ratio_to_single_solve']:.2f} x solve"))
@@ -960,10 +1003,13 @@ def main(argv=None) -> dict:
     if quick:
         result["solve_batch"] = {"skipped": "quick mode (two more compilations)"}
     else:
-        log("jc.solve_batch (chunks of 256, Broyden direct pass, continuation for failures)...")
+        log("jc.solve_batch (chunks of 256, Broyden direct pass, re-solves of its failures)...")
         sb_sizes = [n for n in (256, 1000, 10000) if n <= len(pool)] or [len(pool)]
         result["solve_batch"] = bench_solve_batch(robot, pool, sb_sizes, log)
         result["solve_batch_matrix_form"] = bench_matrix_form(robot, pool, result["solve_batch"], log)
+        result["solve_batch_without_start_resolve"] = bench_without_start_resolve(
+            robot, pool, result["solve_batch"], log
+        )
 
     # 6. Gradient.
     log("gradient w.r.t. all robot parameters...")

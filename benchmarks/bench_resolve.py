@@ -1,0 +1,87 @@
+"""`jc.solve_batch` with and without the re-solve from the model's start actuation.
+
+The direct pass of `solve_batch` leaves a few per cent of rao2021's mixed cases (the
+strongly bent ones with a tip force) unsolved. They are re-solved first from the rod's
+`continuation_start` (the same tensions without the tip load, whose equilibrium the
+default guess gives exactly), then by load continuation from the unloaded robot. This
+script times `solve_batch` on `bench_rod.py`'s batch pool (the same cases as its
+`solve_batch` rows) with that first re-solve and without it (the hook hidden from
+`solve_batch`, the path before it existed), alternating calls in one process after a
+first call of each that compiles its programs, and writes JSON.
+
+Usage::
+
+    python benchmarks/bench_resolve.py                 # 10^4 cases, 2 workers, 3 calls each
+    python benchmarks/bench_resolve.py --n 2560 --workers 1
+"""
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+import bench_rod
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=10000, help="cases (default 10^4)")
+    ap.add_argument("--workers", type=int, default=2, help="chunks at once (default 2)")
+    ap.add_argument("--calls", type=int, default=3, help="timed calls of each (default 3)")
+    ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "bench_resolve.json"))
+    args = ap.parse_args(argv)
+
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import jaxcontinuum as jc
+    from jaxcontinuum import _sweep
+
+    robot = jc.presets.rao2021()
+    # bench_rod.py's pool for its solve_batch rows (seed 0 + 1).
+    loads = bench_rod._stack_loads(bench_rod.batch_pool(args.n, 1))
+    hook = _sweep.has_continuation_start
+    variants = {"with": hook, "without": lambda model: False}
+    result = {"machine": bench_rod.machine_info(), "n": args.n, "workers": args.workers, "calls": {}}
+    try:
+        for name, flag in variants.items():
+            _sweep.has_continuation_start = flag
+            t0 = time.perf_counter()
+            jc.solve_batch(robot, loads, workers=args.workers)
+            result[f"first_call_s_{name}"] = time.perf_counter() - t0
+            result["calls"][name] = []
+        for _ in range(args.calls):
+            for name, flag in variants.items():
+                _sweep.has_continuation_start = flag
+                t0 = time.perf_counter()
+                sol = jc.solve_batch(robot, loads, workers=args.workers)
+                dt = time.perf_counter() - t0
+                row = {
+                    "time_s": dt,
+                    "solves_per_s": args.n / dt,
+                    "fraction_converged": float(np.mean(sol.converged)),
+                    "cases_with_continuation": int(np.sum(np.asarray(sol.num_continuation_steps) > 0)),
+                    "mean_iterations": float(np.mean(sol.num_steps)),
+                }
+                result["calls"][name].append(row)
+                print(f"{name:>7} the re-solve from the start: {row['solves_per_s']:7.0f} solves/s "
+                      f"({dt:.2f} s), converged {row['fraction_converged']:.4f}, "
+                      f"{row['cases_with_continuation']} with continuation", flush=True)
+    finally:
+        _sweep.has_continuation_start = hook
+    med = {k: float(np.median([r["solves_per_s"] for r in v])) for k, v in result["calls"].items()}
+    result["median_solves_per_s"] = med
+    result["ratio"] = med["with"] / med["without"]
+    result["machine"]["load_average_at_end"] = list(os.getloadavg())
+    print(f"median {med['with']:.0f} against {med['without']:.0f} solves/s: {result['ratio']:.2f}x")
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(result, indent=1))
+    print(f"wrote {args.out}")
+    return result
+
+
+if __name__ == "__main__":
+    main()
