@@ -99,10 +99,12 @@ class AbstractEquilibriumModel(eqx.Module):
 
 
 class ForwardModeJacobian(AbstractEquilibriumModel):
-    """`model` with its `residual_jacobian` and `residual_and_outputs` hooks hidden,
-    everything else forwarded: `solve` then takes the default path (forward-mode `dw/dv`
-    in Newton, optimistix's implicit adjoint for gradients, outputs differentiated on
-    their own). For checking or timing a hook against the path that needs none.
+    """`model` with its `residual_jacobian` and `residual_and_outputs` hooks hidden:
+    `solve` then takes the default path (forward-mode `dw/dv` in Newton, optimistix's
+    implicit adjoint for gradients, outputs differentiated on their own). For checking
+    or timing a hook against the path that needs none. It forwards the residual, the
+    guess, the outputs, `homotopy` and `check_actuation`; the optional hooks
+    `continuation_start` and `for_batches` are not forwarded either.
     """
 
     model: AbstractEquilibriumModel
