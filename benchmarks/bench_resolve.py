@@ -9,10 +9,16 @@ script times `solve_batch` on `bench_rod.py`'s batch pool (the same cases as its
 `solve_batch`, the path before it existed), alternating calls in one process after a
 first call of each that compiles its programs, and writes JSON.
 
+`--weighted` gives the robot weight (NiTi backbone, 6450 kg/m^3, and 1 g disks, under
+gravity along -y; rao2021 itself is weightless), so that the guess at the start actuation
+is no longer exact: the re-solve then starts from an approximate equilibrium.
+
 Usage::
 
     python benchmarks/bench_resolve.py                 # 10^4 cases, 2 workers, 3 calls each
     python benchmarks/bench_resolve.py --n 2560 --workers 1
+    python benchmarks/bench_resolve.py --n 512 --weighted --calls 1
+    python benchmarks/bench_resolve.py --quick         # smoke run: 256 cases, one call each
 """
 
 import argparse
@@ -31,8 +37,13 @@ def main(argv=None):
     ap.add_argument("--n", type=int, default=10000, help="cases (default 10^4)")
     ap.add_argument("--workers", type=int, default=2, help="chunks at once (default 2)")
     ap.add_argument("--calls", type=int, default=3, help="timed calls of each (default 3)")
+    ap.add_argument("--weighted", action="store_true", help="backbone and disk weight under gravity")
+    ap.add_argument("--quick", action="store_true", help="smoke run: 256 cases, one timed call each")
+    ap.add_argument("--seed", type=int, default=1, help="seed of bench_rod's batch pool (default 1, its own)")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "bench_resolve.json"))
     args = ap.parse_args(argv)
+    if args.quick:
+        args.n, args.calls = 256, 1
 
     import jax
 
@@ -41,11 +52,21 @@ def main(argv=None):
     from jaxcontinuum import _sweep
 
     robot = jc.presets.rao2021()
-    # bench_rod.py's pool for its solve_batch rows (seed 0 + 1).
-    loads = bench_rod._stack_loads(bench_rod.batch_pool(args.n, 1))
+    if args.weighted:
+        import equinox as eqx
+
+        segments = tuple(
+            eqx.tree_at(lambda q: (q.density, q.disk_mass), seg, (np.asarray(6450.0), np.asarray(1e-3)))
+            for seg in robot.segments
+        )
+        robot = eqx.tree_at(lambda r: (r.segments, r.gravity), robot,
+                            (segments, np.array([0.0, -9.81, 0.0])))
+    # bench_rod.py's pool for its solve_batch rows (seed 0 + 1) by default.
+    loads = bench_rod._stack_loads(bench_rod.batch_pool(args.n, args.seed))
     hook = _sweep.has_continuation_start
     variants = {"with": hook, "without": lambda model: False}
-    result = {"machine": bench_rod.machine_info(), "n": args.n, "workers": args.workers, "calls": {}}
+    result = {"machine": bench_rod.machine_info(), "n": args.n, "workers": args.workers,
+              "weighted": args.weighted, "quick": args.quick, "seed": args.seed, "calls": {}}
     try:
         for name, flag in variants.items():
             _sweep.has_continuation_start = flag
@@ -66,10 +87,17 @@ def main(argv=None):
                     "cases_with_continuation": int(np.sum(np.asarray(sol.num_continuation_steps) > 0)),
                     "mean_iterations": float(np.mean(sol.num_steps)),
                 }
+                if name == "with":
+                    tips, converged = sol.outputs.tip_position, np.asarray(sol.converged)
+                else:
+                    both = converged & np.asarray(sol.converged)
+                    row["max_tip_difference_m"] = float(np.max(np.abs(tips[both] - sol.outputs.tip_position[both])))
                 result["calls"][name].append(row)
                 print(f"{name:>7} the re-solve from the start: {row['solves_per_s']:7.0f} solves/s "
                       f"({dt:.2f} s), converged {row['fraction_converged']:.4f}, "
-                      f"{row['cases_with_continuation']} with continuation", flush=True)
+                      f"{row['cases_with_continuation']} with continuation"
+                      + (f", tips within {row['max_tip_difference_m']:.1e} m of the other's"
+                         if "max_tip_difference_m" in row else ""), flush=True)
     finally:
         _sweep.has_continuation_start = hook
     med = {k: float(np.median([r["solves_per_s"] for r in v])) for k, v in result["calls"].items()}

@@ -34,7 +34,7 @@ TIMEOUT_S = 1500
 XLA_FLAGS = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
 # Longest first (slow-stage durations of the last verification), so the two workers
 # finish at about the same time.
-BENCHES = ["rod", "dong2025", "calibration", "gradient", "takobot", "sweep", "snake", "arc"]
+BENCHES = ["rod", "dong2025", "calibration", "gradient", "takobot", "sweep", "resolve", "snake", "arc"]
 
 
 def _run(name: str, workdir: Path):
@@ -252,6 +252,21 @@ def test_bench_sweep_quick(bench_runs):
     assert r["workers"] == jc.cpu_workers()
     ref = r["one_worker_reference"]
     assert ref["n"] == 512 and ref["workers"] == 1 and ref["same_tips"] is True
+
+
+@pytest.mark.slow
+def test_bench_resolve_quick(bench_runs):
+    """solve_batch on 256 mixed rao2021 cases with and without the re-solve from the
+    tendon-only shape: both converge every case, to the same tips."""
+    r, stdout = bench_runs.json("resolve")
+    assert r["n"] == 256 and r["quick"] is True
+    with_, without = r["calls"]["with"][0], r["calls"]["without"][0]
+    assert with_["fraction_converged"] == 1.0 and without["fraction_converged"] == 1.0
+    # Broyden's and Newton's stopping points differ within the 1e-9 residual tolerance
+    # (2.7e-8 m between the two vector-field forms over 1000 cases); a wrong re-solve
+    # moves a tip by millimetres.
+    assert without["max_tip_difference_m"] < 1e-7
+    assert r["ratio"] > 0 and "solves/s" in stdout
 
 
 @pytest.mark.slow
