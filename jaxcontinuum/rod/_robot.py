@@ -290,9 +290,10 @@ class TendonRobot(AbstractEquilibriumModel):
         layer's hook for `solve(..., continuation_start="model")` and for
         `solve_batch`'s re-solves). Without gravity, distributed or tip-body loads and
         with straight routing, `initial_guess` solves it exactly; from that shape the tip
-        load is added. On rao2021 that reaches every case of the benchmark's mix that
-        the default guess misses (see the README, "Re-solves from the tendon-only
-        shape")."""
+        load is added. On rao2021, 32 Broyden steps from it reached all 81 of 2560 mixed
+        cases that the batched direct pass missed; on a robot with weight, where that
+        guess is only approximate, it has also cost more than it saved (see the README,
+        "Re-solves from the tendon-only shape")."""
         return RodLoads(phi.tensions, jnp.zeros_like(phi.tip_force), jnp.zeros_like(phi.tip_moment))
 
     def check_actuation(self, phi: RodLoads) -> RodLoads:
