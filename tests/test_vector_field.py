@@ -137,11 +137,12 @@ def test_batched_solves_use_the_component_form_and_agree():
     assert comps.vector_field == "components"
     # Under vmap the flag stays unbatched, so the field keeps its fusion barriers: the
     # compiled batched residual holds the conditionals (4 per field evaluation, one
-    # RK4 step of 4 stages in the scan body: 16), where losing them would cost ~2.6x.
+    # field in the body of the scan over an RK4 step's stages: 4; a batched flag would
+    # turn them all into selects), where losing them would cost ~2.6x.
     phi = jax.tree_util.tree_map(lambda x: jnp.stack([x, 0.5 * x]), loads([1.0, 0.5, 1.5], tip_force=[0.02, 0, 0]))
     v = jax.vmap(comps.initial_guess)(phi)
     text = jax.jit(jax.vmap(comps.residual)).lower(v, phi).compile().as_text()
-    assert text.count(" conditional(") >= 16
+    assert text.count(" conditional(") >= 4
     # solve_batch on the component form against solves of the matrix form one at a time.
     tensions = np.array([[1.0, 0.0, 2.0], [0.0, 3.0, 0.5], [2.0, 2.0, 2.0]])
     forces = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, -0.02], [0.0, -0.08, 0.0]])

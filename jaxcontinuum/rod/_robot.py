@@ -136,6 +136,14 @@ class TendonRobot(AbstractEquilibriumModel):
     - `disk_gravity`: `"discrete"` (disk weights as point loads, integrated piecewise) or
       `"averaged"` (smeared into the backbone's weight per length, seed 001 eq. 23).
     - `interface_iterations`: Newton steps on the balance at each interface (static).
+    - `interface_derivative`: how the interfaces are differentiated (static):
+      `"implicit"` (default), by the implicit function theorem at each interface's
+      balance (one evaluation of the balance differentiated per interface), or
+      `"iterations"`, through every Newton step and the Jacobian inside it. The values
+      are the same; the derivatives agree to the balance's rounding (7e-16 relative on
+      `tests/helpers.hybrid_robot`). Measured on rao2021 (2-core CPU, float64, both in
+      one process): Newton's solves that iterate 1.16x faster (medians), the
+      forward-mode `dw/dv` at a solution 1.07-1.11x, the reverse pass the same.
     - `pass_through_loads`: whether tendons passing an interface load it where their
       tangent turns (static; default True, which makes every solution satisfy global
       equilibrium). False is the convention of Rucker & Webster (2011) and of
@@ -170,6 +178,7 @@ class TendonRobot(AbstractEquilibriumModel):
     disk_gravity: str = eqx.field(default="discrete", static=True)
     solver: eqx.Module = eqx.field(default_factory=RK4, static=True)
     interface_iterations: int = eqx.field(default=2, static=True)
+    interface_derivative: str = eqx.field(default="implicit", static=True)
     pass_through_loads: bool = eqx.field(default=True, static=True)
     vector_field: str | None = eqx.field(default=None, static=True)
 
@@ -206,6 +215,16 @@ class TendonRobot(AbstractEquilibriumModel):
             raise ValueError(
                 "TendonRobot.vector_field must be None, 'matrix' or 'components', got "
                 f"{self.vector_field!r}."
+            )
+        if self.interface_derivative not in ("implicit", "iterations"):
+            raise ValueError(
+                "TendonRobot.interface_derivative must be 'implicit' or 'iterations', got "
+                f"{self.interface_derivative!r}."
+            )
+        if not isinstance(self.interface_iterations, int) or self.interface_iterations < 0:
+            raise ValueError(
+                "TendonRobot.interface_iterations must be a non-negative int, got "
+                f"{self.interface_iterations!r}."
             )
         if self.disk_gravity not in ("discrete", "averaged"):
             raise ValueError(
@@ -382,42 +401,55 @@ class TendonRobot(AbstractEquilibriumModel):
             return tuple(length * x for x in (dp, dh, dv, du, dl, dl0))
 
         # Fixed steps of the Butcher tableau of a diffrax explicit Runge-Kutta method
-        # (classical RK4 by default), with the stages unrolled inside our own `lax.scan`. Newton
-        # differentiates this integration in forward mode and the implicit function
-        # theorem transposes that JVP (reverse mode); a scan supports both natively.
-        # Measured on rao2021 (2 cores, float64): `diffeqsolve` with DirectAdjoint took
-        # 126 ms per solve and 53 s to compile; diffrax's own `step` in a scan (its stage
-        # loop must be `scan_kind="bounded"` to transpose) 78 ms and 18 s; this, below.
+        # (classical RK4 by default) inside our own `lax.scan`. Newton differentiates this
+        # integration in forward mode and the implicit function theorem transposes that
+        # JVP (reverse mode); a scan supports both natively. Measured on rao2021 (2 cores,
+        # float64): `diffeqsolve` with DirectAdjoint took 126 ms per solve and 53 s to
+        # compile; diffrax's own `step` in a scan (its stage loop must be
+        # `scan_kind="bounded"` to transpose) 78 ms and 18 s; this, below.
+        #
+        # The stages are a `lax.scan` of their own (one field in the loop body, the stage
+        # derivatives stacked in the carry), and each field evaluation is a
+        # `jax.checkpoint`: reverse mode stores the stage's input and recomputes the
+        # field's intermediates inside the backward loop instead of stacking each of them
+        # across all stages and steps. Measured on rao2021 (2-core CPU, float64; the
+        # stages written out as before against this): the reverse pass through residual
+        # and outputs at a solution 5.46 -> 2.87 ms (minimum of 60 calls), its compile
+        # 32 -> 10 s; a single solve compiles in 10 s instead of 22 s; batched residuals
+        # (256 under `vmap`, component form) the same 33 us per element; forward mode
+        # (the checkpoint does nothing there) unchanged.
         tableau = self.solver.tableau
-        c = [0.0] + [float(x) for x in tableau.c]
-        a = [[float(x) for x in row] for row in tableau.a_lower]
         b = [float(x) for x in tableau.b_sol]
         # Stages that feed neither the solution nor a later stage (the error-estimate
         # stage of FSAL methods) are skipped.
         num_stages = max(i for i, bi in enumerate(b) if bi != 0.0) + 1
+        a = np.zeros((num_stages, num_stages))
+        for i, row in enumerate(tableau.a_lower[: num_stages - 1]):
+            a[i + 1, : len(row)] = np.asarray(row, dtype=float)[:num_stages]
+        c = np.concatenate([[0.0], np.asarray(tableau.c, dtype=float)])[:num_stages]
+        dtype = y[0].dtype
+        a, b, c = (jnp.asarray(x, dtype) for x in (a, np.asarray(b[:num_stages]), c))
         dt = 1.0 / num_steps
+        field_remat = jax.checkpoint(field)
+
+        def combine(y, weights, ks):
+            return jax.tree_util.tree_map(lambda y0, kk: y0 + dt * jnp.tensordot(weights, kk, axes=(0, 0)), y, ks)
 
         def step(y, k):
             t0 = k * dt
             # Always true, and never batched (the step counter): see `_materialize`.
             flag = k >= 0
-            ks = []
-            for i in range(num_stages):
-                if i == 0:
-                    yi = y
-                else:
-                    yi = jax.tree_util.tree_map(
-                        lambda y0, *kk: y0 + dt * sum(aij * kj for aij, kj in zip(a[i - 1], kk) if aij != 0.0),
-                        y,
-                        *ks,
-                    )
-                ks.append(field(t0 + c[i] * dt, yi, flag))
-            y = jax.tree_util.tree_map(
-                lambda y0, *kk: y0 + dt * sum(bi * ki for bi, ki in zip(b, kk) if bi != 0.0), y, *ks
-            )
+
+            def stage(ks, i):
+                k_i = field_remat(t0 + c[i] * dt, combine(y, a[i], ks), flag)
+                return jax.tree_util.tree_map(lambda kk, x: kk.at[i].set(x), ks, k_i), None
+
+            ks = jax.tree_util.tree_map(lambda x: jnp.zeros((num_stages,) + x.shape, x.dtype), y)
+            ks, _ = lax.scan(stage, ks, jnp.arange(num_stages))
+            y = combine(y, b, ks)
             return y, (y if record else None)
 
-        last, ys = lax.scan(step, y, jnp.arange(num_steps, dtype=y[0].dtype))
+        last, ys = lax.scan(step, y, jnp.arange(num_steps, dtype=dtype))
         p, h, strain, u, lt, l0 = last
         # Re-normalise the quaternion at every piece end.
         last = (p, h / jnp.linalg.norm(h), strain, u, lt, l0)
@@ -519,11 +551,26 @@ class TendonRobot(AbstractEquilibriumModel):
         # reach rounding; plain sweeps contract only by about 0.1 each).
         z = wrench_map(jnp.concatenate(wrench_after(t_minus)))
         eye = jnp.eye(6, dtype=dtype)
-        for _ in range(self.interface_iterations):
+
+        def newton_step(z, m):
             g = z - wrench_map(z)
-            m = eye - jax.jacfwd(wrench_map)(z)
             dz1, dz2 = solve_blocks(m[:3, :3], m[:3, 3:], m[3:, :3], m[3:, 3:], g[:3], g[3:])
-            z = z - jnp.concatenate([dz1, dz2])
+            return z - jnp.concatenate([dz1, dz2])
+
+        if self.interface_derivative == "implicit" and self.interface_iterations > 0:
+            # The same iterates, but the derivative of the balance's root by the
+            # implicit function theorem: the earlier iterates and the matrix of the last
+            # step carry none, so the last step `z - M^-1 (z - f(z; x))` has the tangent
+            # `M^-1 df/dx dx` (M = I - df/dz at the previous iterate, which is the root to
+            # rounding). Forward and reverse mode then differentiate one evaluation of
+            # `f`, not the Jacobians (`jacfwd`) inside each Newton step.
+            z = lax.stop_gradient(z)
+            for _ in range(self.interface_iterations - 1):
+                z = lax.stop_gradient(newton_step(z, eye - jax.jacfwd(wrench_map)(z)))
+            z = newton_step(z, lax.stop_gradient(eye - jax.jacfwd(wrench_map)(z)))
+        else:
+            for _ in range(self.interface_iterations):
+                z = newton_step(z, eye - jax.jacfwd(wrench_map)(z))
         v_b, u_b = strains(z)
         y_new = (p + dp, h, v_b, u_b, lt + chain_length, l0 + chain_length)
         return y_new
