@@ -13,9 +13,14 @@ In one process (float64, default JAX device), on bench_rod's typical cases:
    two-pass path (`optx.ImplicitAdjoint` for the solve, a second reverse pass for the
    outputs), as the baseline; and the largest relative difference between the two
    gradients, case by case (the same derivative, in another order of operations);
-4. the parts of the one-pass gradient, each compiled and timed on its own at the
+4. the one-pass gradient of the same robot with `interface_derivative="iterations"`
+   (every disk and segment interface differentiated through its Newton steps and the
+   Jacobians inside them, the path before this release) against the default
+   `"implicit"` (the implicit function theorem at each interface), and the largest
+   relative difference of those gradients;
+5. the parts of the one-pass gradient, each compiled and timed on its own at the
    solutions (`gradient_parts`), for the cases whose solve iterated and for those whose
-   guess was already exact.
+   guess was already exact, for both kinds of interface derivative.
 
 Usage::
 
@@ -28,6 +33,7 @@ Writes JSON to benchmarks/results/bench_gradient.json (or --out).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -118,7 +124,9 @@ def main(argv=None) -> dict:
         "solve_compile_s": single["compile_s"],
     }
     grads = {}
-    for name, model in (("one_pass", robot), ("two_pass", jc.ForwardModeJacobian(robot))):
+    iterated = dataclasses.replace(robot, interface_derivative="iterations")
+    models = (("one_pass", robot), ("two_pass", jc.ForwardModeJacobian(robot)), ("iterated_interfaces", iterated))
+    for name, model in models:
         log(f"gradient, {name.replace('_', ' ')}...")
         info, g = br.bench_gradient(model, cases, reps, log)
         if not info.get("ok"):
@@ -128,23 +136,29 @@ def main(argv=None) -> dict:
         grads[name] = g
     log("the parts of a gradient, each on its own...")
     solutions = [jc.solve(robot, br._loads(c), guess=g).value for c, g in zip(cases, guesses)]
-    part_s = gradient_parts(robot, cases, solutions, reps)
-    result["parts_ms"] = {}
-    for kind, idx in br.solve_kinds(single["per_case"]).items():
-        med = lambda xs: float(np.median([xs[i] for i in idx]))  # noqa: E731
-        result["parts_ms"][kind] = {
-            "num_cases": len(idx),
-            "solve": med([c["time_ms"] for c in single["per_case"]]),
-            "gradient_one_pass": med(result["one_pass"]["per_case_ms"]),
-            **{name: 1e3 * med(xs) for name, xs in part_s.items()},
-        }
+    for key, model, grad_name in (("parts_ms", robot, "one_pass"), ("parts_iterated_interfaces_ms", iterated, "iterated_interfaces")):
+        part_s = gradient_parts(model, cases, solutions, reps)
+        result[key] = {}
+        for kind, idx in br.solve_kinds(single["per_case"]).items():
+            med = lambda xs: float(np.median([xs[i] for i in idx]))  # noqa: E731
+            result[key][kind] = {
+                "num_cases": len(idx),
+                "solve": med([c["time_ms"] for c in single["per_case"]]),
+                "gradient_one_pass": med(result[grad_name]["per_case_ms"]),
+                **{name: 1e3 * med(xs) for name, xs in part_s.items()},
+            }
     diffs = [_relative_difference(a, b) for a, b in zip(grads["one_pass"], grads["two_pass"])]
     result["max_relative_difference"] = float(max(diffs))
+    diffs = [_relative_difference(a, b) for a, b in zip(grads["one_pass"], grads["iterated_interfaces"])]
+    result["max_relative_difference_iterated_interfaces"] = float(max(diffs))
     result["speedup_median"] = result["two_pass"]["median_ms"] / result["one_pass"]["median_ms"]
+    result["speedup_median_iterated_interfaces"] = (
+        result["iterated_interfaces"]["median_ms"] / result["one_pass"]["median_ms"]
+    )
     result["load_start"], result["load_end"] = load_start, os.getloadavg()
     result["total_s"] = time.perf_counter() - t_start
 
-    one, two = result["one_pass"], result["two_pass"]
+    one, two, it = result["one_pass"], result["two_pass"], result["iterated_interfaces"]
     rows = [
         ("single solve median", f"{solve_ms:.2f} ms"),
         ("gradient, one reverse pass: median / p90", f"{one['median_ms']:.2f} / {one['p90_ms']:.2f} ms "
@@ -152,12 +166,17 @@ def main(argv=None) -> dict:
         ("gradient, two passes (baseline): median / p90", f"{two['median_ms']:.2f} / {two['p90_ms']:.2f} ms "
          f"= {two['ratio_to_single_solve']:.1f} x solve; compile {two['compile_s']:.0f} s"),
         ("speed-up of the median", f"{result['speedup_median']:.2f} x"),
-        *[(f"parts, solves {kind.replace('_', ' ')} ({p['num_cases']} cases)",
+        ("gradient, interfaces through their iterations", f"{it['median_ms']:.2f} / {it['p90_ms']:.2f} ms "
+         f"= {it['ratio_to_single_solve']:.1f} x solve; compile {it['compile_s']:.0f} s; "
+         f"the implicit interfaces {result['speedup_median_iterated_interfaces']:.2f} x"),
+        *[(f"parts{label}, solves {kind.replace('_', ' ')} ({p['num_cases']} cases)",
            f"solve {p['solve']:.2f}, gradient {p['gradient_one_pass']:.2f} = {p['gradient_one_pass'] / p['solve']:.1f} x; "
            f"joint evaluation {p['joint_evaluation']:.2f}, forward-mode J and P {p['forward_mode_J_and_P']:.2f}, "
            f"reverse pass {p['reverse_pass']:.2f} ms")
-          for kind, p in result["parts_ms"].items()],
+          for key, label in (("parts_ms", ""), ("parts_iterated_interfaces_ms", " (iterated interfaces)"))
+          for kind, p in result[key].items()],
         ("largest relative difference of the gradients", f"{result['max_relative_difference']:.1e}"),
+        ("the same, implicit against iterated interfaces", f"{result['max_relative_difference_iterated_interfaces']:.1e}"),
         ("load average start / end", f"{load_start[0]:.2f} / {result['load_end'][0]:.2f}"),
     ]
     width = max(len(r[0]) for r in rows)

@@ -34,7 +34,7 @@ TIMEOUT_S = 1500
 XLA_FLAGS = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
 # Longest first (slow-stage durations of the last verification), so the two workers
 # finish at about the same time.
-BENCHES = ["rod", "dong2025", "calibration", "gradient", "takobot", "sweep", "resolve", "snake", "arc"]
+BENCHES = ["rod", "dong2025", "calibration", "gradient", "takobot", "integration", "sweep", "resolve", "snake", "arc"]
 
 
 def _run(name: str, workdir: Path):
@@ -252,6 +252,25 @@ def test_bench_sweep_quick(bench_runs):
     assert r["workers"] == jc.cpu_workers()
     ref = r["one_worker_reference"]
     assert ref["n"] == 512 and ref["workers"] == 1 and ref["same_tips"] is True
+
+
+@pytest.mark.slow
+def test_bench_integration_quick(bench_runs):
+    """This release's integration loop against the last release's (loaded from git):
+    the same tips and gradients, every part timed. Needs the repository's history."""
+    rev = "571b37b"  # bench_integration.py's default
+    known = subprocess.run(["git", "-C", str(BENCHMARKS.parent), "cat-file", "-e", f"{rev}^{{commit}}"], capture_output=True)
+    if known.returncode != 0:
+        pytest.skip(f"revision {rev} is not in this clone (shallow?): nothing to compare with")
+    r, stdout = bench_runs.json("integration")
+    assert r["config"]["quick"] is True
+    assert r["max_tip_difference_m"] < 1e-12
+    assert r["max_relative_difference_gradients"] < 1e-10
+    for key in ("solve", "gradient", "forward_mode_J_and_P", "reverse_pass"):
+        for kind in ("exact_guess", "iterated"):
+            entry = r["ms"][f"{key}/{kind}"]
+            assert entry["this_median"] > 0 and entry["previous_median"] > 0
+    assert "previous" in stdout and "largest relative difference" in stdout
 
 
 @pytest.mark.slow
