@@ -57,17 +57,14 @@ def _relative_difference(a, b) -> float:
     return max(float(np.max(np.abs(np.asarray(x) - np.asarray(y)))) for x, y in zip(la, lb) if np.size(y)) / scale
 
 
-def gradient_parts(robot, cases, solutions, reps) -> dict:
-    """What one gradient is made of, each part compiled and timed on its own at every
-    case's solution `v` (medians over the cases whose solve iterated, and over those
-    whose guess was exact): one joint evaluation of residual and outputs (one
-    integration); the forward-mode `dw/dv` and `dp/dv` (6 tangents), which the implicit
-    function theorem needs at the solution; one reverse pass through the joint
-    evaluation w.r.t. every parameter (the adjoint's cotangent `lambda` set to ones)."""
+def part_functions() -> dict:
+    """The parts of a one-pass gradient, each a compiled function of `(robot, v, loads)`:
+    one joint evaluation of residual and outputs (one integration); the forward-mode
+    `dw/dv` and `dp/dv` (6 tangents); one reverse pass through the joint evaluation
+    w.r.t. every parameter (the adjoint's cotangent `lambda` set to ones)."""
     import equinox as eqx
     import jax
     import jax.numpy as jnp
-    import bench_rod as br
 
     def joint(r, v, loads):
         w, out = r.residual_and_outputs(v, loads)
@@ -77,11 +74,23 @@ def gradient_parts(robot, cases, solutions, reps) -> dict:
         w, p = joint(r, v, loads)  # one integration
         return jnp.sum(p) - jnp.sum(w)
 
-    parts = {
+    return {
         "joint_evaluation": eqx.filter_jit(joint),
         "forward_mode_J_and_P": eqx.filter_jit(lambda r, v, loads: jax.jacfwd(lambda v: joint(r, v, loads))(v)),
         "reverse_pass": eqx.filter_jit(eqx.filter_grad(adjoint_objective)),
     }
+
+
+def gradient_parts(robot, cases, solutions, reps) -> dict:
+    """What one gradient is made of, each part compiled and timed on its own at every
+    case's solution `v` (medians over the cases whose solve iterated, and over those
+    whose guess was exact): one joint evaluation of residual and outputs (one
+    integration); the forward-mode `dw/dv` and `dp/dv` (6 tangents), which the implicit
+    function theorem needs at the solution; one reverse pass through the joint
+    evaluation w.r.t. every parameter (the adjoint's cotangent `lambda` set to ones)."""
+    import bench_rod as br
+
+    parts = part_functions()
     times = {name: [] for name in parts}
     for name, fn in parts.items():
         br._timed(fn, robot, solutions[0], br._loads(cases[0]))  # compile

@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+import bench_gradient
 import bench_rod
 
 HERE = Path(__file__).resolve().parent
@@ -91,19 +92,14 @@ def main(argv=None):
     guesses = bench_rod.default_guesses(robot, cases)
     loads = [bench_rod._loads(c) for c in cases]
 
-    def joint(r, v, ld):
-        w, out = r.residual_and_outputs(v, ld)
-        return w, out.tip_position
-
+    parts = bench_gradient.part_functions()
     fns = {
         "solve": eqx.filter_jit(lambda r, v, ld: jc.solve(r, ld, guess=v)),
         "gradient": eqx.filter_jit(
             eqx.filter_grad(lambda r, v, ld: jnp.sum(jc.solve(r, ld, guess=v).outputs.tip_position))
         ),
-        "forward_mode_J_and_P": eqx.filter_jit(lambda r, v, ld: jax.jacfwd(lambda v: joint(r, v, ld))(v)),
-        "reverse_pass": eqx.filter_jit(
-            eqx.filter_grad(lambda r, v, ld: jnp.sum(joint(r, v, ld)[1]) - jnp.sum(joint(r, v, ld)[0]))
-        ),
+        "forward_mode_J_and_P": parts["forward_mode_J_and_P"],
+        "reverse_pass": parts["reverse_pass"],
     }
     from_guess = {"solve", "gradient"}  # the others run at the solution
     first_call = {name: {} for name in models}
@@ -162,10 +158,7 @@ def main(argv=None):
     worst_grad = worst_tip = 0.0
     for i in [i for idx in kinds.values() for i in idx]:
         ga, gb = (fns["gradient"](m, guesses[i], loads[i]) for m in models.values())
-        la = jax.tree_util.tree_leaves(eqx.filter(ga, eqx.is_inexact_array))
-        lb = jax.tree_util.tree_leaves(eqx.filter(gb, eqx.is_inexact_array))
-        scale = max(float(np.max(np.abs(np.asarray(y)))) for y in lb)
-        worst_grad = max(worst_grad, max(float(np.max(np.abs(np.asarray(x) - np.asarray(y)))) for x, y in zip(la, lb)) / scale)
+        worst_grad = max(worst_grad, bench_gradient._relative_difference(ga, gb))
         ta, tb = (fns["solve"](m, guesses[i], loads[i]).outputs.tip_position for m in models.values())
         worst_tip = max(worst_tip, float(jnp.max(jnp.abs(ta - tb))))
     result["max_relative_difference_gradients"] = worst_grad

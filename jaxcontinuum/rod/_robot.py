@@ -412,12 +412,14 @@ class TendonRobot(AbstractEquilibriumModel):
         # derivatives stacked in the carry), and each field evaluation is a
         # `jax.checkpoint`: reverse mode stores the stage's input and recomputes the
         # field's intermediates inside the backward loop instead of stacking each of them
-        # across all stages and steps. Measured on rao2021 (2-core CPU, float64; the
-        # stages written out as before against this): the reverse pass through residual
-        # and outputs at a solution 5.46 -> 2.87 ms (minimum of 60 calls), its compile
-        # 32 -> 10 s; a single solve compiles in 10 s instead of 22 s; batched residuals
-        # (256 under `vmap`, component form) the same 33 us per element; forward mode
-        # (the checkpoint does nothing there) unchanged.
+        # across all stages and steps. Measured on rao2021 (2-core CPU, float64) by
+        # `benchmarks/bench_integration.py` against the stages written out without a
+        # checkpoint (and interfaces differentiated through their iterations): the
+        # reverse pass through residual and outputs at a solution 9.05 -> 3.84 ms, the
+        # gradient of a solve 8.75 -> 5.88 ms, the first call of a solve 23.6 -> 11.4 s
+        # and of its gradient 55.9 -> 22.3 s (medians); batched residuals (256 under
+        # `vmap`, component form) the same 33 us per element. The checkpoint does nothing
+        # in forward mode.
         tableau = self.solver.tableau
         b = [float(x) for x in tableau.b_sol]
         # Stages that feed neither the solution nor a later stage (the error-estimate
