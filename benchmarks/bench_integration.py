@@ -103,10 +103,13 @@ def main(argv=None):
     }
     from_guess = {"solve", "gradient"}  # the others run at the solution
     first_call = {name: {} for name in models}
+    v0 = None  # the first case's solution, for the parts (solved once, untimed)
     for name, model in models.items():
         for key, fn in fns.items():
+            if key not in from_guess and v0 is None:
+                v0 = fns["solve"](robot, guesses[0], loads[0]).value
             t0 = time.perf_counter()
-            jax.block_until_ready(fn(model, guesses[0], loads[0]) if key in from_guess else fn(model, jc.solve(robot, loads[0], guess=guesses[0]).value, loads[0]))
+            jax.block_until_ready(fn(model, guesses[0] if key in from_guess else v0, loads[0]))
             first_call[name][key] = time.perf_counter() - t0
             print(f"{name:8s} {key:22s} first call {first_call[name][key]:6.1f} s", flush=True)
     sols = [fns["solve"](robot, g, ld) for g, ld in zip(guesses, loads)]
@@ -149,12 +152,11 @@ def main(argv=None):
                 f"previous {entry['previous_median']:7.2f} (min {entry['previous_min']:6.2f}) ms | "
                 f"{entry['speedup_median']:.2f} x"
             )
-    for kind, idx in kinds.items():
-        for i in idx:
-            ratio = None
-            if ("gradient/" + kind) in result["ms"] and ("solve/" + kind) in result["ms"]:
-                ratio = result["ms"]["gradient/" + kind]["this_median"] / result["ms"]["solve/" + kind]["this_median"]
-            result.setdefault("gradient_over_solve", {})[kind] = ratio
+    result["gradient_over_solve"] = {
+        kind: result["ms"][f"gradient/{kind}"]["this_median"] / result["ms"][f"solve/{kind}"]["this_median"]
+        if f"gradient/{kind}" in result["ms"] else None
+        for kind in kinds
+    }
     worst_grad = worst_tip = 0.0
     for i in [i for idx in kinds.values() for i in idx]:
         ga, gb = (fns["gradient"](m, guesses[i], loads[i]) for m in models.values())
