@@ -258,8 +258,50 @@ def _forward_difference_jacobian(model, y, f, phi):
     h = jnp.sqrt(eps) * jnp.maximum(1.0, jnp.abs(y))
     # The step actually taken, after rounding of y + h.
     h = (y + h) - y
-    cols = jax.vmap(lambda e: model.residual(y + e, phi))(jnp.diag(h))
+    cols = _residuals_at(model, phi, y[None, :] + jnp.diag(h))
     return ((cols - f[None, :]) / h[:, None]).T
+
+
+def _residuals_at(model, phi, ys):
+    """`model.residual(y, phi)` at each row `y` of `ys` `(k, n)`, as one batch of `k`.
+
+    Under `vmap` over a batch of `B` problems (`solve_batch`'s vmapped solves), a `vmap`
+    over the rows nested in it gives every operation of the residual two batch axes,
+    `(B, k)`; XLA's CPU code for those is much slower than for one flat batch of `B k`
+    (rao2021's component form, `B` = 64, `k` = 6: 20-23 against 13-15 ms, one flat
+    batch of 384 residuals 12-13 ms). So the batching rule folds the rows into the
+    outer batch: the inputs repeated `k` times, one `vmap` over all `B k`, the result
+    unfolded; the same residuals, to the rounding of another vectorisation. (The direct
+    pass of `solve_batch`, 1024 rao2021 cases in chunks of 256 on one core, calls
+    alternating in one process: 0.572 against 0.734 s, medians of 7, the same
+    failures and iterations, tips within 1e-13 m.) Only Broyden's first Jacobian uses
+    it, which is never differentiated (gradients come from the implicit function
+    theorem); `jax.custom_batching.custom_vmap` has no reverse mode."""
+    dynamic, static = eqx.partition((model, phi), eqx.is_array)
+
+    def evaluate(dynamic, ys, axes=None):
+        def one(d, y):
+            m, p = eqx.combine(d, static)
+            return m.residual(y, p)
+        return jax.vmap(one, in_axes=(axes, 0))(dynamic, ys)
+
+    @jax.custom_batching.custom_vmap
+    def rows(dynamic, ys):
+        return evaluate(dynamic, ys)
+
+    @rows.def_vmap
+    def _(axis_size, in_batched, dynamic, ys):
+        dynamic_batched, ys_batched = in_batched
+        k, n = ys.shape[-2:]
+        if not ys_batched:
+            ys = jnp.broadcast_to(ys, (axis_size, k, n))
+        folded = jtu.tree_map(
+            lambda x, b: jnp.repeat(x, k, axis=0) if b else x, dynamic, dynamic_batched)
+        axes = jtu.tree_map(lambda b: 0 if b else None, dynamic_batched)
+        out = evaluate(folded, ys.reshape(axis_size * k, n), axes)
+        return out.reshape(axis_size, k, *out.shape[1:]), True
+
+    return rows(dynamic, ys)
 
 
 def _newton(model, phi, y0, f0, solver, max_steps):

@@ -16,7 +16,7 @@ import jaxcontinuum as jc
 from jaxcontinuum._equilibrium import batch_solver
 
 from helpers import Springs
-from test_equilibrium_hook import _jacobian, _residual, HARDENING, HOOKED, LARGE, PLAIN, SMALL, STIFFNESS
+from test_equilibrium_hook import _jacobian, _residual, HARDENING, HOOKED, LARGE, N, PLAIN, SMALL, STIFFNESS
 
 TOL = 1e-9
 NEWTON = optx.Newton(rtol=0.1 * TOL, atol=0.1 * TOL)
@@ -136,6 +136,43 @@ def test_forward_difference_first_jacobian():
     assert int(_solve(wrong, SMALL, BROYDEN_FD).num_steps) == int(_solve(wrong, SMALL, BROYDEN).num_steps)
     with pytest.raises(ValueError, match="initial_jacobian"):
         jc.Broyden(atol=1e-10, initial_jacobian="central")
+
+
+def test_forward_difference_jacobian_under_vmap_folds_its_columns():
+    """Under `vmap` the difference quotient's columns are evaluated as one flat batch
+    (`_residuals_at`'s batching rule: `B` problems of `n` unknowns become one `vmap`
+    over `B n` rows, not a `vmap` over the columns nested in the batch, which XLA's CPU
+    code runs much slower), with the same Jacobians: batched actuations, batched
+    parameters (a `vmap` over models) and two nested batches, each element within the
+    truncation bound of the exact Jacobian."""
+    from jaxcontinuum._equilibrium import _forward_difference_jacobian
+
+    def fd(model, v, phi):
+        return _forward_difference_jacobian(model, v, model.residual(v, phi), phi)
+
+    def exact(model, v, phi):
+        return jax.jacfwd(model.residual)(v, phi)
+
+    vs = jnp.linspace(-0.4, 0.7, 3 * N).reshape(3, N)
+    phis = SMALL[None, :] * jnp.array([[0.5], [1.0], [2.0]])
+    batched = jax.vmap(fd, in_axes=(None, 0, 0))(PLAIN, vs, phis)
+    jaxpr = str(jax.make_jaxpr(jax.vmap(fd, in_axes=(None, 0, 0)))(PLAIN, vs, phis))
+    assert f"f64[{3 * N},{N}]" in jaxpr  # the 3 x 5 columns as one batch of 15 rows
+    for i in range(3):
+        # Truncation error ~ h |w''| with h = sqrt(eps) (as above).
+        np.testing.assert_allclose(batched[i], exact(PLAIN, vs[i], phis[i]), rtol=0, atol=1e-6)
+    models = jax.vmap(lambda s: eqx.tree_at(lambda m: m.stiffness, PLAIN, s))(
+        STIFFNESS[None, :] * jnp.array([[1.0], [1.5], [0.5]]))
+    by_model = jax.vmap(fd)(models, vs, phis)
+    for i in range(3):
+        model = jax.tree_util.tree_map(lambda x: x[i] if eqx.is_array(x) else x, models)
+        np.testing.assert_allclose(by_model[i], exact(model, vs[i], phis[i]), rtol=0, atol=1e-6)
+    nested = jax.vmap(jax.vmap(fd, in_axes=(None, 0, 0)), in_axes=(None, 0, None))(
+        PLAIN, jnp.stack([vs, -vs]), phis)
+    for j, sign in enumerate((1.0, -1.0)):
+        for i in range(3):
+            np.testing.assert_allclose(
+                nested[j, i], exact(PLAIN, sign * vs[i], phis[i]), rtol=0, atol=1e-6)
 
 
 def test_batch_solver_names():
