@@ -437,8 +437,9 @@ def bench_batched(robot, pool, sizes, log, quick, max_call_s, max_vmap):
 def bench_solve_batch(robot, pool, sizes, log):
     """Throughput of `jc.solve_batch`, the library's batched entry point: chunks of 256
     (one compiled shape), a direct pass by Broyden's method (`solver="auto"` for a model
-    without a Jacobian hook) and a re-solve of its failures with continuation in chunks
-    of 8 (a second program), one chunk at a time (`workers=1`) and with the default
+    without a Jacobian hook) and re-solves of its failures (from the tendon-only shape,
+    then by load continuation) in chunks of `FALLBACK_CHUNK` (4; other programs), one
+    chunk at a time (`workers=1`) and with the default
     number of chunks at once (`jc.cpu_workers()`, one per CPU core), alternating in
     this process. A first call on the largest batch compiles both programs (timed as
     the compile, minus its solving time at the steady rate)."""

@@ -72,13 +72,18 @@ def _solve_chunk_impl(model, phi, warm, max_steps, max_continuation_steps, kind=
 # a chunk where a third of the actuations iterate (rao2021 with a tip force) and the rest
 # are solved at their guess (tendon loads only), all of them pay the iterations. The
 # direct pass therefore first evaluates every residual at its guess, and then solves only
-# the unsolved elements, a block of `_direct_block_size` (a quarter of the chunk, at
+# the unsolved elements, a block of `_direct_block_size` (an eighth of the chunk, at
 # least 8) at a time, in order of decreasing residual (so that a block holds cases of
 # similar difficulty): a loop over as many blocks as the unsolved elements fill, inside
-# the one compiled program. (On 256 typical rao2021 cases, load ~3: 169 -> 296 solves/s;
-# blocks of an eighth or a half of the chunk: 281 and 220.)
+# the one compiled program. (On 256 typical rao2021 cases, load ~3: 169 -> 296 solves/s
+# with blocks of a quarter, when the blocks came. With the flat forward-difference
+# Jacobian of `_equilibrium._residuals_at`, the direct passes of 1024 typical cases on
+# one core, calls alternating in one process, medians of 5: in chunks of 256, blocks of
+# 32 / 64 0.465 / 0.525 s, and 16 / 32 0.541 / 0.486 s in another run; in chunks of
+# 128, blocks of 16 / 32 0.657 / 0.652 s. A chunk of 256 has about 85 unsolved, so an
+# eighth gives three blocks, a last one less padded than the second of two quarters.)
 def _direct_block_size(size: int) -> int:
-    return max(8, min(size, size // 4))
+    return max(8, min(size, size // 8))
 
 
 def _direct_pass(model, phi, guesses, solver, max_steps):
@@ -164,8 +169,17 @@ def _solve_chunk(model, phi, max_steps, max_continuation_steps, warm=None, kind=
 # Broyden's failures by Newton took 20.5 s in all against 10.2 s by Broyden, whose
 # continuation left one case unconverged that Newton solves. The re-solve from the
 # tendon-only shape: see the README, "Re-solves from the tendon-only shape".)
+# A chunk of re-solves is padded with copies of its last case, and a chunk of 256 has
+# about 7 failures, so re-solves run `FALLBACK_CHUNK` = 4 at a time: a padded slot costs
+# less than in chunks of 8: on the CPU a batch of 4 float64 elements costs what one does
+# (rao2021's component-form residual, minima of 30 calls in two runs, 1 / 4 / 8
+# elements: 0.48-0.60 / 0.50-0.58 / 1.13-1.39 ms), which matters most for the one case
+# of a small batch that needs continuation (77 iterations). `solve_batch` with 2 workers, calls alternating in one process,
+# medians, chunks of 4 against 8 (two runs): 256 cases 0.324 / 0.156 s against
+# 0.402 / 0.196 s, 1000 cases 0.526 / 0.392 against 0.638 / 0.425 s, 10^4 cases
+# 3.62 / 3.58 against 4.14 / 3.31 s (chunks of 2: 0.336, 0.607 and 3.76 s in the first).
 DIRECT_STEPS = 12
-FALLBACK_CHUNK = 8
+FALLBACK_CHUNK = 4
 # A vmapped call of ~1000 rod solves deadlocked twice on 2 CPU cores inside jaxlib's
 # batched LAPACK (getrf/trsm; its multi-threaded path starts near 926 6 x 6 matrices,
 # seen in benchmarks/bench_rod.py). Chunks stay well below that.
