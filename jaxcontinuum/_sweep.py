@@ -170,14 +170,15 @@ def _solve_chunk(model, phi, max_steps, max_continuation_steps, warm=None, kind=
 # continuation left one case unconverged that Newton solves. The re-solve from the
 # tendon-only shape: see the README, "Re-solves from the tendon-only shape".)
 # A chunk of re-solves is padded with copies of its last case, and a chunk of 256 has
-# about 7 failures, so re-solves run `FALLBACK_CHUNK` = 4 at a time: a padded slot costs
-# less than in chunks of 8: on the CPU a batch of 4 float64 elements costs what one does
-# (rao2021's component-form residual, minima of 30 calls in two runs, 1 / 4 / 8
-# elements: 0.48-0.60 / 0.50-0.58 / 1.13-1.39 ms), which matters most for the one case
-# of a small batch that needs continuation (77 iterations). `solve_batch` with 2 workers, calls alternating in one process,
-# medians, chunks of 4 against 8 (two runs): 256 cases 0.324 / 0.156 s against
-# 0.402 / 0.196 s, 1000 cases 0.526 / 0.392 against 0.638 / 0.425 s, 10^4 cases
-# 3.62 / 3.58 against 4.14 / 3.31 s (chunks of 2: 0.336, 0.607 and 3.76 s in the first).
+# about 7 failures, so re-solves run `FALLBACK_CHUNK` = 4 at a time, where a padded slot
+# costs less than in chunks of 8. On the CPU a batch of 4 float64 elements costs what
+# one element does (rao2021's component-form residual, minima of 30 calls in two runs,
+# 1 / 4 / 8 elements: 0.48-0.60 / 0.50-0.58 / 1.13-1.39 ms), which matters most for
+# the one case of a small batch that needs continuation (77 iterations). `solve_batch`
+# with 2 workers, calls alternating in one process, medians, chunks of 4 against 8
+# (two runs): 256 cases 0.324 / 0.156 s against 0.402 / 0.196 s, 1000 cases
+# 0.526 / 0.392 against 0.638 / 0.425 s, 10^4 cases 3.62 / 3.58 against 4.14 / 3.31 s
+# (chunks of 2, first run: 0.336, 0.607 and 3.76 s).
 DIRECT_STEPS = 12
 FALLBACK_CHUNK = 4
 # A vmapped call of ~1000 rod solves deadlocked twice on 2 CPU cores inside jaxlib's
