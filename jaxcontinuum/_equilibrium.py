@@ -233,8 +233,9 @@ class Broyden(eqx.Module):
       the hook. Broyden's updates start from an approximation anyway, and a difference
       quotient's relative error (~1e-8 in float64) is far below what they correct, while
       under `vmap` it costs `n` residuals where forward mode costs more (the rod: 6
-      residuals against 13.6). Refreshes, where enabled, stay exact. The result codes and
-      gradients do not depend on it.
+      residuals against 13.6), evaluated as one flat batch of `n` times the batch's
+      size (see `_residuals_at`). Refreshes, where enabled, stay exact. The result codes
+      and gradients do not depend on it.
     """
 
     atol: float
