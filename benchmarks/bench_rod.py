@@ -439,9 +439,9 @@ def bench_solve_batch(robot, pool, sizes, log):
     (one compiled shape), a direct pass by Broyden's method (`solver="auto"` for a model
     without a Jacobian hook) and re-solves of its failures (from the tendon-only shape,
     then by load continuation) in chunks of `FALLBACK_CHUNK` (4; other programs), one
-    chunk at a time (`workers=1`) and with the default
-    number of chunks at once (`jc.cpu_workers()`, one per CPU core), alternating in
-    this process. A first call on the largest batch compiles both programs (timed as
+    chunk at a time (`workers=1`) and with the default number of chunks at once
+    (`jc.cpu_workers()`, one per CPU core), alternating in this process. A first call on
+    the largest batch compiles the direct pass and the re-solves it reaches (timed as
     the compile, minus its solving time at the steady rate)."""
     import jaxcontinuum as jc
 
