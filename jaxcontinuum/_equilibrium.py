@@ -490,8 +490,16 @@ def _primal(inputs):
         return keep_going(done, step, tries)
 
     def body(carry):
-        lam, step, y, _, nsteps, tries, accepted, direct, norm, f = carry
+        lam, step, y, done, nsteps, tries, accepted, direct, norm, f = carry
         lam_try = jnp.minimum(lam + step, 1.0)
+        if own:
+            # Under `vmap` the body also runs for elements whose loop has ended, and
+            # their results are dropped; but their attempt would iterate, from a point
+            # that does not match `f` (the residual where their last attempt began),
+            # and keep the batch's inner loop going: 4 rao2021 re-solves, three
+            # converging at once and one needing continuation, took 70 ms against 44
+            # ms for 4 copies of that one. With a zero `f` they take no step.
+            f = jnp.where(keep_going(done, step, tries), f, jnp.zeros_like(f))
         y_new, good, k, norm_new = _attempt(model, path(lam_try), y, f, solver, max_steps, tol)
         done = good & (lam_try >= 1.0)
         norm = jnp.where(done, norm_new, norm)

@@ -257,3 +257,45 @@ def test_a_direct_newton_solve_evaluates_the_residual_once_per_point():
     jax.block_until_ready(again.value)
     jax.effects_barrier()
     assert int(again.num_steps) == 0 and len(_CALLS) == 1
+
+
+class _RecordedChain(type(HOOKED)):
+    """The hooked chain, recording `(phi, v)` at every residual evaluation (under
+    `vmap`, `jax.debug.callback` is called once per element)."""
+
+    def residual(self, v, phi):
+        jax.debug.callback(lambda v, p: _POINTS.append((np.asarray(p), np.asarray(v))), v, phi)
+        return super().residual(v, phi)
+
+
+_POINTS = []
+
+
+@pytest.mark.parametrize("solver", [NEWTON, BROYDEN], ids=["newton", "broyden"])
+def test_under_vmap_an_element_whose_solve_has_ended_takes_no_more_steps(solver):
+    """Under `vmap` the continuation loop's body also runs for an element whose solve
+    has ended (its results are dropped). It must not iterate there: its residual is
+    evaluated only at the points the element's solve alone visits, so that its
+    attempts cannot keep the batch's inner loop going (rao2021: 4 re-solves, three
+    direct and one needing continuation, 70 against 44 ms for 4 copies of that one).
+    Before that fix the direct element, solved in its first attempt, stepped away from
+    its root in every later attempt of the other (0.41 away here)."""
+    model = _RecordedChain(HOOKED.stiffness, HOOKED.hardening)
+
+    def visited(phis):
+        _POINTS.clear()
+        sol = jax.vmap(lambda p: jc.solve(model, p, solver=solver))(phis)
+        jax.block_until_ready(sol.value)
+        jax.effects_barrier()
+        return sol, [v for p, v in _POINTS if np.array_equal(p, np.asarray(SMALL))]
+
+    alone, alone_points = visited(SMALL[None])
+    both, both_points = visited(jnp.stack([SMALL, LARGE]))
+    assert int(alone.num_continuation_steps[0]) == 0
+    assert bool(jnp.all(both.converged)) and int(both.num_continuation_steps[1]) >= 2
+    # Many more evaluations in the batch (the other element's continuation) ...
+    assert len(both_points) > 5 * len(alone_points)
+    # ... but all at points of the element's own solve.
+    far = max(min(np.max(np.abs(v - a)) for a in alone_points) for v in both_points)
+    assert far < 1e-12
+    np.testing.assert_allclose(both.value[0], alone.value[0], rtol=0, atol=1e-12)
