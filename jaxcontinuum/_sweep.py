@@ -40,16 +40,29 @@ from ._equilibrium import (
 )
 
 
-def _solve_chunk_impl(model, phi, warm, max_steps, max_continuation_steps, kind="auto",
-                      from_start=False):
+def _solve_one_impl(model, phi, warm, max_steps, max_continuation_steps, kind="auto",
+                    from_start=False):
+    """One actuation `phi` (no batch axis), as an element of `_solve_chunk_impl` solves
+    it; `warm` is `(guess, use)` or None."""
     solver = batch_solver(kind, model)
     if from_start:
         # From the model's guess at its start actuation (its `continuation_start` hook),
         # continuing along the actuation from there; warm starts are not used.
+        return solve(model, phi, solver=solver, max_steps=max_steps,
+                     max_continuation_steps=max_continuation_steps, continuation_start="model")
+    guess = model.initial_guess(model.check_actuation(phi))
+    if warm is not None:
+        guess = jnp.where(warm[1], warm[0], guess)
+    return solve(model, phi, guess=guess, solver=solver, max_steps=max_steps,
+                 max_continuation_steps=max_continuation_steps)
+
+
+def _solve_chunk_impl(model, phi, warm, max_steps, max_continuation_steps, kind="auto",
+                      from_start=False):
+    solver = batch_solver(kind, model)
+    if from_start:
         return eqx.filter_vmap(
-            lambda p: solve(model, p, solver=solver, max_steps=max_steps,
-                            max_continuation_steps=max_continuation_steps,
-                            continuation_start="model")
+            lambda p: _solve_one_impl(model, p, None, max_steps, max_continuation_steps, kind, True)
         )(phi)
     if warm is None:
         guesses = eqx.filter_vmap(lambda p: model.initial_guess(model.check_actuation(p)))(phi)
@@ -141,27 +154,32 @@ def _direct_pass(model, phi, guesses, solver, max_steps):
 # budgets, so every call with the same kind of model and the same chunk size reuses one
 # executable, whichever instance of the model (its parameters are traced, not baked in).
 _solve_chunk_jit = eqx.filter_jit(_solve_chunk_impl)
+_solve_one_jit = eqx.filter_jit(_solve_one_impl)
 
 
 def _solve_chunk(model, phi, max_steps, max_continuation_steps, warm=None, kind="auto",
-                 from_start=False):
-    """One vmapped chunk: through the command line's cache of exported programs where
-    that is on (`_export_cache`), else the process's one jitted function."""
+                 from_start=False, one=False):
+    """One vmapped chunk (or with `one`, a single actuation without a batch axis):
+    through the command line's cache of exported programs where that is on
+    (`_export_cache`), else the process's one jitted function."""
+    impl, name, jitted = (
+        (_solve_one_impl, "jaxcontinuum._sweep.solve_one", _solve_one_jit) if one
+        else (_solve_chunk_impl, "jaxcontinuum._sweep.solve_chunk", _solve_chunk_jit)
+    )
     if _export_cache.enabled():
         out = _export_cache.call(
-            _solve_chunk_impl, "jaxcontinuum._sweep.solve_chunk", (model, phi, warm),
-            (max_steps, max_continuation_steps, kind, from_start),
+            impl, name, (model, phi, warm), (max_steps, max_continuation_steps, kind, from_start),
         )
         if out is not None:
             return out
-    return _solve_chunk_jit(model, phi, warm, max_steps, max_continuation_steps, kind, from_start)
+    return jitted(model, phi, warm, max_steps, max_continuation_steps, kind, from_start)
 
 
 # Under `vmap` the solver's loops run until the *slowest* element of the chunk is done,
 # for every element: one case needing continuation made a chunk of 1000 cost 215 Newton
 # iterations instead of ~4 (measured on rao2021). So a chunk is first solved directly
 # with a short budget (by the chosen solver, Broyden's method by default), and only its
-# failures are re-solved, in small chunks of their own: by the same method from the
+# failures are re-solved, on their own: by the same method from the
 # model's guess at its start actuation where it has the hook (`continuation_start`; the
 # rod: the tendon-only shape, which that guess solves), then with load continuation from the unloaded state,
 # and then, for what Broyden's still leaves, by Newton's: the cheap method first, the
@@ -169,22 +187,33 @@ def _solve_chunk(model, phi, max_steps, max_continuation_steps, warm=None, kind=
 # Broyden's failures by Newton took 20.5 s in all against 10.2 s by Broyden, whose
 # continuation left one case unconverged that Newton solves. The re-solve from the
 # tendon-only shape: see the README, "Re-solves from the tendon-only shape".)
-# A chunk of re-solves is padded with copies of its last case, and a chunk of 256 has
-# about 7 failures, so re-solves run `FALLBACK_CHUNK` = 4 at a time, where a padded slot
-# costs less than in chunks of 8. On the CPU a batch of 4 float64 elements costs what
-# one element does (rao2021's component-form residual, minima of 30 calls in two runs,
-# 1 / 4 / 8 elements: 0.48-0.60 / 0.50-0.58 / 1.13-1.39 ms), which matters most for
-# the one case of a small batch that needs continuation (77 iterations). `solve_batch`
-# with 2 workers, calls alternating in one process, medians, chunks of 4 against 8
-# (two runs): 256 cases 0.324 / 0.156 s against 0.402 / 0.196 s, 1000 cases
-# 0.526 / 0.392 against 0.638 / 0.425 s, 10^4 cases 3.62 / 3.58 against 4.14 / 3.31 s
-# (chunks of 2, first run: 0.336, 0.607 and 3.76 s).
+# On a CPU the re-solves run one at a time, without a batch axis and in the model's own
+# form (`for_batches()` is for wide batches: the rod's component-form field is faster
+# under `vmap`, its matrix form alone). One rao2021 residual costs 0.25 ms alone in the
+# matrix form against 0.55 ms for a vmapped batch of 4 in the component form, and a case
+# that needs many iterations then holds up no other. One process, medians of 9: the
+# re-solve of a case needing continuation (66 steps) 17 ms alone against 59 ms for a
+# batch of 4, and of one of 15 steps 4.8 against 18.6 ms (four of them cost a batch);
+# `solve_batch` with 2 workers, calls alternating, medians of 7: 256 cases 0.106
+# against 0.124 s, 1000 cases 0.297 against 0.299 s, 10^4 cases 2.72 against 2.68 s.
+# Elsewhere (accelerators, where a lone solve pays a kernel launch per operation, not
+# measured) they run `FALLBACK_CHUNK` = 4 at a time, vmapped in the batch form, each
+# chunk padded with copies of its last case. (On the CPU, before the lone solves, 4
+# was measured best: a batch of 4 float64 elements costs what one does there.)
 DIRECT_STEPS = 12
 FALLBACK_CHUNK = 4
 # A vmapped call of ~1000 rod solves deadlocked twice on 2 CPU cores inside jaxlib's
 # batched LAPACK (getrf/trsm; its multi-threaded path starts near 926 6 x 6 matrices,
 # seen in benchmarks/bench_rod.py). Chunks stay well below that.
 DEFAULT_CHUNK = 256
+
+
+def _cpu_only(place) -> bool:
+    """Whether the chunks placed by `place` (its `sharding`, else the default device)
+    run on CPU devices only."""
+    sharding = getattr(place, "sharding", None)
+    devices = sharding.device_set if sharding is not None else {jax.devices()[0]}
+    return all(d.platform == "cpu" for d in devices)
 
 
 def host_arrays(tree):
@@ -283,6 +312,10 @@ def iter_solve(
     fallbacks = [(solver, False)] + ([("newton", False)] if batch_solver(solver, model) is not None else [])
     if has_continuation_start(model):
         fallbacks.insert(0, (solver, True))
+    # Re-solves of the direct pass's failures: one at a time on a CPU, in the model's own
+    # form (see `FALLBACK_CHUNK`).
+    one_at_a_time = _cpu_only(place)
+    single_model = host_arrays(model)
     # The model's form for vmapped solves (the rod's component-wise field), if it has one.
     model = host_arrays(batch_form(model))
     # Slice and pad on the host: a device array would be copied once per chunk anyway.
@@ -315,21 +348,33 @@ def iter_solve(
         chunk = jtu.tree_map(lambda x: np.array(x)[:real], chunk)
         for again_by, from_start in fallbacks:
             failed = np.nonzero(~np.asarray(chunk.converged))[0]
-            for k in range(0, failed.size, FALLBACK_CHUNK):
-                idx = failed[k : k + FALLBACK_CHUNK]
-                fill = np.concatenate([idx, np.repeat(idx[-1:], FALLBACK_CHUNK - idx.size)])
+            width = 1 if one_at_a_time else FALLBACK_CHUNK
+            for k in range(0, failed.size, width):
+                idx = failed[k : k + width]
+                fill = np.concatenate([idx, np.repeat(idx[-1:], width - idx.size)])
                 sub = jtu.tree_map(lambda x, fill=fill: x[start + fill], phi)
-                sub_warm = None if warm is None else place(tuple(np.asarray(w)[start + fill] for w in warm))
+                sub_warm = None if warm is None else tuple(np.asarray(w)[start + fill] for w in warm)
+                if one_at_a_time:
+                    # Without the batch axis, in the model's own form.
+                    sub, sub_warm = jtu.tree_map(lambda x: x[0], (sub, sub_warm))
+                    run_on, place_on = single_model, (lambda x: x)
+                else:
+                    run_on, place_on = model, place
                 again = jax.device_get(_compile_once(
-                    _extend(key, "again", FALLBACK_CHUNK, again_by, from_start),
-                    lambda sub=sub, sub_warm=sub_warm, again_by=again_by, from_start=from_start: _solve_chunk(
-                        model, place(sub), 32, 24, None if from_start else sub_warm, again_by, from_start
+                    _extend(key, "again", width, again_by, from_start),
+                    lambda sub=sub, sub_warm=sub_warm, again_by=again_by, from_start=from_start,
+                    run_on=run_on, place_on=place_on: _solve_chunk(
+                        run_on, place_on(sub), 32, 24,
+                        None if from_start or sub_warm is None else place_on(sub_warm),
+                        again_by, from_start, one_at_a_time,
                     ),
                 ))
+                if one_at_a_time:
+                    again = jtu.tree_map(lambda x: np.asarray(x)[None], again)
                 spent = np.asarray(chunk.num_steps)[idx]
 
                 def merge(x, y, idx=idx):
-                    x[idx] = np.asarray(y)[: idx.size]
+                    x[idx] = np.asarray(y)[: idx.size].astype(x.dtype)
                     return x
 
                 chunk = jtu.tree_map(merge, chunk, again)
@@ -463,7 +508,8 @@ def solve_batch(
       failures of the direct pass are re-solved from the model's start actuation where
       it has the `continuation_start` hook (the rod: the tendon-only shape), then with
       load continuation; what Broyden's method still leaves unconverged is re-solved by
-      Newton's.
+      Newton's. On a CPU each failure is re-solved on its own, in the model's own form
+      (not `for_batches()`); elsewhere 4 at a time, vmapped.
     - `workers`: chunks solved at once, in threads (default 1; `cpu_workers()` is one
       per CPU core, where one chunk keeps one core busy). The solutions do not depend on
       it. Opt-in, see `iter_solve`.

@@ -1,0 +1,86 @@
+"""On a CPU, `solve_batch` re-solves the failures of its direct pass one at a time,
+without a batch axis and in the model's own form (not `for_batches()`): there one rod
+solve in the matrix form costs a quarter of a vmapped batch of 4 in the component form
+(rao2021, a case needing continuation: 17 against 59 ms; one of 15 steps: 4.8 against
+18.6 ms), and a case that needs many iterations holds up no others. Elsewhere
+(accelerators) they stay in vmapped batches of `FALLBACK_CHUNK`.
+
+The chain of `test_equilibrium_hook.py` compiles in seconds; its `LARGE` load fails the
+direct pass (12 steps) and needs continuation.
+"""
+
+import dataclasses
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxcontinuum as jc
+from jaxcontinuum import _sweep
+from test_equilibrium_hook import LARGE, PLAIN, SMALL
+
+
+class MarkedChain(type(PLAIN)):
+    """The chain, with a batch form that is marked (the same equations)."""
+
+    batched: bool = eqx.field(static=True, default=False)
+
+    def for_batches(self):
+        return dataclasses.replace(self, batched=True)
+
+
+MODEL = MarkedChain(PLAIN.stiffness, PLAIN.hardening)
+# Two direct-pass failures among easy cases.
+LOADS = jnp.stack([SMALL, LARGE, 0.5 * SMALL, -LARGE, 2.0 * SMALL])
+
+
+_SOLVE_CHUNK = _sweep._solve_chunk
+
+
+def _run(monkeypatch, cpu, warm=None):
+    """`iter_solve` of `LOADS` (one chunk), recording each compiled call as
+    `(one, batch form, shape of the actuations)`; `cpu` stands for `_cpu_only`."""
+    calls = []
+
+    def record(model, phi, max_steps, max_continuation_steps, warm=None, kind="auto",
+               from_start=False, one=False):
+        calls.append((one, model.batched, np.shape(phi)))
+        return _SOLVE_CHUNK(model, phi, max_steps, max_continuation_steps, warm, kind, from_start, one)
+
+    monkeypatch.setattr(_sweep, "_solve_chunk", record)
+    monkeypatch.setattr(_sweep, "_cpu_only", lambda place: cpu)
+    ((_, _, sol),) = _sweep.iter_solve(MODEL, LOADS, warm=warm)
+    return sol, calls
+
+
+@pytest.mark.parametrize("warm", [False, True], ids=["default-start", "warm-start"])
+def test_resolves_run_one_at_a_time_on_a_cpu_and_agree_with_batched_ones(monkeypatch, warm):
+    start = None
+    if warm:
+        # Warm starts (as `jc.sweep(warm_start=True)` gives them): exact ones for the
+        # easy cases, a poor one (50 everywhere) for one failure, none for the other.
+        exact = np.asarray(jc.solve_batch(MODEL, LOADS).value)
+        poor = np.array([False, True, False, False, False])
+        use = np.array([True, True, True, False, True])
+        start = (np.where(poor[:, None], 50.0, exact), use)
+    one, one_calls = _run(monkeypatch, True, start)
+    batched, batched_calls = _run(monkeypatch, False, start)
+    for sol in (one, batched):
+        assert np.all(sol.converged) and np.all(np.asarray(sol.residual) <= 1e-9)
+        np.testing.assert_array_equal(np.asarray(sol.num_continuation_steps) > 0,
+                                      [False, True, False, True, False])
+    np.testing.assert_allclose(one.value, batched.value, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(one.num_steps, batched.num_steps)
+    # The direct pass: vmapped, the batch form, the whole (padded) chunk.
+    assert one_calls[0] == (False, True, (8, 5)) and batched_calls[0] == one_calls[0]
+    # The re-solves of the two failures: one at a time, no batch axis, the model's own
+    # form; or one padded batch of `FALLBACK_CHUNK`, in the batch form.
+    assert one_calls[1:] and all(c == (True, False, (5,)) for c in one_calls[1:])
+    assert len(one_calls[1:]) % 2 == 0
+    assert batched_calls[1:] and all(c == (False, True, (_sweep.FALLBACK_CHUNK, 5)) for c in batched_calls[1:])
+    assert len(one_calls[1:]) == 2 * len(batched_calls[1:])
+
+
+def test_cpu_only():
+    assert _sweep._cpu_only(lambda x: x)  # this test machine: CPU only
