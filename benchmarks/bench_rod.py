@@ -434,13 +434,13 @@ def bench_batched(robot, pool, sizes, log, quick, max_call_s, max_vmap):
     return rows
 
 
-def bench_solve_batch(robot, pool, sizes, log):
+def bench_solve_batch(robot, pool, sizes, log, calls=5):
     """Throughput of `jc.solve_batch`, the library's batched entry point: chunks of 256
     (one compiled shape), a direct pass by Broyden's method (`solver="auto"` for a model
     without a Jacobian hook) and re-solves of its failures (from the tendon-only shape,
-    then by load continuation) in chunks of `FALLBACK_CHUNK` (4; other programs), one
-    chunk at a time (`workers=1`) and with the default number of chunks at once
-    (`jc.cpu_workers()`, one per CPU core), alternating in this process. A first call on
+    then by load continuation; on a CPU one at a time in the matrix form: other
+    programs), one chunk at a time (`workers=1`) and with the default number of chunks
+    at once (`jc.cpu_workers()`, one per CPU core), alternating in this process. A first call on
     the largest batch compiles the direct pass and the re-solves it reaches (timed as
     the compile, minus its solving time at the steady rate)."""
     import jaxcontinuum as jc
@@ -459,12 +459,21 @@ def bench_solve_batch(robot, pool, sizes, log):
             shape = jc.compiled_chunk_size(size, 256, workers)
             if shape not in compiled:
                 # A batch of at most `workers` chunks is split into smaller ones: another
-                # compiled shape, compiled here, outside the timed call.
+                # compiled shape, compiled here, outside the timed calls.
                 jax_block(jc.solve_batch(robot, loads, workers=workers))
                 compiled.add(shape)
-            t0 = time.perf_counter()
-            sol = jc.solve_batch(robot, loads, workers=workers)
-            dt = time.perf_counter() - t0
+        # The median of a few calls, alternating the worker counts: this machine's
+        # speed moves by tens of per cent within minutes.
+        times = {workers: [] for workers in counts}
+        sols = {}
+        for _ in range(calls):
+            for workers in counts:
+                t0 = time.perf_counter()
+                sols[workers] = jc.solve_batch(robot, loads, workers=workers)
+                times[workers].append(time.perf_counter() - t0)
+        for workers in counts:
+            dt = float(np.median(times[workers]))
+            sol = sols[workers]
             steps = np.asarray(sol.num_steps)
             cont = np.asarray(sol.num_continuation_steps)
             row = {
@@ -472,6 +481,7 @@ def bench_solve_batch(robot, pool, sizes, log):
                 "workers": workers,
                 "solver": "auto (Broyden for rao2021)",
                 "time_s": dt,
+                "calls_s": times[workers],
                 "solves_per_s": size / dt,
                 "time_per_solve_ms": 1e3 * dt / size,
                 "fraction_converged": float(np.mean(sol.converged)),
