@@ -1,13 +1,16 @@
-"""`jc.solve_batch` with and without the re-solve from the model's start actuation.
+"""`jc.solve_batch` with and without its re-solves' two choices: from the model's start
+actuation, and one at a time on a CPU.
 
 The direct pass of `solve_batch` leaves a few per cent of rao2021's mixed cases (the
 strongly bent ones with a tip force) unsolved. They are re-solved first from the rod's
 `continuation_start` (the same tensions without the tip load, whose equilibrium the
-default guess gives exactly), then by load continuation from the unloaded robot. This
+default guess gives exactly), then by load continuation from the unloaded robot; on a
+CPU one at a time, unbatched and in the model's own form (the rod's matrix form). This
 script times `solve_batch` on `bench_rod.py`'s batch pool (the same cases as its
-`solve_batch` rows) with that first re-solve and without it (the hook hidden from
-`solve_batch`, the path before it existed), alternating calls in one process after a
-first call of each that compiles its programs, and writes JSON.
+`solve_batch` rows) as it is (`default`) and without each choice: `without_start` (the
+hook hidden from `solve_batch`, the path before it existed) and `vmapped_resolves` (the
+re-solves vmapped 4 at a time in the batch form, as on accelerators), alternating calls
+in one process after a first call of each that compiles its programs, and writes JSON.
 
 `--weighted` gives the robot weight (NiTi backbone, 6450 kg/m^3, and 1 g disks, under
 gravity along -y; rao2021 itself is weightless), so that the guess at the start actuation
@@ -16,7 +19,8 @@ is no longer exact: the re-solve then starts from an approximate equilibrium.
 Usage::
 
     python benchmarks/bench_resolve.py                 # 10^4 cases, 2 workers, 3 calls each
-    python benchmarks/bench_resolve.py --n 2560 --workers 1
+    python benchmarks/bench_resolve.py --n 256 --calls 7 --without one
+    python benchmarks/bench_resolve.py --n 2560 --workers 1 --without start
     python benchmarks/bench_resolve.py --n 512 --weighted --calls 1
     python benchmarks/bench_resolve.py --quick         # smoke run: 256 cases, one call each
 """
@@ -40,8 +44,15 @@ def main(argv=None):
     ap.add_argument("--weighted", action="store_true", help="backbone and disk weight under gravity")
     ap.add_argument("--quick", action="store_true", help="smoke run: 256 cases, one timed call each")
     ap.add_argument("--seed", type=int, default=1, help="seed of bench_rod's batch pool (default 1, its own)")
+    ap.add_argument("--without", default="start,one",
+                    help="the choices to time without, comma-separated: start (the re-solve from "
+                         "the model's start actuation), one (re-solves one at a time on a CPU); "
+                         "default both")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "bench_resolve.json"))
     args = ap.parse_args(argv)
+    args.without = {w.strip() for w in args.without.split(",") if w.strip()}
+    if not args.without <= {"start", "one"}:
+        ap.error(f"--without takes start and/or one, got {sorted(args.without)}")
     if args.quick:
         args.n, args.calls = 256, 1
 
@@ -63,20 +74,28 @@ def main(argv=None):
                             (segments, np.array([0.0, -9.81, 0.0])))
     # bench_rod.py's pool for its solve_batch rows (seed 0 + 1) by default.
     loads = bench_rod._stack_loads(bench_rod.batch_pool(args.n, args.seed))
-    hook = _sweep.has_continuation_start
-    variants = {"with": hook, "without": lambda model: False}
+    hook, cpu_only = _sweep.has_continuation_start, _sweep._cpu_only
+    variants = {"default": (hook, cpu_only)}
+    if "start" in args.without:
+        variants["without_start"] = (lambda model: False, cpu_only)
+    if "one" in args.without:
+        variants["vmapped_resolves"] = (hook, lambda place: False)
     result = {"machine": bench_rod.machine_info(), "n": args.n, "workers": args.workers,
               "weighted": args.weighted, "quick": args.quick, "seed": args.seed, "calls": {}}
+
+    def use(name):
+        _sweep.has_continuation_start, _sweep._cpu_only = variants[name]
+
     try:
-        for name, flag in variants.items():
-            _sweep.has_continuation_start = flag
+        for name in variants:
+            use(name)
             t0 = time.perf_counter()
             jc.solve_batch(robot, loads, workers=args.workers)
             result[f"first_call_s_{name}"] = time.perf_counter() - t0
             result["calls"][name] = []
         for _ in range(args.calls):
-            for name, flag in variants.items():
-                _sweep.has_continuation_start = flag
+            for name in variants:
+                use(name)
                 t0 = time.perf_counter()
                 sol = jc.solve_batch(robot, loads, workers=args.workers)
                 dt = time.perf_counter() - t0
@@ -87,24 +106,26 @@ def main(argv=None):
                     "cases_with_continuation": int(np.sum(np.asarray(sol.num_continuation_steps) > 0)),
                     "mean_iterations": float(np.mean(sol.num_steps)),
                 }
-                if name == "with":
+                if name == "default":
                     tips, converged = sol.outputs.tip_position, np.asarray(sol.converged)
                 else:
                     both = converged & np.asarray(sol.converged)
                     row["max_tip_difference_m"] = float(np.max(np.abs(tips[both] - sol.outputs.tip_position[both])))
                 result["calls"][name].append(row)
-                print(f"{name:>7} the re-solve from the start: {row['solves_per_s']:7.0f} solves/s "
+                print(f"{name:>16}: {row['solves_per_s']:7.0f} solves/s "
                       f"({dt:.2f} s), converged {row['fraction_converged']:.4f}, "
                       f"{row['cases_with_continuation']} with continuation"
-                      + (f", tips within {row['max_tip_difference_m']:.1e} m of the other's"
+                      + (f", tips within {row['max_tip_difference_m']:.1e} m of the default's"
                          if "max_tip_difference_m" in row else ""), flush=True)
     finally:
-        _sweep.has_continuation_start = hook
+        _sweep.has_continuation_start, _sweep._cpu_only = hook, cpu_only
     med = {k: float(np.median([r["solves_per_s"] for r in v])) for k, v in result["calls"].items()}
     result["median_solves_per_s"] = med
-    result["ratio"] = med["with"] / med["without"]
+    # How much faster the default is than each variant without one of its choices.
+    result["ratio"] = {k: med["default"] / v for k, v in med.items() if k != "default"}
     result["machine"]["load_average_at_end"] = list(os.getloadavg())
-    print(f"median {med['with']:.0f} against {med['without']:.0f} solves/s: {result['ratio']:.2f}x")
+    for k, r in result["ratio"].items():
+        print(f"median {med['default']:.0f} (default) against {med[k]:.0f} solves/s ({k}): {r:.2f}x")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=1))
     print(f"wrote {args.out}")

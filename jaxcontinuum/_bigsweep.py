@@ -259,8 +259,10 @@ def sweep(
                 guesses[:m], use[:m] = value[:m], ok[:m]
             warm = (guesses, use)
         # One chunk through the two-pass solve, on all devices.
+        # Its re-solves are the sweep's tail only if the sweep has a chunk per worker.
         ((_, _, sol),) = iter_solve(
-            model, part, chunk_size, pad_to=chunk_size, place=shard, warm=warm, workers=1
+            model, part, chunk_size, pad_to=chunk_size, place=shard, warm=warm, workers=1,
+            _tail=len(todo) <= workers,
         )
         return k, lo, hi, sol
 

@@ -187,19 +187,24 @@ def _solve_chunk(model, phi, max_steps, max_continuation_steps, warm=None, kind=
 # Broyden's failures by Newton took 20.5 s in all against 10.2 s by Broyden, whose
 # continuation left one case unconverged that Newton solves. The re-solve from the
 # tendon-only shape: see the README, "Re-solves from the tendon-only shape".)
-# On a CPU the re-solves run one at a time, without a batch axis and in the model's own
-# form (`for_batches()` is for wide batches: the rod's component-form field is faster
-# under `vmap`, its matrix form alone). One rao2021 residual costs 0.25 ms alone in the
-# matrix form against 0.55 ms for a vmapped batch of 4 in the component form, and a case
-# that needs many iterations then holds up no other. One process, medians of 9: the
-# re-solve of a case needing continuation (66 steps) 17 ms alone against 59 ms for a
-# batch of 4, and of one of 15 steps 4.8 against 18.6 ms (four of them cost a batch);
-# `solve_batch` with 2 workers, calls alternating, medians of 7: 256 cases 0.106
-# against 0.124 s, 1000 cases 0.297 against 0.299 s, 10^4 cases 2.72 against 2.68 s.
-# Elsewhere (accelerators, where a lone solve pays a kernel launch per operation, not
-# measured) they run `FALLBACK_CHUNK` = 4 at a time, vmapped in the batch form, each
-# chunk padded with copies of its last case. (On the CPU, before the lone solves, 4
-# was measured best: a batch of 4 float64 elements costs what one does there.)
+# On a CPU, where a batch is at most one chunk per worker (so that no direct pass of
+# another chunk runs beside its re-solves: they are the call's tail), the re-solves run
+# one at a time, without a batch axis and in the model's own form (`for_batches()` is
+# for wide batches: the rod's component-form field is faster under `vmap`, its matrix
+# form alone). One rao2021 residual costs 0.25 ms alone in the matrix form against 0.55
+# ms for a vmapped batch of 4 in the component form, and a case that needs many
+# iterations then holds up no other. One process, medians of 9: the re-solve of a case
+# needing continuation (66 steps) 17 ms alone against 59 ms for a batch of 4, and of one
+# of 15 steps 4.8 against 18.6 ms (four of them cost a batch). `solve_batch` with 2
+# workers on `bench_rod.py`'s pool, calls alternating (`benchmarks/bench_resolve.py
+# --without one`), medians of 9: 256 cases (two chunks of 128) 0.158 against 0.187 s;
+# with every batch's re-solves one at a time, 1000 cases 0.470 against 0.460 s and 10^4
+# cases 4.61 against 4.30 s (medians of 5): where other chunks' direct passes run
+# beside the re-solves, their throughput matters more than their latency, and thousands
+# of lone calls lose it. Elsewhere, and on accelerators (where a lone solve pays a
+# kernel launch per operation; not measured), they run `FALLBACK_CHUNK` = 4 at a time,
+# vmapped in the batch form, each chunk padded with copies of its last case. (On the
+# CPU a batch of 4 float64 elements costs what one does there.)
 DIRECT_STEPS = 12
 FALLBACK_CHUNK = 4
 # A vmapped call of ~1000 rod solves deadlocked twice on 2 CPU cores inside jaxlib's
@@ -266,6 +271,7 @@ def iter_solve(
     warm: tuple[np.ndarray, np.ndarray] | None = None,
     solver: str = "auto",
     workers: int | None = None,
+    _tail: bool | None = None,
 ) -> Iterator[tuple[int, int, Solution]]:
     """Solve a batch of actuations chunk by chunk, yielding as each chunk finishes.
 
@@ -312,9 +318,11 @@ def iter_solve(
     fallbacks = [(solver, False)] + ([("newton", False)] if batch_solver(solver, model) is not None else [])
     if has_continuation_start(model):
         fallbacks.insert(0, (solver, True))
-    # Re-solves of the direct pass's failures: one at a time on a CPU, in the model's own
-    # form (see `FALLBACK_CHUNK`).
-    one_at_a_time = _cpu_only(place)
+    # Re-solves of the direct pass's failures: one at a time on a CPU where the batch is
+    # its tail (at most one chunk per worker; `_tail` for a caller that cuts a larger
+    # batch into calls), in the model's own form (see `FALLBACK_CHUNK`).
+    tail = -(-num // size) <= workers if _tail is None else _tail
+    one_at_a_time = tail and _cpu_only(place)
     single_model = host_arrays(model)
     # The model's form for vmapped solves (the rod's component-wise field), if it has one.
     model = host_arrays(batch_form(model))
@@ -508,8 +516,9 @@ def solve_batch(
       failures of the direct pass are re-solved from the model's start actuation where
       it has the `continuation_start` hook (the rod: the tendon-only shape), then with
       load continuation; what Broyden's method still leaves unconverged is re-solved by
-      Newton's. On a CPU each failure is re-solved on its own, in the model's own form
-      (not `for_batches()`); elsewhere 4 at a time, vmapped.
+      Newton's. On a CPU, where the batch is at most one chunk per worker, each failure
+      is re-solved on its own, in the model's own form (not `for_batches()`); elsewhere
+      4 at a time, vmapped.
     - `workers`: chunks solved at once, in threads (default 1; `cpu_workers()` is one
       per CPU core, where one chunk keeps one core busy). The solutions do not depend on
       it. Opt-in, see `iter_solve`.

@@ -275,17 +275,22 @@ def test_bench_integration_quick(bench_runs):
 
 @pytest.mark.slow
 def test_bench_resolve_quick(bench_runs):
-    """solve_batch on 256 mixed rao2021 cases with and without the re-solve from the
-    tendon-only shape: both converge every case, to the same tips."""
+    """solve_batch on 256 mixed rao2021 cases as it is, without the re-solve from the
+    tendon-only shape, and with its re-solves vmapped 4 at a time instead of one at a
+    time: all converge every case, to the same tips."""
     r, stdout = bench_runs.json("resolve")
     assert r["n"] == 256 and r["quick"] is True
-    with_, without = r["calls"]["with"][0], r["calls"]["without"][0]
-    assert with_["fraction_converged"] == 1.0 and without["fraction_converged"] == 1.0
+    assert set(r["calls"]) == {"default", "without_start", "vmapped_resolves"}
+    for calls in r["calls"].values():
+        assert calls[0]["fraction_converged"] == 1.0
     # Broyden's and Newton's stopping points differ within the 1e-9 residual tolerance
     # (2.7e-8 m between the two vector-field forms over 1000 cases); a wrong re-solve
     # moves a tip by millimetres.
-    assert without["max_tip_difference_m"] < 1e-7
-    assert r["ratio"] > 0 and "solves/s" in stdout
+    assert r["calls"]["without_start"][0]["max_tip_difference_m"] < 1e-7
+    # The same re-solves, one at a time in the matrix form or vmapped in the component
+    # form: equal to rounding (3e-12 m on 10^4 cases).
+    assert r["calls"]["vmapped_resolves"][0]["max_tip_difference_m"] < 1e-9
+    assert all(x > 0 for x in r["ratio"].values()) and "solves/s" in stdout
 
 
 @pytest.mark.slow

@@ -1,6 +1,6 @@
 """On a CPU, `solve_batch` re-solves the failures of its direct pass one at a time,
-without a batch axis and in the model's own form (not `for_batches()`): there one rod
-solve in the matrix form costs a quarter of a vmapped batch of 4 in the component form
+without a batch axis and in the model's own form (not `for_batches()`): there a rod
+solve in the matrix form costs 0.26-0.29 of a vmapped batch of 4 in the component form
 (rao2021, a case needing continuation: 17 against 59 ms; one of 15 steps: 4.8 against
 18.6 ms), and a case that needs many iterations holds up no others. Elsewhere
 (accelerators) they stay in vmapped batches of `FALLBACK_CHUNK`.
@@ -12,6 +12,7 @@ direct pass (12 steps) and needs continuation.
 import dataclasses
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -38,9 +39,10 @@ LOADS = jnp.stack([SMALL, LARGE, 0.5 * SMALL, -LARGE, 2.0 * SMALL])
 _SOLVE_CHUNK = _sweep._solve_chunk
 
 
-def _run(monkeypatch, cpu, warm=None):
-    """`iter_solve` of `LOADS` (one chunk), recording each compiled call as
-    `(one, batch form, shape of the actuations)`; `cpu` stands for `_cpu_only`."""
+def _run(monkeypatch, cpu, warm=None, **kw):
+    """`iter_solve` of `LOADS` (one chunk unless `kw` says otherwise), recording each
+    compiled call as `(one, batch form, shape of the actuations)`; `cpu` stands for
+    `_cpu_only`. Returns the solution of the whole batch and the calls."""
     calls = []
 
     def record(model, phi, max_steps, max_continuation_steps, warm=None, kind="auto",
@@ -50,7 +52,8 @@ def _run(monkeypatch, cpu, warm=None):
 
     monkeypatch.setattr(_sweep, "_solve_chunk", record)
     monkeypatch.setattr(_sweep, "_cpu_only", lambda place: cpu)
-    ((_, _, sol),) = _sweep.iter_solve(MODEL, LOADS, warm=warm)
+    parts = [sol for _, _, sol in _sweep.iter_solve(MODEL, LOADS, warm=warm, **kw)]
+    sol = jax.tree_util.tree_map(lambda *x: np.concatenate(x), *parts)
     return sol, calls
 
 
@@ -80,6 +83,22 @@ def test_resolves_run_one_at_a_time_on_a_cpu_and_agree_with_batched_ones(monkeyp
     assert len(one_calls[1:]) % 2 == 0
     assert batched_calls[1:] and all(c == (False, True, (_sweep.FALLBACK_CHUNK, 5)) for c in batched_calls[1:])
     assert len(one_calls[1:]) == 2 * len(batched_calls[1:])
+
+
+def test_resolves_are_vmapped_where_other_chunks_run_beside_them(monkeypatch):
+    """One at a time only where the batch is its own tail (at most a chunk per worker):
+    in chunks of 2 (three chunks, one worker) the direct passes of the later chunks
+    follow the re-solves of the earlier ones, and the re-solves stay vmapped (a
+    caller cutting a batch into calls says which call is the tail: `_tail`)."""
+    one, _ = _run(monkeypatch, True)
+    wide, calls = _run(monkeypatch, True, chunk_size=2)
+    resolves = [c for c in calls if c[2] != (2, 5)]
+    assert resolves and all(c == (False, True, (_sweep.FALLBACK_CHUNK, 5)) for c in resolves)
+    np.testing.assert_allclose(wide.value, one.value, rtol=0, atol=1e-12)
+    assert np.all(wide.converged)
+    _, calls = _run(monkeypatch, True, chunk_size=2, _tail=True)
+    resolves = [c for c in calls if c[2] != (2, 5)]
+    assert resolves and all(c == (True, False, (5,)) for c in resolves)
 
 
 def test_cpu_only():
