@@ -1,16 +1,20 @@
-"""`jc.solve_batch` with and without its re-solves' two choices: from the model's start
-actuation, and one at a time on a CPU.
+"""`jc.solve_batch` with and without its re-solves' choices: from the model's start
+actuation, and one at a time on a CPU for a batch's tail.
 
 The direct pass of `solve_batch` leaves a few per cent of rao2021's mixed cases (the
 strongly bent ones with a tip force) unsolved. They are re-solved first from the rod's
 `continuation_start` (the same tensions without the tip load, whose equilibrium the
 default guess gives exactly), then by load continuation from the unloaded robot; on a
-CPU one at a time, unbatched and in the model's own form (the rod's matrix form). This
-script times `solve_batch` on `bench_rod.py`'s batch pool (the same cases as its
-`solve_batch` rows) as it is (`default`) and without each choice: `without_start` (the
-hook hidden from `solve_batch`, the path before it existed) and `vmapped_resolves` (the
-re-solves vmapped 4 at a time in the batch form, as on accelerators), alternating calls
-in one process after a first call of each that compiles its programs, and writes JSON.
+CPU, where the batch is at most one chunk per worker (its re-solves are then the call's
+tail), one at a time, unbatched and in the model's own form (the rod's matrix form),
+else vmapped 4 at a time. This script times `solve_batch` on `bench_rod.py`'s batch pool
+(the same cases as its `solve_batch` rows) as it is (`default`) and without each choice:
+`without_start` (`--without start`: the hook hidden from `solve_batch`, the path before
+it existed), `vmapped_resolves` (`one`: the re-solves vmapped 4 at a time in the batch
+form, as on accelerators; the same as the default for batches of more than a chunk per
+worker) and `one_everywhere` (`tail`: the re-solves of every batch one at a time, as
+before that rule), alternating calls in one process after a first call of each that
+compiles its programs, and writes JSON.
 
 `--weighted` gives the robot weight (NiTi backbone, 6450 kg/m^3, and 1 g disks, under
 gravity along -y; rao2021 itself is weightless), so that the guess at the start actuation
@@ -19,13 +23,15 @@ is no longer exact: the re-solve then starts from an approximate equilibrium.
 Usage::
 
     python benchmarks/bench_resolve.py                 # 10^4 cases, 2 workers, 3 calls each
-    python benchmarks/bench_resolve.py --n 256 --calls 7 --without one
+    python benchmarks/bench_resolve.py --n 256 --calls 9 --without one
+    python benchmarks/bench_resolve.py --n 10000 --calls 5 --without one,tail
     python benchmarks/bench_resolve.py --n 2560 --workers 1 --without start
     python benchmarks/bench_resolve.py --n 512 --weighted --calls 1
     python benchmarks/bench_resolve.py --quick         # smoke run: 256 cases, one call each
 """
 
 import argparse
+import functools
 import json
 import os
 import time
@@ -46,13 +52,13 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=1, help="seed of bench_rod's batch pool (default 1, its own)")
     ap.add_argument("--without", default="start,one",
                     help="the choices to time without, comma-separated: start (the re-solve from "
-                         "the model's start actuation), one (re-solves one at a time on a CPU); "
-                         "default both")
+                         "the model's start actuation), one (re-solves one at a time on a CPU), "
+                         "tail (one at a time only for a batch's tail); default start,one")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "bench_resolve.json"))
     args = ap.parse_args(argv)
     args.without = {w.strip() for w in args.without.split(",") if w.strip()}
-    if not args.without <= {"start", "one"}:
-        ap.error(f"--without takes start and/or one, got {sorted(args.without)}")
+    if not args.without <= {"start", "one", "tail"}:
+        ap.error(f"--without takes start, one and/or tail, got {sorted(args.without)}")
     if args.quick:
         args.n, args.calls = 256, 1
 
@@ -74,17 +80,19 @@ def main(argv=None):
                             (segments, np.array([0.0, -9.81, 0.0])))
     # bench_rod.py's pool for its solve_batch rows (seed 0 + 1) by default.
     loads = bench_rod._stack_loads(bench_rod.batch_pool(args.n, args.seed))
-    hook, cpu_only = _sweep.has_continuation_start, _sweep._cpu_only
-    variants = {"default": (hook, cpu_only)}
+    hook, cpu_only, iter_solve = _sweep.has_continuation_start, _sweep._cpu_only, _sweep.iter_solve
+    variants = {"default": (hook, cpu_only, iter_solve)}
     if "start" in args.without:
-        variants["without_start"] = (lambda model: False, cpu_only)
+        variants["without_start"] = (lambda model: False, cpu_only, iter_solve)
     if "one" in args.without:
-        variants["vmapped_resolves"] = (hook, lambda place: False)
+        variants["vmapped_resolves"] = (hook, lambda place: False, iter_solve)
+    if "tail" in args.without:
+        variants["one_everywhere"] = (hook, cpu_only, functools.partial(iter_solve, _tail=True))
     result = {"machine": bench_rod.machine_info(), "n": args.n, "workers": args.workers,
               "weighted": args.weighted, "quick": args.quick, "seed": args.seed, "calls": {}}
 
     def use(name):
-        _sweep.has_continuation_start, _sweep._cpu_only = variants[name]
+        _sweep.has_continuation_start, _sweep._cpu_only, _sweep.iter_solve = variants[name]
 
     try:
         for name in variants:
@@ -118,7 +126,7 @@ def main(argv=None):
                       + (f", tips within {row['max_tip_difference_m']:.1e} m of the default's"
                          if "max_tip_difference_m" in row else ""), flush=True)
     finally:
-        _sweep.has_continuation_start, _sweep._cpu_only = hook, cpu_only
+        _sweep.has_continuation_start, _sweep._cpu_only, _sweep.iter_solve = hook, cpu_only, iter_solve
     med = {k: float(np.median([r["solves_per_s"] for r in v])) for k, v in result["calls"].items()}
     result["median_solves_per_s"] = med
     # How much faster the default is than each variant without one of its choices.

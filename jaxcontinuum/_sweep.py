@@ -59,11 +59,11 @@ def _solve_one_impl(model, phi, warm, max_steps, max_continuation_steps, kind="a
 
 def _solve_chunk_impl(model, phi, warm, max_steps, max_continuation_steps, kind="auto",
                       from_start=False):
-    solver = batch_solver(kind, model)
     if from_start:
         return eqx.filter_vmap(
             lambda p: _solve_one_impl(model, p, None, max_steps, max_continuation_steps, kind, True)
         )(phi)
+    solver = batch_solver(kind, model)
     if warm is None:
         guesses = eqx.filter_vmap(lambda p: model.initial_guess(model.check_actuation(p)))(phi)
     else:
@@ -197,9 +197,10 @@ def _solve_chunk(model, phi, max_steps, max_continuation_steps, warm=None, kind=
 # needing continuation (66 steps) 17 ms alone against 59 ms for a batch of 4, and of one
 # of 15 steps 4.8 against 18.6 ms (four of them cost a batch). `solve_batch` with 2
 # workers on `bench_rod.py`'s pool, calls alternating (`benchmarks/bench_resolve.py
-# --without one`), medians of 9: 256 cases (two chunks of 128) 0.158 against 0.187 s;
-# with every batch's re-solves one at a time, 1000 cases 0.470 against 0.460 s and 10^4
-# cases 4.61 against 4.30 s (medians of 5): where other chunks' direct passes run
+# --without one`, run before the tail rule), medians of 9: 256 cases (two chunks of
+# 128) 0.158 against 0.187 s; with every batch's re-solves one at a time, 1000 cases
+# 0.470 against 0.460 s and 10^4 cases 4.61 against 4.30 s (medians of 5; `--without
+# tail` times that path now): where other chunks' direct passes run
 # beside the re-solves, their throughput matters more than their latency, and thousands
 # of lone calls lose it. Elsewhere, and on accelerators (where a lone solve pays a
 # kernel launch per operation; not measured), they run `FALLBACK_CHUNK` = 4 at a time,

@@ -101,5 +101,21 @@ def test_resolves_are_vmapped_where_other_chunks_run_beside_them(monkeypatch):
     assert resolves and all(c == (True, False, (5,)) for c in resolves)
 
 
-def test_cpu_only():
-    assert _sweep._cpu_only(lambda x: x)  # this test machine: CPU only
+class _Device:
+    def __init__(self, platform):
+        self.platform = platform
+
+
+class _Place:
+    """A stand-in for `place` with a `sharding` over the given devices."""
+
+    def __init__(self, *platforms):
+        self.sharding = type("S", (), {"device_set": {_Device(p) for p in platforms}})()
+
+
+def test_cpu_only_reads_the_devices_of_the_placement():
+    assert _sweep._cpu_only(_Place("cpu", "cpu"))
+    assert not _sweep._cpu_only(_Place("gpu"))
+    assert not _sweep._cpu_only(_Place("cpu", "gpu"))
+    # Without a sharding: the default device.
+    assert _sweep._cpu_only(lambda x: x) == (jax.devices()[0].platform == "cpu")
