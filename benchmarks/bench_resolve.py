@@ -1,5 +1,6 @@
-"""`jc.solve_batch` with and without its re-solves' choices: from the model's start
-actuation, and one at a time on a CPU for a batch's tail.
+"""`jc.solve_batch` with and without its re-solves' choices (from the model's start
+actuation; one at a time on a CPU for a batch's tail, shared between its threads) and
+its direct pass's wide blocks.
 
 The direct pass of `solve_batch` leaves a few per cent of rao2021's mixed cases (the
 strongly bent ones with a tip force) unsolved. They are re-solved first from the rod's
@@ -12,8 +13,11 @@ else vmapped 4 at a time. This script times `solve_batch` on `bench_rod.py`'s ba
 `without_start` (`--without start`: the hook hidden from `solve_batch`, the path before
 it existed), `vmapped_resolves` (`one`: the re-solves vmapped 4 at a time in the batch
 form, as on accelerators; the same as the default for batches of more than a chunk per
-worker) and `one_everywhere` (`tail`: the re-solves of every batch one at a time, as
-before that rule), alternating calls in one process after a first call of each that
+worker), `one_everywhere` (`tail`: the re-solves of every batch one at a time, as
+before that rule), `eighth_blocks` (`wide`: the direct pass iterating on blocks of
+an eighth of the chunk, as before release 15, instead of three eighths) and
+`unshared_resolves` (`share`: each chunk's one-at-a-time re-solves on its own thread,
+as before release 15, instead of a free thread taking another chunk's), alternating calls in one process after a first call of each that
 compiles its programs, and writes JSON.
 
 `--weighted` gives the robot weight (NiTi backbone, 6450 kg/m^3, and 1 g disks, under
@@ -25,6 +29,8 @@ Usage::
     python benchmarks/bench_resolve.py                 # 10^4 cases, 2 workers, 3 calls each
     python benchmarks/bench_resolve.py --n 256 --calls 9 --without one
     python benchmarks/bench_resolve.py --n 10000 --calls 5 --without one,tail
+    python benchmarks/bench_resolve.py --n 256 --calls 7 --without wide
+    python benchmarks/bench_resolve.py --n 256 --calls 9 --without share
     python benchmarks/bench_resolve.py --n 2560 --workers 1 --without start
     python benchmarks/bench_resolve.py --n 512 --weighted --calls 1
     python benchmarks/bench_resolve.py --quick         # smoke run: 256 cases, one call each
@@ -53,15 +59,18 @@ def main(argv=None):
     ap.add_argument("--without", default="start,one",
                     help="the choices to time without, comma-separated: start (the re-solve from "
                          "the model's start actuation), one (re-solves one at a time on a CPU), "
-                         "tail (one at a time only for a batch's tail); default start,one")
+                         "tail (one at a time only for a batch's tail), wide (direct-pass blocks of "
+                         "three eighths of the chunk, not an eighth), share (a free thread takes "
+                         "another chunk's one-at-a-time re-solves); default start,one")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "bench_resolve.json"))
     args = ap.parse_args(argv)
     args.without = {w.strip() for w in args.without.split(",") if w.strip()}
-    if not args.without <= {"start", "one", "tail"}:
-        ap.error(f"--without takes start, one and/or tail, got {sorted(args.without)}")
+    if not args.without <= {"start", "one", "tail", "wide", "share"}:
+        ap.error(f"--without takes start, one, tail, wide and/or share, got {sorted(args.without)}")
     if args.quick:
         args.n, args.calls = 256, 1
 
+    import equinox as eqx
     import jax
 
     jax.config.update("jax_enable_x64", True)
@@ -70,8 +79,6 @@ def main(argv=None):
 
     robot = jc.presets.rao2021()
     if args.weighted:
-        import equinox as eqx
-
         segments = tuple(
             eqx.tree_at(lambda q: (q.density, q.disk_mass), seg, (np.asarray(6450.0), np.asarray(1e-3)))
             for seg in robot.segments
@@ -80,23 +87,38 @@ def main(argv=None):
                             (segments, np.array([0.0, -9.81, 0.0])))
     # bench_rod.py's pool for its solve_batch rows (seed 0 + 1) by default.
     loads = bench_rod._stack_loads(bench_rod.batch_pool(args.n, args.seed))
-    hook, cpu_only, iter_solve = _sweep.has_continuation_start, _sweep._cpu_only, _sweep.iter_solve
-    variants = {"default": (hook, cpu_only, iter_solve)}
+    # What each variant swaps into `_sweep`. A variant with other direct-pass blocks has a
+    # `filter_jit` of its own function, so that its chunks are traced with its block
+    # width (`filter_jit` shares its cache between wrappers of one function object).
+    names = ("has_continuation_start", "_cpu_only", "iter_solve", "_direct_block_size", "_solve_chunk_jit",
+             "_TailShare")
+    saved = {k: getattr(_sweep, k) for k in names}
+    variants = {"default": {}}
     if "start" in args.without:
-        variants["without_start"] = (lambda model: False, cpu_only, iter_solve)
+        variants["without_start"] = {"has_continuation_start": lambda model: False}
     if "one" in args.without:
-        variants["vmapped_resolves"] = (hook, lambda place: False, iter_solve)
+        variants["vmapped_resolves"] = {"_cpu_only": lambda place: False}
     if "tail" in args.without:
-        variants["one_everywhere"] = (hook, cpu_only, functools.partial(iter_solve, _tail=True))
+        variants["one_everywhere"] = {"iter_solve": functools.partial(saved["iter_solve"], _tail=True)}
+    if "wide" in args.without:
+        variants["eighth_blocks"] = {
+            "_direct_block_size": lambda size: max(8, min(size, size // 8)),
+            "_solve_chunk_jit": eqx.filter_jit(lambda *a: _sweep._solve_chunk_impl(*a)),
+        }
+    if "share" in args.without:
+        variants["unshared_resolves"] = {"_TailShare": lambda num_chunks: None}
     result = {"machine": bench_rod.machine_info(), "n": args.n, "workers": args.workers,
               "weighted": args.weighted, "quick": args.quick, "seed": args.seed, "calls": {}}
 
     def use(name):
-        _sweep.has_continuation_start, _sweep._cpu_only, _sweep.iter_solve = variants[name]
+        for k in names:
+            setattr(_sweep, k, variants[name].get(k, saved[k]))
 
     try:
         for name in variants:
             use(name)
+            # Its first call compiles its own programs (not waiting on another's).
+            _sweep._COMPILED.clear()
             t0 = time.perf_counter()
             jc.solve_batch(robot, loads, workers=args.workers)
             result[f"first_call_s_{name}"] = time.perf_counter() - t0
@@ -126,7 +148,8 @@ def main(argv=None):
                       + (f", tips within {row['max_tip_difference_m']:.1e} m of the default's"
                          if "max_tip_difference_m" in row else ""), flush=True)
     finally:
-        _sweep.has_continuation_start, _sweep._cpu_only, _sweep.iter_solve = hook, cpu_only, iter_solve
+        for k in names:
+            setattr(_sweep, k, saved[k])
     med = {k: float(np.median([r["solves_per_s"] for r in v])) for k, v in result["calls"].items()}
     result["median_solves_per_s"] = med
     # How much faster the default is than each variant without one of its choices.

@@ -85,18 +85,25 @@ def _solve_chunk_impl(model, phi, warm, max_steps, max_continuation_steps, kind=
 # a chunk where a third of the actuations iterate (rao2021 with a tip force) and the rest
 # are solved at their guess (tendon loads only), all of them pay the iterations. The
 # direct pass therefore first evaluates every residual at its guess, and then solves only
-# the unsolved elements, a block of `_direct_block_size` (an eighth of the chunk, at
+# the unsolved elements, a block of `_direct_block_size` (three eighths of the chunk, at
 # least 8) at a time, in order of decreasing residual (so that a block holds cases of
 # similar difficulty): a loop over as many blocks as the unsolved elements fill, inside
-# the one compiled program. (On 256 typical rao2021 cases, load ~3: 169 -> 296 solves/s
-# with blocks of a quarter, when the blocks came. With the flat forward-difference
-# Jacobian of `_equilibrium._residuals_at`, the direct passes of 1024 typical cases on
-# one core, calls alternating in one process, medians of 5: in chunks of 256, blocks of
-# 32 / 64 0.465 / 0.525 s, and 16 / 32 0.541 / 0.486 s in another run; in chunks of
-# 128, blocks of 16 / 32 0.657 / 0.652 s. A chunk of 256 has about 85 unsolved, so an
-# eighth gives three blocks, a last one less padded than the second of two quarters.)
+# the one compiled program. A batched residual costs a fixed part plus a part per
+# element (rao2021, component form, one core: about 1.2 ms + 40 us per element from 16
+# to 128 elements), and every element of a block pays its slowest one's iterations, so
+# fewer, wider blocks win until the padding of a last block outweighs them: three
+# eighths hold the unsolved cases of `bench_rod.py`'s mix (a third: 42-45 of a chunk of
+# 128, about 85 of 256) in one block. `solve_batch` on that pool, 2 workers, calls
+# alternating in one process (medians of 5-7), against an eighth: 256 cases (chunks of
+# 128) 0.115 against 0.150 s; 1000 cases 0.411 against 0.475 s (a quarter 0.487, a half
+# 0.500: two blocks, or one mostly padding); 10^4 cases 3.71 against 4.04 s (a half
+# 4.63); 1000 cases with 1 worker 0.764 against 0.786 s; 256 cases of the weighted robot
+# (`bench_resolve.py --weighted`, where every guess iterates) 0.323 against 0.348 s.
+# Tips within 3e-11 m (1.4e-10 m, weighted). (An eighth had beaten a quarter in chunks
+# of 256, release 13, and a quarter a half, release 11: both second blocks mostly
+# padding.) `benchmarks/bench_resolve.py --without wide` times it against an eighth.
 def _direct_block_size(size: int) -> int:
-    return max(8, min(size, size // 8))
+    return max(8, min(size, 3 * size // 8))
 
 
 def _direct_pass(model, phi, guesses, solver, max_steps):
@@ -205,7 +212,11 @@ def _solve_chunk(model, phi, max_steps, max_continuation_steps, warm=None, kind=
 # of lone calls lose it. Elsewhere, and on accelerators (where a lone solve pays a
 # kernel launch per operation; not measured), they run `FALLBACK_CHUNK` = 4 at a time,
 # vmapped in the batch form, each chunk padded with copies of its last case. (On the
-# CPU a batch of 4 float64 elements costs what one does there.)
+# CPU a batch of 4 float64 elements costs what one does there.) The one-at-a-time
+# re-solves of a tail whose chunks each have a thread are shared between those threads
+# (`_TailShare`): 256 cases on 2 workers, calls alternating in one process, medians of
+# 9, 0.110 against 0.120 s with each chunk's re-solves on its own thread
+# (`benchmarks/bench_resolve.py --n 256 --calls 9 --without share`), the same solutions.
 DIRECT_STEPS = 12
 FALLBACK_CHUNK = 4
 # A vmapped call of ~1000 rod solves deadlocked twice on 2 CPU cores inside jaxlib's
@@ -355,43 +366,146 @@ def iter_solve(
             lambda: _solve_chunk(model, place(jtu.tree_map(take, phi)), DIRECT_STEPS, 0, start_at, solver),
         ))
         chunk = jtu.tree_map(lambda x: np.array(x)[:real], chunk)
+        width = 1 if one_at_a_time else FALLBACK_CHUNK
+
+        def again(idx, again_by, from_start):
+            """The re-solves of the chunk's elements `idx` (at most `width`) by one
+            fallback, padded with copies of the last."""
+            fill = np.concatenate([idx, np.repeat(idx[-1:], width - idx.size)])
+            sub = jtu.tree_map(lambda x: x[start + fill], phi)
+            sub_warm = None if warm is None else tuple(np.asarray(w)[start + fill] for w in warm)
+            if one_at_a_time:
+                # Without the batch axis, in the model's own form.
+                sub, sub_warm = jtu.tree_map(lambda x: x[0], (sub, sub_warm))
+                run_on, place_on = single_model, (lambda x: x)
+            else:
+                run_on, place_on = model, place
+            out = jax.device_get(_compile_once(
+                _extend(key, "again", width, again_by, from_start),
+                lambda: _solve_chunk(
+                    run_on, place_on(sub), 32, 24,
+                    None if from_start or sub_warm is None else place_on(sub_warm),
+                    again_by, from_start, one_at_a_time,
+                ),
+            ))
+            if one_at_a_time:
+                out = jtu.tree_map(lambda x: np.asarray(x)[None], out)
+            return out
+
+        def merge(chunk, idx, sol):
+            spent = np.asarray(chunk.num_steps)[idx]
+
+            def put(x, y):
+                x[idx] = np.asarray(y)[: idx.size].astype(x.dtype)
+                return x
+
+            chunk = jtu.tree_map(put, chunk, sol)
+            # Iterations count every pass.
+            chunk.num_steps[idx] += spent
+            return chunk
+
+        failed = np.nonzero(~np.asarray(chunk.converged))[0]
+        if share is not None:
+            # Each failure's fallbacks in turn, on this thread or on one whose own chunk
+            # has none left (the same solves as fallback by fallback: one at a time, each
+            # depends only on its own element).
+            def chain(i):
+                idx, done, out = np.array([i]), bool(chunk.converged[i]), []
+                for again_by, from_start in fallbacks:
+                    if done:
+                        break
+                    out.append(again(idx, again_by, from_start))
+                    done = bool(out[-1].converged[0])
+                return out
+
+            for i, sols in share.run(start // size, failed, chain).items():
+                for sol in sols:
+                    chunk = merge(chunk, np.array([i]), sol)
+            return start, stop, chunk
         for again_by, from_start in fallbacks:
             failed = np.nonzero(~np.asarray(chunk.converged))[0]
-            width = 1 if one_at_a_time else FALLBACK_CHUNK
             for k in range(0, failed.size, width):
                 idx = failed[k : k + width]
-                fill = np.concatenate([idx, np.repeat(idx[-1:], width - idx.size)])
-                sub = jtu.tree_map(lambda x, fill=fill: x[start + fill], phi)
-                sub_warm = None if warm is None else tuple(np.asarray(w)[start + fill] for w in warm)
-                if one_at_a_time:
-                    # Without the batch axis, in the model's own form.
-                    sub, sub_warm = jtu.tree_map(lambda x: x[0], (sub, sub_warm))
-                    run_on, place_on = single_model, (lambda x: x)
-                else:
-                    run_on, place_on = model, place
-                again = jax.device_get(_compile_once(
-                    _extend(key, "again", width, again_by, from_start),
-                    lambda sub=sub, sub_warm=sub_warm, again_by=again_by, from_start=from_start,
-                    run_on=run_on, place_on=place_on: _solve_chunk(
-                        run_on, place_on(sub), 32, 24,
-                        None if from_start or sub_warm is None else place_on(sub_warm),
-                        again_by, from_start, one_at_a_time,
-                    ),
-                ))
-                if one_at_a_time:
-                    again = jtu.tree_map(lambda x: np.asarray(x)[None], again)
-                spent = np.asarray(chunk.num_steps)[idx]
-
-                def merge(x, y, idx=idx):
-                    x[idx] = np.asarray(y)[: idx.size].astype(x.dtype)
-                    return x
-
-                chunk = jtu.tree_map(merge, chunk, again)
-                # Iterations count every pass.
-                chunk.num_steps[idx] += spent
+                chunk = merge(chunk, idx, again(idx, again_by, from_start))
         return start, stop, chunk
 
-    yield from in_order(one_chunk, range(0, num, size), workers)
+    starts = range(0, num, size)
+    # Where every chunk has a thread of its own and their re-solves run one at a time,
+    # a thread whose chunk has no re-solve left takes another chunk's (see `_TailShare`).
+    share = _TailShare(len(starts)) if one_at_a_time and 1 < len(starts) <= workers else None
+
+    def one_chunk_shared(start):
+        try:
+            return one_chunk(start)
+        except BaseException:
+            share.abandon(start // size)
+            raise
+
+    yield from in_order(one_chunk if share is None else one_chunk_shared, starts, workers)
+
+
+class _TailShare:
+    """The one-at-a-time re-solves of a batch whose chunks each have a thread of their
+    own (the tail of `iter_solve`), shared between those threads.
+
+    Each chunk's thread registers its direct pass's failures (`run`) and re-solves them
+    in turn; a thread whose chunk has none left takes the next one of the chunk with the
+    most left, and returns once every chunk has registered its failures and its own are
+    all solved. Without it, at 256 rao2021 cases on 2 cores, one thread re-solved 5
+    failures (one of them needing continuation) while the other had 3 and then waited
+    (see the README, "Where the time goes").
+    """
+
+    def __init__(self, num_chunks: int):
+        self._cond = threading.Condition()
+        self._waiting: dict = {}  # chunk -> deque of its failures not yet taken
+        self._unfinished: dict = {}  # chunk -> number of its failures not yet solved
+        self._results: dict = {}  # chunk -> {failure: result}
+        self._work: dict = {}  # chunk -> the function that re-solves one of its failures
+        self._unregistered = set(range(num_chunks))
+
+    def run(self, chunk: int, items, work: Callable) -> dict:
+        """`{item: work(item)}` for the `items` of chunk number `chunk`, computed on this
+        thread or on others. An exception of `work` is raised here, in the chunk's own
+        thread."""
+        with self._cond:
+            self._waiting[chunk] = deque(int(i) for i in items)
+            self._unfinished[chunk] = len(self._waiting[chunk])
+            self._results[chunk] = {}
+            self._work[chunk] = work
+            self._unregistered.discard(chunk)
+            self._cond.notify_all()
+        while True:
+            with self._cond:
+                while True:
+                    owner = chunk if self._waiting[chunk] else max(
+                        self._waiting, key=lambda c: len(self._waiting[c]))
+                    if self._waiting[owner]:
+                        item = self._waiting[owner].popleft()
+                        fn = self._work[owner]
+                        break
+                    if not self._unregistered and self._unfinished[chunk] == 0:
+                        results = self._results.pop(chunk)
+                        for r in results.values():
+                            if isinstance(r, BaseException):
+                                raise r
+                        return results
+                    self._cond.wait()
+            try:
+                result = fn(item)
+            except BaseException as e:  # raised in the owner's thread
+                result = e
+            with self._cond:
+                self._results[owner][item] = result
+                self._unfinished[owner] -= 1
+                self._cond.notify_all()
+
+    def abandon(self, chunk: int):
+        """Chunk number `chunk` failed before registering its failures: nobody waits for
+        them."""
+        with self._cond:
+            self._unregistered.discard(chunk)
+            self._cond.notify_all()
 
 
 # Signatures of the programs this process has run through `_compile_once`.
@@ -518,8 +632,9 @@ def solve_batch(
       it has the `continuation_start` hook (the rod: the tendon-only shape), then with
       load continuation; what Broyden's method still leaves unconverged is re-solved by
       Newton's. On a CPU, where the batch is at most one chunk per worker, each failure
-      is re-solved on its own, in the model's own form (not `for_batches()`); elsewhere
-      4 at a time, vmapped.
+      is re-solved on its own, in the model's own form (not `for_batches()`), and a
+      thread whose chunk has none left takes another chunk's; elsewhere 4 at a time,
+      vmapped.
     - `workers`: chunks solved at once, in threads (default 1; `cpu_workers()` is one
       per CPU core, where one chunk keeps one core busy). The solutions do not depend on
       it. Opt-in, see `iter_solve`.

@@ -119,3 +119,95 @@ def test_cpu_only_reads_the_devices_of_the_placement():
     assert not _sweep._cpu_only(_Place("cpu", "gpu"))
     # Without a sharding: the default device.
     assert _sweep._cpu_only(lambda x: x) == (jax.devices()[0].platform == "cpu")
+
+
+def _run_share(share, jobs):
+    """`share.run(chunk, items, work)` for each `(chunk, items, work)` of `jobs`, each in
+    its own thread, started together; returns `{chunk: results or the exception}`."""
+    import threading
+
+    out, barrier = {}, threading.Barrier(len(jobs))
+
+    def go(chunk, items, work):
+        barrier.wait()
+        try:
+            out[chunk] = share.run(chunk, items, work)
+        except Exception as e:
+            out[chunk] = e
+
+    threads = [threading.Thread(target=go, args=job) for job in jobs]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=30)
+    assert not any(t.is_alive() for t in threads)
+    return out
+
+
+def test_a_thread_without_resolves_left_takes_another_chunks():
+    """`_TailShare`: chunk 0 has no failure, chunk 1 has four that take 50 ms each; the
+    thread of chunk 0 takes some of them, and each chunk gets all of its own results
+    (computed by its own function, wherever it ran)."""
+    import threading
+    import time
+
+    share = _sweep._TailShare(2)
+    ran_on = {}
+
+    def slow(chunk):
+        def work(i):
+            ran_on[(chunk, i)] = threading.current_thread().name
+            time.sleep(0.05)
+            return (chunk, i * i)
+        return work
+
+    out = _run_share(share, [(0, [], slow(0)), (1, [3, 5, 7, 9], slow(1))])
+    assert out[0] == {}
+    assert out[1] == {i: (1, i * i) for i in (3, 5, 7, 9)}
+    assert len(set(ran_on.values())) == 2  # both threads re-solved chunk 1's failures
+
+
+def test_shared_resolves_raise_in_the_owners_thread_and_abandoned_chunks_free_the_others():
+    def failing(i):
+        if i == 2:
+            raise ValueError("no equilibrium")
+        return i
+
+    out = _run_share(_sweep._TailShare(2), [(0, [1], lambda i: i), (1, [2, 4], failing)])
+    assert out[0] == {1: 1}
+    assert isinstance(out[1], ValueError) and "no equilibrium" in str(out[1])
+    # A chunk whose direct pass failed never registers: the other returns all the same.
+    share = _sweep._TailShare(2)
+    share.abandon(1)
+    assert _run_share(share, [(0, [1, 2], lambda i: -i)]) == {0: {1: -1, 2: -2}}
+
+
+def test_two_chunks_share_their_resolves_and_agree_with_unshared_ones(monkeypatch):
+    """16 actuations on 2 workers: two chunks of 8, each on its own thread, every
+    direct-pass failure in the second. Shared between the threads, the re-solves give
+    the solutions they give without sharing (each failure's fallbacks are the same
+    solves, one at a time)."""
+    loads = jnp.concatenate([jnp.stack([SMALL * (1 + 0.1 * k) for k in range(8)]),
+                             jnp.stack([LARGE, -LARGE, 1.1 * LARGE, -1.1 * LARGE,
+                                        SMALL, 0.5 * SMALL, 2.0 * SMALL, -SMALL])])
+    monkeypatch.setattr(_sweep, "_cpu_only", lambda place: True)
+    runs = []
+    share_class = _sweep._TailShare
+
+    class Recorded(share_class):
+        def run(self, chunk, items, work):
+            runs.append((chunk, list(items)))
+            return super().run(chunk, items, work)
+
+    monkeypatch.setattr(_sweep, "_TailShare", Recorded)
+    shared = jc.solve_batch(MODEL, loads, workers=2)
+    assert sorted(runs) == [(0, []), (1, [0, 1, 2, 3])]
+    monkeypatch.setattr(_sweep, "_TailShare", lambda num_chunks: None)
+    alone = jc.solve_batch(MODEL, loads, workers=2)
+    for sol in (shared, alone):
+        assert np.all(sol.converged) and np.all(np.asarray(sol.residual) <= 1e-9)
+    np.testing.assert_array_equal(np.asarray(shared.num_continuation_steps) > 0,
+                                  [False] * 8 + [True] * 4 + [False] * 4)
+    np.testing.assert_allclose(shared.value, alone.value, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(shared.num_steps, alone.num_steps)
+    np.testing.assert_array_equal(shared.num_continuation_steps, alone.num_continuation_steps)
