@@ -33,7 +33,8 @@ Usage::
     python benchmarks/bench_resolve.py --n 256 --calls 9 --without share
     python benchmarks/bench_resolve.py --n 2560 --workers 1 --without start
     python benchmarks/bench_resolve.py --n 512 --weighted --calls 1
-    python benchmarks/bench_resolve.py --quick         # smoke run: 256 cases, one call each
+    python benchmarks/bench_resolve.py --quick         # smoke run: 256 cases, one call each,
+                                                       # also --without wide,share
 """
 
 import argparse
@@ -69,6 +70,7 @@ def main(argv=None):
         ap.error(f"--without takes start, one, tail, wide and/or share, got {sorted(args.without)}")
     if args.quick:
         args.n, args.calls = 256, 1
+        args.without |= {"wide", "share"}
 
     import equinox as eqx
     import jax

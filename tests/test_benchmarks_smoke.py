@@ -276,11 +276,13 @@ def test_bench_integration_quick(bench_runs):
 @pytest.mark.slow
 def test_bench_resolve_quick(bench_runs):
     """solve_batch on 256 mixed rao2021 cases as it is, without the re-solve from the
-    tendon-only shape, and with its re-solves vmapped 4 at a time instead of one at a
-    time: all converge every case, to the same tips."""
+    tendon-only shape, with its re-solves vmapped 4 at a time instead of one at a time,
+    with direct-pass blocks of an eighth of the chunk, and with each chunk's re-solves
+    on its own thread: all converge every case, to the same tips."""
     r, stdout = bench_runs.json("resolve")
     assert r["n"] == 256 and r["quick"] is True
-    assert set(r["calls"]) == {"default", "without_start", "vmapped_resolves"}
+    assert set(r["calls"]) == {"default", "without_start", "vmapped_resolves", "eighth_blocks",
+                               "unshared_resolves"}
     for calls in r["calls"].values():
         assert calls[0]["fraction_converged"] == 1.0
     # Broyden's and Newton's stopping points differ within the 1e-9 residual tolerance
@@ -290,6 +292,11 @@ def test_bench_resolve_quick(bench_runs):
     # The same re-solves, one at a time in the matrix form or vmapped in the component
     # form: equal to rounding (3e-12 m on 10^4 cases).
     assert r["calls"]["vmapped_resolves"][0]["max_tip_difference_m"] < 1e-9
+    # Other blocks: each element's Broyden steps are its own, up to the rounding of the
+    # batched linear algebra (1.4e-13 m seen).
+    assert r["calls"]["eighth_blocks"][0]["max_tip_difference_m"] < 1e-9
+    # Shared or not, each failure's re-solves are the same solves.
+    assert r["calls"]["unshared_resolves"][0]["max_tip_difference_m"] == 0.0
     assert all(x > 0 for x in r["ratio"].values()) and "solves/s" in stdout
 
 
