@@ -17,8 +17,9 @@ worker), `one_everywhere` (`tail`: the re-solves of every batch one at a time, a
 before that rule), `eighth_blocks` (`wide`: the direct pass iterating on blocks of
 an eighth of the chunk, as before release 15, instead of three eighths) and
 `unshared_resolves` (`share`: each chunk's one-at-a-time re-solves on its own thread,
-as before release 15, instead of a free thread taking another chunk's), alternating calls in one process after a first call of each that
-compiles its programs, and writes JSON.
+as before release 15, instead of a free thread taking another chunk's), alternating
+calls in one process after a first call of each that compiles its programs, and
+writes JSON.
 
 `--weighted` gives the robot weight (NiTi backbone, 6450 kg/m^3, and 1 g disks, under
 gravity along -y; rao2021 itself is weightless), so that the guess at the start actuation
