@@ -94,7 +94,7 @@ def _solve_chunk_impl(model, phi, warm, max_steps, max_continuation_steps, kind=
 # fewer, wider blocks win until the padding of a last block outweighs them: three
 # eighths hold the unsolved cases of `bench_rod.py`'s mix (a third: 42-45 of a chunk of
 # 128, about 85 of 256) in one block. `solve_batch` on that pool, 2 workers, calls
-# alternating in one process (medians of 5-7), against an eighth: 256 cases (chunks of
+# alternating in one process (medians of 3-7), against an eighth: 256 cases (chunks of
 # 128) 0.115 against 0.150 s; 1000 cases 0.411 against 0.475 s (a quarter 0.487, a half
 # 0.500: two blocks, or one mostly padding); 10^4 cases 3.71 against 4.04 s (a half
 # 4.63); 1000 cases with 1 worker 0.764 against 0.786 s; 256 cases of the weighted robot
@@ -404,13 +404,12 @@ def iter_solve(
             chunk.num_steps[idx] += spent
             return chunk
 
-        failed = np.nonzero(~np.asarray(chunk.converged))[0]
-        if share is not None:
-            # Each failure's fallbacks in turn, on this thread or on one whose own chunk
-            # has none left (the same solves as fallback by fallback: one at a time, each
-            # depends only on its own element).
+        if one_at_a_time:
+            # Each failure's fallbacks in turn (one at a time, each depends only on its
+            # own element), on this thread or, where the tail's chunks share their
+            # re-solves, on one whose own chunk has none left.
             def chain(i):
-                idx, done, out = np.array([i]), bool(chunk.converged[i]), []
+                idx, done, out = np.array([i]), False, []
                 for again_by, from_start in fallbacks:
                     if done:
                         break
@@ -418,10 +417,14 @@ def iter_solve(
                     done = bool(out[-1].converged[0])
                 return out
 
-            for i, sols in share.run(start // size, failed, chain).items():
+            failed = np.nonzero(~np.asarray(chunk.converged))[0]
+            results = ({int(i): chain(i) for i in failed} if share is None
+                       else share.run(start // size, failed, chain))
+            for i, sols in results.items():
                 for sol in sols:
                     chunk = merge(chunk, np.array([i]), sol)
             return start, stop, chunk
+        # Vmapped, `width` at a time: fallback by fallback, each on what is still unsolved.
         for again_by, from_start in fallbacks:
             failed = np.nonzero(~np.asarray(chunk.converged))[0]
             for k in range(0, failed.size, width):
