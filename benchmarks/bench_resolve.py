@@ -17,9 +17,13 @@ worker), `one_everywhere` (`tail`: the re-solves of every batch one at a time, a
 before that rule), `eighth_blocks` (`wide`: the direct pass iterating on blocks of
 an eighth of the chunk, as before release 15, instead of three eighths) and
 `unshared_resolves` (`share`: each chunk's one-at-a-time re-solves on its own thread,
-as before release 15, instead of a free thread taking another chunk's), alternating
-calls in one process after a first call of each that compiles its programs, and
-writes JSON.
+as before release 15, instead of a free thread taking another chunk's) and
+`previous_direct_pass` (`first`: the direct pass of revision `--rev`, default 7e15e31,
+release 15, loaded with `git show`: each block solved by `jc.solve`, which evaluates
+its residuals at the guesses again, and every element's outputs evaluated at the end,
+instead of the outputs of the elements solved at their guesses from the first
+evaluation; needs `git` and the repository's history), alternating calls in one
+process after a first call of each that compiles its programs, and writes JSON.
 
 `--weighted` gives the robot weight (NiTi backbone, 6450 kg/m^3, and 1 g disks, under
 gravity along -y; rao2021 itself is weightless), so that the guess at the start actuation
@@ -32,22 +36,42 @@ Usage::
     python benchmarks/bench_resolve.py --n 10000 --calls 5 --without one,tail
     python benchmarks/bench_resolve.py --n 256 --calls 7 --without wide
     python benchmarks/bench_resolve.py --n 256 --calls 9 --without share
+    python benchmarks/bench_resolve.py --n 256 --calls 9 --without first
     python benchmarks/bench_resolve.py --n 2560 --workers 1 --without start
     python benchmarks/bench_resolve.py --n 512 --weighted --calls 1
     python benchmarks/bench_resolve.py --quick         # smoke run: 256 cases, one call each,
-                                                       # also --without wide,share
+                                                       # also --without wide,share,first
 """
 
 import argparse
+import ast
 import functools
 import json
 import os
+import subprocess
 import time
 from pathlib import Path
 
 import numpy as np
 
 import bench_rod
+
+HERE = Path(__file__).resolve().parent
+
+
+def previous_direct_pass(rev: str):
+    """`_sweep._direct_pass` as revision `rev` wrote it, in a copy of the module's
+    namespace."""
+    from jaxcontinuum import _sweep
+
+    path = "jaxcontinuum/_sweep.py"
+    src = subprocess.run(
+        ["git", "-C", str(HERE.parent), "show", f"{rev}:{path}"], capture_output=True, text=True, check=True
+    ).stdout
+    fn = next(n for n in ast.parse(src).body if isinstance(n, ast.FunctionDef) and n.name == "_direct_pass")
+    namespace = dict(vars(_sweep))
+    exec(ast.get_source_segment(src, fn), namespace)  # noqa: S102 - our own history
+    return namespace["_direct_pass"]
 
 
 def main(argv=None):
@@ -63,15 +87,19 @@ def main(argv=None):
                          "the model's start actuation), one (re-solves one at a time on a CPU), "
                          "tail (one at a time only for a batch's tail), wide (direct-pass blocks of "
                          "three eighths of the chunk, not an eighth), share (a free thread takes "
-                         "another chunk's one-at-a-time re-solves); default start,one")
+                         "another chunk's one-at-a-time re-solves), first (the direct pass's outputs "
+                         "from its first evaluation, its blocks from the residuals known there; "
+                         "against --rev's); default start,one")
+    ap.add_argument("--rev", default="7e15e31",
+                    help="the revision whose direct pass --without first times (default 7e15e31)")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "bench_resolve.json"))
     args = ap.parse_args(argv)
     args.without = {w.strip() for w in args.without.split(",") if w.strip()}
-    if not args.without <= {"start", "one", "tail", "wide", "share"}:
-        ap.error(f"--without takes start, one, tail, wide and/or share, got {sorted(args.without)}")
+    if not args.without <= {"start", "one", "tail", "wide", "share", "first"}:
+        ap.error(f"--without takes start, one, tail, wide, share and/or first, got {sorted(args.without)}")
     if args.quick:
         args.n, args.calls = 256, 1
-        args.without |= {"wide", "share"}
+        args.without |= {"wide", "share", "first"}
 
     import equinox as eqx
     import jax
@@ -94,7 +122,7 @@ def main(argv=None):
     # `filter_jit` of its own function, so that its chunks are traced with its block
     # width (`filter_jit` shares its cache between wrappers of one function object).
     names = ("has_continuation_start", "_cpu_only", "iter_solve", "_direct_block_size", "_solve_chunk_jit",
-             "_TailShare")
+             "_TailShare", "_direct_pass")
     saved = {k: getattr(_sweep, k) for k in names}
     variants = {"default": {}}
     if "start" in args.without:
@@ -110,8 +138,14 @@ def main(argv=None):
         }
     if "share" in args.without:
         variants["unshared_resolves"] = {"_TailShare": lambda num_chunks: None}
+    if "first" in args.without:
+        variants["previous_direct_pass"] = {
+            "_direct_pass": previous_direct_pass(args.rev),
+            "_solve_chunk_jit": eqx.filter_jit(lambda *a: _sweep._solve_chunk_impl(*a)),
+        }
     result = {"machine": bench_rod.machine_info(), "n": args.n, "workers": args.workers,
-              "weighted": args.weighted, "quick": args.quick, "seed": args.seed, "calls": {}}
+              "weighted": args.weighted, "quick": args.quick, "seed": args.seed,
+              "rev": args.rev if "first" in args.without else None, "calls": {}}
 
     def use(name):
         for k in names:

@@ -157,6 +157,12 @@ def default_tol(dtype) -> float:
     return 1e-9 if jnp.dtype(dtype) == jnp.float64 else 1e-4
 
 
+def default_solver(tol: float) -> optx.Newton:
+    """`solve`'s solver when none is given: Newton's method, its tolerances a tenth of
+    `tol`."""
+    return optx.Newton(rtol=0.1 * tol, atol=0.1 * tol)
+
+
 def _residual_fn(v, args):
     model, phi = args
     return model.residual(v, phi)
@@ -720,7 +726,7 @@ def solve(
     if tol is None:
         tol = default_tol(dtype)
     if solver is None:
-        solver = optx.Newton(rtol=0.1 * tol, atol=0.1 * tol)
+        solver = default_solver(tol)
     static = _Static((solver, max_steps, max_continuation_steps, tol))
     out = None
     if outputs and has_residual_and_outputs(model) and not has_residual_jacobian(model):

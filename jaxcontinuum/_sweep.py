@@ -35,8 +35,9 @@ from jaxtyping import PyTree
 
 from . import _export_cache
 from ._equilibrium import (
-    _inf_norm, AbstractEquilibriumModel, RESULTS, batch_form, batch_solver, default_tol,
-    has_continuation_start, solve, Solution,
+    _attempt, _inf_norm, AbstractEquilibriumModel, RESULTS, batch_form, batch_solver,
+    default_solver, default_tol, has_continuation_start, has_residual_and_outputs, solve,
+    Solution,
 )
 
 
@@ -109,12 +110,32 @@ def _direct_block_size(size: int) -> int:
 def _direct_pass(model, phi, guesses, solver, max_steps):
     """`solve` of every element of the chunk `phi` from `guesses`, without continuation
     and without the residual of failures (`failure_residual=False`: they are solved
-    again), iterating only on the elements whose guess is not already a solution."""
+    again), iterating only on the elements whose guess is not already a solution.
+
+    Each block's attempts start from the residual already known at their guesses
+    (`_attempt`, the direct attempt of `solve` without its continuation loop). For a
+    model with the `residual_and_outputs` hook (a rod: one integration gives both), the
+    first evaluation at the guesses also gives the outputs, so that an element solved
+    at its guess (a rod with tendon loads only) costs that one evaluation, and only the
+    blocks' elements have their outputs evaluated again, at their solutions; other
+    models' outputs are evaluated once, at the end. (Before release 16 each block ran
+    `solve`, which evaluates the residuals at the guesses again, and every element's
+    outputs were evaluated after the blocks: one rao2021 chunk of 128 of `bench_rod.py`'s
+    pool, one core, calls alternating, medians of 20: 61 against 66 ms; `solve_batch`
+    with 2 workers, `benchmarks/bench_resolve.py --without first`: 256 cases 0.120
+    against 0.127 s, faster in 15 of 15 pairs; 1000 cases 0.406 against 0.431 s; 10^4
+    3.03 against 3.19 s.)"""
     size = guesses.shape[0]
     dtype = guesses.dtype
     tol = default_tol(dtype)
+    zero = jnp.zeros((), dtype)
+    solver = default_solver(tol) if solver is None else solver
     phi = eqx.filter_vmap(model.check_actuation)(phi)
-    f0 = eqx.filter_vmap(lambda p, g: model.residual(g, p))(phi, guesses)
+    joint = has_residual_and_outputs(model)
+    if joint:
+        f0, outs0 = eqx.filter_vmap(lambda p, g: model.residual_and_outputs(g, p))(phi, guesses)
+    else:
+        f0, outs0 = eqx.filter_vmap(lambda p, g: model.residual(g, p))(phi, guesses), None
     norm0 = jax.vmap(_inf_norm)(f0)
     solved0 = norm0 <= tol
     num_open = jnp.sum(~solved0)
@@ -125,28 +146,33 @@ def _direct_pass(model, phi, guesses, solver, max_steps):
     order = jnp.concatenate([order, jnp.broadcast_to(order[:1], (width,))])
 
     def solve_block(b, state):
-        values, converged, steps, norms = state
+        values, converged, steps, norms, outs = state
         idx = lax.dynamic_slice(order, (b * width,), (width,))
         valid = b * width + jnp.arange(width) < num_open
-        sol = eqx.filter_vmap(
-            lambda p, g: solve(model, p, guess=g, solver=solver, max_steps=max_steps,
-                               max_continuation_steps=0, outputs=False,
-                               failure_residual=False)
-        )(jtu.tree_map(lambda x: x[idx], phi), guesses[idx])
+        sub = jtu.tree_map(lambda x: x[idx], phi)
+        value, ok, k, norm = eqx.filter_vmap(
+            lambda p, g, f: _attempt(model, p, g, f, solver, max_steps, tol)
+        )(sub, guesses[idx], f0[idx])
+        # A failure returns what `solve` would: the model's unloaded state.
+        start = eqx.filter_vmap(lambda p: model.initial_guess(model.homotopy(p, zero)))(sub)
+        value = jnp.where(ok[:, None], value, start)
         # Invalid (padding) slots scatter out of bounds and are dropped.
         put = jnp.where(valid, idx, size)
-        values = values.at[put].set(sol.value, mode="drop")
-        converged = converged.at[put].set(sol.converged, mode="drop")
-        steps = steps.at[put].set(sol.num_steps, mode="drop")
-        norms = norms.at[put].set(sol.residual.astype(norms.dtype), mode="drop")
-        return values, converged, steps, norms
+        values = values.at[put].set(value, mode="drop")
+        converged = converged.at[put].set(ok, mode="drop")
+        steps = steps.at[put].set(k, mode="drop")
+        norms = norms.at[put].set(jnp.where(ok, norm, jnp.inf).astype(norms.dtype), mode="drop")
+        if joint:
+            out = eqx.filter_vmap(model.outputs)(value, sub)
+            outs = jtu.tree_map(lambda a, o: a.at[put].set(o, mode="drop"), outs, out)
+        return values, converged, steps, norms, outs
 
     num_blocks = (num_open + width - 1) // width
-    init = (guesses, solved0, jnp.zeros(size, int), jnp.where(solved0, norm0, jnp.inf))
-    values, converged, steps, norms = lax.fori_loop(0, num_blocks, solve_block, init)
+    init = (guesses, solved0, jnp.zeros(size, int), jnp.where(solved0, norm0, jnp.inf), outs0)
+    values, converged, steps, norms, outs = lax.fori_loop(0, num_blocks, solve_block, init)
     return Solution(
         value=values,
-        outputs=eqx.filter_vmap(model.outputs)(values, phi),
+        outputs=outs if joint else eqx.filter_vmap(model.outputs)(values, phi),
         result=eqx.filter_vmap(
             lambda c: RESULTS.where(c, RESULTS.successful, RESULTS.continuation_failed)
         )(converged),

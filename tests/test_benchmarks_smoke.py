@@ -277,12 +277,13 @@ def test_bench_integration_quick(bench_runs):
 def test_bench_resolve_quick(bench_runs):
     """solve_batch on 256 mixed rao2021 cases as it is, without the re-solve from the
     tendon-only shape, with its re-solves vmapped 4 at a time instead of one at a time,
-    with direct-pass blocks of an eighth of the chunk, and with each chunk's re-solves
-    on its own thread: all converge every case, to the same tips."""
+    with direct-pass blocks of an eighth of the chunk, with each chunk's re-solves on
+    its own thread, and with release 15's direct pass (loaded from git): all converge
+    every case, to the same tips."""
     r, stdout = bench_runs.json("resolve")
     assert r["n"] == 256 and r["quick"] is True
     assert set(r["calls"]) == {"default", "without_start", "vmapped_resolves", "eighth_blocks",
-                               "unshared_resolves"}
+                               "unshared_resolves", "previous_direct_pass"}
     for calls in r["calls"].values():
         assert calls[0]["fraction_converged"] == 1.0
     # Broyden's and Newton's stopping points differ within the 1e-9 residual tolerance
@@ -297,6 +298,9 @@ def test_bench_resolve_quick(bench_runs):
     assert r["calls"]["eighth_blocks"][0]["max_tip_difference_m"] < 1e-9
     # Shared or not, each failure's re-solves are the same solves.
     assert r["calls"]["unshared_resolves"][0]["max_tip_difference_m"] == 0.0
+    # The same Broyden steps from residuals that the joint and the plain evaluation give
+    # equal to rounding (tips 1.8e-11 m apart on 1000 cases, 0.0 on 256).
+    assert r["calls"]["previous_direct_pass"][0]["max_tip_difference_m"] < 1e-9
     assert all(x > 0 for x in r["ratio"].values()) and "solves/s" in stdout
 
 

@@ -5,6 +5,7 @@ A toy model (a nonlinear spring per coordinate) keeps the compilations to a seco
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import jaxcontinuum as jc
 
@@ -12,6 +13,15 @@ from helpers import Springs, springs_root
 
 
 MODEL = Springs(jnp.asarray(2.0))
+
+
+class JointSprings(Springs):
+    """`Springs` with the `residual_and_outputs` hook (as a rod has it): the direct pass
+    of a batch then takes the outputs of the elements solved at their guesses from its
+    first evaluation."""
+
+    def residual_and_outputs(self, v, phi):
+        return self.residual(v, phi), self.outputs(v, phi)
 
 
 @jax.jit
@@ -49,11 +59,15 @@ def test_gradient_at_a_solved_guess_is_the_implicit_function_theorem():
     np.testing.assert_allclose(grad, 1.0 / (2.0 + 3.0 * v**2), rtol=1e-12)
 
 
-def test_direct_pass_of_a_batch_iterates_only_where_the_guess_fails():
+@pytest.mark.parametrize("model", [MODEL, JointSprings(jnp.asarray(2.0))], ids=["plain", "joint"])
+def test_direct_pass_of_a_batch_iterates_only_where_the_guess_fails(model):
     """`solve_batch`'s direct pass evaluates every residual at its guess and solves only
     the elements it does not already satisfy, a block at a time (here 10 unsolved of 16:
     two blocks of 8). Every element must come out as its own `jc.solve` with the same
-    solver and budgets: the same code, iterations and value; the solved ones unchanged."""
+    solver and budgets: the same code, iterations, value and outputs; the solved ones
+    unchanged. With the `residual_and_outputs` hook the outputs of the solved ones come
+    from the first evaluation and the others' from their solutions (or, failed, the
+    unloaded state `solve` returns), which the outputs at the values check."""
     from jaxcontinuum._equilibrium import batch_solver
     from jaxcontinuum._sweep import _direct_block_size, _solve_chunk_jit, DIRECT_STEPS
 
@@ -63,10 +77,10 @@ def test_direct_pass_of_a_batch_iterates_only_where_the_guess_fails():
     use = np.ones(16, bool)
     use[[0, 1, 3, 5, 6, 8, 9, 11, 12, 14]] = False  # these start cold (from 0)
     assert (~use).sum() > _direct_block_size(16)  # more than one block
-    direct = _solve_chunk_jit(MODEL, jnp.asarray(f), (jnp.asarray(exact), jnp.asarray(use)),
+    direct = _solve_chunk_jit(model, jnp.asarray(f), (jnp.asarray(exact), jnp.asarray(use)),
                               DIRECT_STEPS, 0, "auto")
-    solver = batch_solver("auto", MODEL)
-    one = jax.jit(jax.vmap(lambda p, g: jc.solve(MODEL, p, guess=g, solver=solver,
+    solver = batch_solver("auto", model)
+    one = jax.jit(jax.vmap(lambda p, g: jc.solve(model, p, guess=g, solver=solver,
                                                  max_steps=DIRECT_STEPS,
                                                  max_continuation_steps=0,
                                                  failure_residual=False)))
@@ -81,7 +95,11 @@ def test_direct_pass_of_a_batch_iterates_only_where_the_guess_fails():
     np.testing.assert_allclose(direct.value, ref.value, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(direct.residual, ref.residual)  # inf where failed
     np.testing.assert_array_equal(direct.outputs["v"], direct.value)
+    v = np.asarray(direct.value)
+    np.testing.assert_allclose(direct.outputs["energy"], np.sum(v**2 + 0.25 * v**4, axis=1),
+                               rtol=1e-14)
+    np.testing.assert_allclose(direct.outputs["energy"], ref.outputs["energy"], rtol=0, atol=1e-10)
     # The whole of solve_batch: the failures are solved again, with continuation.
-    full = jc.solve_batch(MODEL, jnp.asarray(f))
+    full = jc.solve_batch(model, jnp.asarray(f))
     assert np.all(full.converged)
     assert np.all(np.abs(full.value - exact) <= 1e-9 * (1.0 + np.abs(f)) / 2.0)
