@@ -27,12 +27,9 @@ Usage::
 """
 
 import argparse
-import ast
 import dataclasses
 import json
 import os
-import subprocess
-import textwrap
 import time
 from pathlib import Path
 
@@ -48,16 +45,8 @@ def previous_robot_class(rev: str):
     """`TendonRobot` with `_integrate` as revision `rev` wrote it."""
     from jaxcontinuum.rod import _robot
 
-    path = "jaxcontinuum/rod/_robot.py"
-    src = subprocess.run(
-        ["git", "-C", str(HERE.parent), "show", f"{rev}:{path}"], capture_output=True, text=True, check=True
-    ).stdout
-    tree = ast.parse(src)
-    cls = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "TendonRobot")
-    meth = next(n for n in cls.body if isinstance(n, ast.FunctionDef) and n.name == "_integrate")
-    namespace = dict(vars(_robot))
-    exec(textwrap.dedent(ast.get_source_segment(src, meth)), namespace)  # noqa: S102 - our own history
-    return type("PreviousTendonRobot", (_robot.TendonRobot,), {"_integrate": namespace["_integrate"]})
+    integrate = bench_rod.function_at(rev, "jaxcontinuum/rod/_robot.py", _robot, "TendonRobot", "_integrate")
+    return type("PreviousTendonRobot", (_robot.TendonRobot,), {"_integrate": integrate})
 
 
 def main(argv=None):

@@ -44,11 +44,9 @@ Usage::
 """
 
 import argparse
-import ast
 import functools
 import json
 import os
-import subprocess
 import time
 from pathlib import Path
 
@@ -56,22 +54,11 @@ import numpy as np
 
 import bench_rod
 
-HERE = Path(__file__).resolve().parent
-
-
 def previous_direct_pass(rev: str):
-    """`_sweep._direct_pass` as revision `rev` wrote it, in a copy of the module's
-    namespace."""
+    """`_sweep._direct_pass` as revision `rev` wrote it."""
     from jaxcontinuum import _sweep
 
-    path = "jaxcontinuum/_sweep.py"
-    src = subprocess.run(
-        ["git", "-C", str(HERE.parent), "show", f"{rev}:{path}"], capture_output=True, text=True, check=True
-    ).stdout
-    fn = next(n for n in ast.parse(src).body if isinstance(n, ast.FunctionDef) and n.name == "_direct_pass")
-    namespace = dict(vars(_sweep))
-    exec(ast.get_source_segment(src, fn), namespace)  # noqa: S102 - our own history
-    return namespace["_direct_pass"]
+    return bench_rod.function_at(rev, "jaxcontinuum/_sweep.py", _sweep, "_direct_pass")
 
 
 def main(argv=None):

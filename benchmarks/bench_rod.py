@@ -124,6 +124,29 @@ def hard_case() -> dict:
 
 # ---- helpers -------------------------------------------------------------------------
 
+def function_at(rev: str, path: str, module, *names: str):
+    """A function of this repository's file `path` (e.g. "jaxcontinuum/_sweep.py") as
+    git revision `rev` wrote it, defined in a copy of `module`'s namespace (the module of
+    that file, so that its names resolve as they do there): `names` is a top-level
+    function's name, or a class's and then its method's. For benchmarks that time a
+    previous release's code in the same process; needs `git` and the repository's
+    history (a clone)."""
+    import ast
+    import subprocess
+    import textwrap
+
+    src = subprocess.run(
+        ["git", "-C", str(HERE.parent), "show", f"{rev}:{path}"], capture_output=True, text=True, check=True
+    ).stdout
+    body = ast.parse(src).body
+    for name in names:
+        node = next(n for n in body if isinstance(n, (ast.ClassDef, ast.FunctionDef)) and n.name == name)
+        body = node.body
+    namespace = dict(vars(module))
+    exec(textwrap.dedent(ast.get_source_segment(src, node)), namespace)  # noqa: S102 - our own history
+    return namespace[names[-1]]
+
+
 def _versions() -> dict:
     out = {}
     for name in ("jax", "jaxlib", "equinox", "diffrax", "optimistix", "lineax", "numpy", "scipy"):
