@@ -143,6 +143,7 @@ def test_mkdocs_build_strict(tmp_path):
     result = subprocess.run(
         [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(site)],
         cwd=ROOT,
+        check=False,
         capture_output=True,
         text=True,
         timeout=600,
