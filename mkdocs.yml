@@ -77,6 +77,7 @@ plugins:
 nav:
   - Home: index.md
   - Getting started: getting-started.md
+  - The shared layer: shared-layer.md
   - Models:
       - Cosserat rod: models/rod.md
       - TakoBot (lumped): models/takobot.md
