@@ -1,19 +1,19 @@
 """jaxcontinuum: a differentiable JAX engine for the mechanics of continuum robots."""
 
+import importlib.metadata
+
 from . import presets as presets, rod as rod
 from . import arc as arc
 from . import lumped as lumped
 from . import vertebra as vertebra
-from ._equilibrium import (
+from ._model import (
     AbstractEquilibriumModel as AbstractEquilibriumModel,
-    Broyden as Broyden,
-    default_tol as default_tol,
     ForwardModeJacobian as ForwardModeJacobian,
-    RESULTS as RESULTS,
-    residual_jacobians as residual_jacobians,
-    solve as solve,
-    Solution as Solution,
+    supplies as supplies,
 )
+from ._solution import default_tol as default_tol, RESULTS as RESULTS, Solution as Solution
+from ._solve import residual_jacobians as residual_jacobians, solve as solve
+from ._solver.broyden import Broyden as Broyden
 from ._bigsweep import auto_chunk_size as auto_chunk_size, load_sweep as load_sweep, sweep as sweep
 from ._ik import line_targets as line_targets, PathResult as PathResult, resolved_rate_step as resolved_rate_step, track_path as track_path
 from ._calibrate import (
@@ -37,4 +37,4 @@ from ._sweep import (
 from ._trajectory import optimise_trajectory as optimise_trajectory, TrajectoryResult as TrajectoryResult
 from .rod import RodLoads as RodLoads, TendonRobot as TendonRobot
 
-__version__ = "0.1.0"
+__version__ = importlib.metadata.version("jaxcontinuum")
