@@ -111,3 +111,146 @@ def solve_blocks(
     x2 = inv3(s - r @ pq) @ (b2 - r @ pb)
     x1 = pb - pq @ x2
     return x1, x2
+
+
+# ---- elementary rotations ------------------------------------------------------------
+
+
+def _rotation(t, rows):
+    c, s = jnp.cos(t), jnp.sin(t)
+    o, z = jnp.ones_like(t), jnp.zeros_like(t)
+    names = {"c": c, "s": s, "-s": -s, "1": o, "0": z}
+    return jnp.stack([jnp.stack([names[e] for e in row], -1) for row in rows], -2)
+
+
+def rot_x(t: Float[Array, "*batch"]) -> Float[Array, "*batch 3 3"]:
+    """Rotation by `t` [rad] about the x axis."""
+    return _rotation(t, (("1", "0", "0"), ("0", "c", "-s"), ("0", "s", "c")))
+
+
+def rot_y(t: Float[Array, "*batch"]) -> Float[Array, "*batch 3 3"]:
+    """Rotation by `t` [rad] about the y axis."""
+    return _rotation(t, (("c", "0", "s"), ("0", "1", "0"), ("-s", "0", "c")))
+
+
+def rot_z(t: Float[Array, "*batch"]) -> Float[Array, "*batch 3 3"]:
+    """Rotation by `t` [rad] about the z axis."""
+    return _rotation(t, (("c", "-s", "0"), ("s", "c", "0"), ("0", "0", "1")))
+
+
+# ---- the coefficients of the SO(3) exponential, as functions of t = x^2 ---------------
+#
+# Each is evaluated by its Taylor series below a switch and by its closed form above it,
+# with the "double where" (the closed form sees only safe arguments), so that values and
+# derivatives of every order are finite at x = 0.
+
+
+def _series(t, c0, c1, c2, c3):
+    return c0 + t * (c1 + t * (c2 + t * c3))
+
+
+def _safe(t, exact, series, switch):
+    small = t < switch
+    # Evaluate the exact branch only where it is safe, so its gradient never sees 0/0.
+    t_safe = jnp.where(small, 1.0, t)
+    return jnp.where(small, series(t), exact(t_safe))
+
+
+# Below t = 1e-4 the series to t^3 is exact to rounding in float64 (the first neglected
+# term, t^4 / 9!, is below 3e-22); the closed forms of sinc and cosc do not cancel there.
+_SMALL = 1e-4
+
+
+def sinc_sq(t: Float[Array, "*b"]) -> Float[Array, "*b"]:
+    """`sin(x) / x` as a function of `t = x^2` (smooth at 0)."""
+    return _safe(
+        t,
+        lambda t: jnp.sin(jnp.sqrt(t)) / jnp.sqrt(t),
+        lambda t: _series(t, 1.0, -1 / 6, 1 / 120, -1 / 5040),
+        _SMALL,
+    )
+
+
+def cosc_sq(t: Float[Array, "*b"]) -> Float[Array, "*b"]:
+    """`(1 - cos x) / x^2` as a function of `t = x^2`; written as `2 sin^2(x/2) / x^2`
+    to avoid cancellation."""
+    return _safe(
+        t,
+        lambda t: 2.0 * jnp.sin(0.5 * jnp.sqrt(t)) ** 2 / t,
+        lambda t: _series(t, 0.5, -1 / 24, 1 / 720, -1 / 40320),
+        _SMALL,
+    )
+
+
+def sinc3_sq(t: Float[Array, "*b"]) -> Float[Array, "*b"]:
+    """`(x - sin x) / x^3 = (1 - sinc x) / x^2` as a function of `t = x^2`."""
+    return _safe(
+        t,
+        lambda t: (jnp.sqrt(t) - jnp.sin(jnp.sqrt(t))) / (t * jnp.sqrt(t)),
+        lambda t: _series(t, 1 / 6, -1 / 120, 1 / 5040, -1 / 362880),
+        # The exact form cancels (relative error ~6 eps / x^2), so switch later: at
+        # x^2 = 1e-2 the first neglected term, x^8 / 11!, is 2.5e-16 of the value.
+        1e-2,
+    )
+
+
+# The derivatives' closed forms cancel (relative error ~3 eps / t and ~12 eps / t), so
+# they switch at t = 1e-2 too, where their series to t^3 are exact to rounding (the
+# first neglected terms, 5 t^4 / 11! and 5 t^4 / 12!, are below 1e-14 of the values).
+
+
+def sinc_sq_derivative(t: Float[Array, "*b"]) -> Float[Array, "*b"]:
+    """`d sinc_sq / dt`: `(x cos x - sin x) / (2 x^3)` with `t = x^2`."""
+    def exact(t):
+        x = jnp.sqrt(t)
+        return (x * jnp.cos(x) - jnp.sin(x)) / (2.0 * t * x)
+
+    return _safe(t, exact, lambda t: _series(t, -1 / 6, 2 / 120, -3 / 5040, 4 / 362880), 1e-2)
+
+
+def cosc_sq_derivative(t: Float[Array, "*b"]) -> Float[Array, "*b"]:
+    """`d cosc_sq / dt`: `(x sin x - 2 (1 - cos x)) / (2 x^4)` with `t = x^2`."""
+    def exact(t):
+        x = jnp.sqrt(t)
+        return (x * jnp.sin(x) - 4.0 * jnp.sin(0.5 * x) ** 2) / (2.0 * t * t)
+
+    return _safe(t, exact, lambda t: _series(t, -1 / 24, 2 / 720, -3 / 40320, 4 / 3628800), 1e-2)
+
+
+# ---- the constant-curvature arc ------------------------------------------------------
+
+
+def arc_frame_components(wx, wy, length):
+    """The end frame of a constant-curvature arc, entry by entry.
+
+    The arc of length `length` [m] starts along z and turns its frame by the rotation
+    vector `w = (wx, wy, 0)` [rad] (`w = L u` for the curvature vector `u` [1/m]); its end
+    frame is `exp(L [hat(u), e3])` (Webster & Jones 2010):
+
+        R = I + A W + B W^2,   p = L (B wy, -B wx, A),   W = hat(w), x = |w|,
+        A = sin x / x,   B = (1 - cos x) / x^2.
+
+    **Returns:** `(R, p)` as nested tuples `((R00, R01, R02), ...)` and `(p0, p1, p2)` of
+    arrays shaped like `wx`: no 3 x 3 products, so that under `vmap` every operation is
+    elementwise over the batch.
+    """
+    t = wx * wx + wy * wy
+    A, B = sinc_sq(t), cosc_sq(t)
+    Bxy = B * wx * wy
+    R = (
+        (1.0 - B * wy * wy, Bxy, A * wy),
+        (Bxy, 1.0 - B * wx * wx, -A * wx),
+        (-A * wy, A * wx, 1.0 - B * t),
+    )
+    p = (length * B * wy, -length * B * wx, length * A)
+    return R, p
+
+
+def arc_frame(w: Float[Array, "*batch 2"], length) -> tuple[Float[Array, "*batch 3 3"], Float[Array, "*batch 3"]]:
+    """`arc_frame_components` as arrays: `(R (..., 3, 3), p (..., 3) [m])` of the arcs with
+    rotation vectors `w = (wx, wy)` [rad] and lengths `length` [m] (broadcast)."""
+    w = jnp.asarray(w)
+    length = jnp.asarray(length, dtype=w.dtype)
+    R, p = arc_frame_components(w[..., 0], w[..., 1], length)
+    R = jnp.stack([jnp.stack(jnp.broadcast_arrays(*row), -1) for row in R], -2)
+    return R, jnp.stack(jnp.broadcast_arrays(*p), -1)

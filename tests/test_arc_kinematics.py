@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from jaxcontinuum import arc
-from jaxcontinuum.arc._cc import arc_components, cosc_sq, sinc3_sq, sinc_sq, tip_position_components
+from jaxcontinuum._lie import cosc_sq, sinc3_sq, sinc_sq
+from jaxcontinuum.arc._cc import arc_components, tip_position_components
 
 from helpers import central_difference
 

@@ -15,6 +15,8 @@ The segment's end frame is the exponential of a constant twist,
     R = I + A W + B W^2,   p = (I + B W + C W^2) L e_3,   W = L hat(u), x = L |u|,
     A = sin x / x,   B = (1 - cos x) / x^2,   C = (x - sin x) / x^3,
 
+(`p = L (B W e_3 + A e_3)`, as `1 - C x^2 = A`; `_lie.arc_frame` evaluates it),
+
 which is the familiar `p = ((1 - cos kL) cos phi, (1 - cos kL) sin phi, sin kL) / kappa`
 written without the division by `kappa`. `A`, `B`, `C` are evaluated as functions of
 `x^2` with Taylor series near 0 (and the "double where" so that no NaN reaches a
@@ -26,53 +28,7 @@ meaningless (its derivative vanishes): use `u` for Jacobians and inverse kinemat
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .._lie import hat, transform
-
-# Below this x^2 the Taylor series is exact to rounding in float64 (the first neglected
-# term is x^6 / 9! ~ 3e-6 * 1e-12 / 4e5 relative to 1).
-_SMALL = 1e-4
-
-
-def _series(t, c0, c1, c2, c3):
-    return c0 + t * (c1 + t * (c2 + t * c3))
-
-
-def _safe(t, exact, series, switch=_SMALL):
-    small = t < switch
-    # Evaluate the exact branch only where it is safe, so its gradient never sees 0/0.
-    t_safe = jnp.where(small, 1.0, t)
-    return jnp.where(small, series(t), exact(t_safe))
-
-
-def sinc_sq(t: Float[Array, "*b"]) -> Float[Array, "*b"]:
-    """`sin(x) / x` as a function of `t = x^2` (smooth at 0)."""
-    return _safe(
-        t,
-        lambda t: jnp.sin(jnp.sqrt(t)) / jnp.sqrt(t),
-        lambda t: _series(t, 1.0, -1 / 6, 1 / 120, -1 / 5040),
-    )
-
-
-def cosc_sq(t: Float[Array, "*b"]) -> Float[Array, "*b"]:
-    """`(1 - cos x) / x^2` as a function of `t = x^2`; written as `2 sin^2(x/2) / x^2`
-    to avoid cancellation."""
-    return _safe(
-        t,
-        lambda t: 2.0 * jnp.sin(0.5 * jnp.sqrt(t)) ** 2 / t,
-        lambda t: _series(t, 0.5, -1 / 24, 1 / 720, -1 / 40320),
-    )
-
-
-def sinc3_sq(t: Float[Array, "*b"]) -> Float[Array, "*b"]:
-    """`(x - sin x) / x^3` as a function of `t = x^2`."""
-    return _safe(
-        t,
-        lambda t: (jnp.sqrt(t) - jnp.sin(jnp.sqrt(t))) / (t * jnp.sqrt(t)),
-        lambda t: _series(t, 1 / 6, -1 / 120, 1 / 5040, -1 / 362880),
-        # The exact form cancels (relative error ~6 eps / x^2), so switch later: at
-        # x^2 = 1e-2 the first neglected term, x^8 / 11!, is 2.5e-16 of the value.
-        switch=1e-2,
-    )
+from .._lie import arc_frame, arc_frame_components, transform
 
 
 def curvature_vector(kappa, phi) -> Float[Array, "*b 2"]:
@@ -102,16 +58,7 @@ def arc_transform(u: Float[Array, "*b 2"], length) -> Float[Array, "*b 4 4"]:
     """
     u = jnp.asarray(u)
     L = jnp.asarray(length, dtype=u.dtype)
-    w = jnp.stack([u[..., 0] * L, u[..., 1] * L, jnp.zeros_like(u[..., 0] * L)], axis=-1)
-    t = w[..., 0] ** 2 + w[..., 1] ** 2
-    A, B, C = sinc_sq(t), cosc_sq(t), sinc3_sq(t)
-    W = hat(w)
-    W2 = W @ W
-    eye = jnp.eye(3, dtype=u.dtype)
-    R = eye + A[..., None, None] * W + B[..., None, None] * W2
-    V = eye + B[..., None, None] * W + C[..., None, None] * W2
-    v = jnp.zeros(w.shape, u.dtype).at[..., 2].set(L)
-    p = jnp.einsum("...ij,...j->...i", V, v)
+    R, p = arc_frame(u * L[..., None], L)
     return transform(R, p)
 
 
@@ -125,18 +72,7 @@ def arc_components(ux, uy, length):
     scalars (or equally shaped arrays): no 3 x 3 matrix products, so that under `vmap`
     every operation is elementwise over the batch (XLA on the CPU pays per small matrix
     product; see DESIGN.md, "Performance")."""
-    L = length
-    t = (ux * ux + uy * uy) * L * L
-    A, B, C = sinc_sq(t), cosc_sq(t), sinc3_sq(t)
-    BL2 = B * L * L
-    AL = A * L
-    R = (
-        (1.0 - BL2 * uy * uy, BL2 * ux * uy, AL * uy),
-        (BL2 * ux * uy, 1.0 - BL2 * ux * ux, -AL * ux),
-        (-AL * uy, AL * ux, 1.0 - B * t),
-    )
-    p = (BL2 * uy, -BL2 * ux, L * (1.0 - C * t))
-    return R, p
+    return arc_frame_components(ux * length, uy * length, length)
 
 
 def tip_position_components(u_flat, lengths):

@@ -33,6 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float
 
+from .._checks import concrete
 from .._equilibrium import AbstractEquilibriumModel
 from ._cc import arc_transform, compose
 from ._poe import segment_joints, segment_transforms, tip_generalized_forces
@@ -82,13 +83,6 @@ class MinirOutputs(eqx.Module):
     feasible: Bool[Array, ""]
 
 
-def _concrete(x):
-    try:
-        return np.asarray(x, dtype=float)
-    except Exception:  # a tracer: values are checked where the model is built
-        return None
-
-
 class MinirII(AbstractEquilibriumModel):
     """MINIR-II: segments of constant arc length bent by centrally routed tendons.
 
@@ -121,7 +115,7 @@ class MinirII(AbstractEquilibriumModel):
                 "lengths and flexural_rigidity must both have shape (segments,); got "
                 f"{self.lengths.shape} and {self.flexural_rigidity.shape}."
             )
-        lengths, r1, r2 = _concrete(self.lengths), _concrete(self.r1), _concrete(self.r2)
+        lengths, r1, r2 = concrete(self.lengths, float), concrete(self.r1, float), concrete(self.r2, float)
         if lengths is not None and not np.all(lengths > 0):
             raise ValueError(f"Segment lengths must be > 0 m, got {lengths}.")
         for name, r in (("r1", r1), ("r2", r2)):

@@ -43,8 +43,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .._lie import hat, transform
-from ._cc import sinc_sq
+from .._lie import hat, rot_x, rot_y, sinc_sq, transform
 
 _EX = jnp.array([1.0, 0.0, 0.0])
 _MY = jnp.array([0.0, -1.0, 0.0])
@@ -141,14 +140,7 @@ def segment_transforms(psi: Float[Array, "segments 3"]) -> Float[Array, "disks 4
     (faster to compile and to differentiate), tested against the product of
     exponentials."""
     t1, t2, d3 = psi[:, 0], psi[:, 1], psi[:, 2]
-    c1, s1, c2, s2 = jnp.cos(t1), jnp.sin(t1), jnp.cos(t2), jnp.sin(t2)
-    zero = jnp.zeros_like(t1)
-    # R_y(-t1) R_x(t2), row by row.
-    G = jnp.stack([
-        jnp.stack([c1, -s1 * s2, -s1 * c2], -1),
-        jnp.stack([zero, c2, -s2], -1),
-        jnp.stack([s1, c1 * s2, c1 * c2], -1),
-    ], -2)
+    G = rot_y(-t1) @ rot_x(t2)
     local = transform(G @ G, d3[:, None] * G[:, :, 2])
     frames = [jnp.eye(4, dtype=psi.dtype)]
     for k in range(psi.shape[0]):

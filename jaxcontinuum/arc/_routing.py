@@ -29,7 +29,7 @@ approximation in between (`exact_chord_length` gives the true 3D chord for compa
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ._cc import cosc_sq
+from .._lie import cosc_sq
 
 
 def chord_length(alpha, length, r1, r2) -> Float[Array, "*b"]:

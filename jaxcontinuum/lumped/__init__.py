@@ -8,5 +8,5 @@ from ._takobot import (
     STATUS_WIRE_SLACK as STATUS_WIRE_SLACK,
     TakoBot as TakoBot,
     TakoBotOutputs as TakoBotOutputs,
-    WIRE_NAMES as WIRE_NAMES,
 )
+from ._wires import WIRE_NAMES as WIRE_NAMES

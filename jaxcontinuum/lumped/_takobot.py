@@ -132,19 +132,9 @@ import numpy as np
 from jaxtyping import Array, Float, Int
 
 from .._equilibrium import AbstractEquilibriumModel
-
-# Wires, in this order everywhere: a, a^, c, c^ (distal section, through every disc)
-# and b, b^, d, d^ (proximal section, ending at the boundary disc). Eyelet angles [rad]
-# are an assumption (the seed's Fig. 17 gives no numbers): a at +y so that motor a bends
-# the distal section in the y-z plane (the seed's planar tasks), c at +x, and the proximal
-# pairs at 45 / 135 degrees, so that motors b and d together bend the proximal section in
-# the y-z plane (sec. 4.2: "we actuated motor a, motor b and motor d").
-WIRE_NAMES = ("a", "a^", "c", "c^", "b", "b^", "d", "d^")
-WIRE_ANGLES = np.deg2rad([90.0, 270.0, 0.0, 180.0, 45.0, 225.0, 135.0, 315.0])
-# Motors in the order (a, b, c, d); wire w is driven by motor WIRE_MOTOR[w] with sign
-# WIRE_SIGN[w] (+1: pulled when the motor angle grows).
-WIRE_MOTOR = np.array([0, 0, 2, 2, 1, 1, 3, 3])
-WIRE_SIGN = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
+from .._lie import rot_x, rot_y, rot_z
+from ._takobot_jacobian import residual_jacobian as _structured_jacobian
+from ._wires import WIRE_ANGLES, WIRE_MOTOR, WIRE_SIGN
 
 # `TakoBot.balance`: the residual's moment/force balance (see the module docstring).
 BALANCES = ("consistent", "seed")
@@ -174,27 +164,6 @@ def status_message(code: int) -> str:
     if code == 0:
         return "ok"
     return "; ".join(msg for bit, msg in STATUS_MESSAGES.items() if code & bit)
-
-
-def _rot_x(t):
-    c, s = jnp.cos(t), jnp.sin(t)
-    o, z = jnp.ones_like(t), jnp.zeros_like(t)
-    return jnp.stack([jnp.stack([o, z, z], -1), jnp.stack([z, c, -s], -1),
-                      jnp.stack([z, s, c], -1)], -2)
-
-
-def _rot_y(t):
-    c, s = jnp.cos(t), jnp.sin(t)
-    o, z = jnp.ones_like(t), jnp.zeros_like(t)
-    return jnp.stack([jnp.stack([c, z, s], -1), jnp.stack([z, o, z], -1),
-                      jnp.stack([-s, z, c], -1)], -2)
-
-
-def _rot_z(t):
-    c, s = jnp.cos(t), jnp.sin(t)
-    o, z = jnp.ones_like(t), jnp.zeros_like(t)
-    return jnp.stack([jnp.stack([c, -s, z], -1), jnp.stack([s, c, z], -1),
-                      jnp.stack([z, z, o], -1)], -2)
 
 
 class TakoBotOutputs(eqx.Module):
@@ -394,8 +363,8 @@ class TakoBot(AbstractEquilibriumModel):
     def _state(self, v) -> _State:
         n = self.num_units
         tx, ty, twists, slides = self._unpack(v)
-        ry = _rot_y(ty)
-        local = ry @ _rot_x(tx)  # eq. 1-3: R_y(theta_y) R_x(theta_x)
+        ry = rot_y(ty)
+        local = ry @ rot_x(tx)  # eq. 1-3: R_y(theta_y) R_x(theta_x)
         # A sequential scan: under `jacfwd` it is ~4x cheaper than `associative_scan`.
         rods = jax.lax.scan(lambda r, q: (r @ q, r @ q), jnp.eye(3, dtype=v.dtype), local)[1]
         eye = jnp.eye(3, dtype=v.dtype)
@@ -405,7 +374,7 @@ class TakoBot(AbstractEquilibriumModel):
         steps = self.segment_length * axis[:-1]
         joints = base + jnp.concatenate([jnp.zeros((1, 3), v.dtype), jnp.cumsum(steps, 0)], 0)
         centres = joints + slides[:, None] * axis  # eq. 4
-        frames = rods @ _rot_z(twists)
+        frames = rods @ rot_z(twists)
         centres = jnp.concatenate([jnp.zeros((1, 3), v.dtype), centres], 0)
         frames = jnp.concatenate([eye[None], frames], 0)
         local_eyelets = self.eyelet_radius * jnp.stack(
@@ -506,7 +475,7 @@ class TakoBot(AbstractEquilibriumModel):
         `R_{i-1} e_y`, and `twist_moment` on each rod axis with the twist springs between
         neighbouring discs (base disc: `psi_0 = 0`)."""
         axis_y = st.prev[:, :, 1]
-        axis_x = (st.prev @ _rot_y(st.theta_y))[:, :, 0]
+        axis_x = (st.prev @ rot_y(st.theta_y))[:, :, 0]
         rel = jnp.diff(st.twists, prepend=0.0)
         q_twist = (jnp.sum(twist_moment * st.rods[:, :, 2], -1) - self.twist_stiffness * rel
                    + self.twist_stiffness * jnp.append(rel[1:], 0.0))
@@ -577,9 +546,7 @@ class TakoBot(AbstractEquilibriumModel):
         if self.balance == "seed":
             # Not an energy gradient: no structure to assemble; forward mode.
             return jax.jacfwd(self.residual)(v, phi)
-        from ._takobot_jacobian import residual_jacobian
-
-        return residual_jacobian(self, v, phi)
+        return _structured_jacobian(self, v, phi)
 
     def initial_guess(self, phi):
         """The straight robot with every disc at `reference_slide`."""

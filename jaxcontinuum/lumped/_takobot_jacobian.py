@@ -39,7 +39,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._takobot import _rot_x, _rot_y, _rot_z, WIRE_ANGLES
+from .._lie import rot_x, rot_y, rot_z
+from ._wires import WIRE_ANGLES
 
 
 def _local_indices(model) -> np.ndarray:
@@ -72,10 +73,10 @@ def _local_lengths(z, model):
     dtype = z.dtype
     r = model.eyelet_radius * jnp.stack(
         [jnp.cos(WIRE_ANGLES), jnp.sin(WIRE_ANGLES), jnp.zeros(8)], -1).astype(dtype)
-    q = _rot_y(ty) @ _rot_x(tx)
+    q = rot_y(ty) @ rot_x(tx)
     ez = jnp.array([0.0, 0.0, 1.0], dtype)
     chords = ((model.segment_length - l_prev) * ez + l * q[:, 2]
-              + r @ (q @ _rot_z(psi)).T - r @ _rot_z(psi_prev).T)
+              + r @ (q @ rot_z(psi)).T - r @ rot_z(psi_prev).T)
     return jnp.sqrt(jnp.sum(chords**2, -1))
 
 
@@ -114,7 +115,7 @@ def residual_jacobian(model, v, phi):
     # Part 3 (gravity): revolute axes in chain order y_1, x_1, y_2, x_2, ...
     g = model.gravity.astype(dtype)
     axis_y = st.prev[:, :, 1]
-    axis_x = (st.prev @ _rot_y(st.theta_y))[:, :, 0]
+    axis_x = (st.prev @ rot_y(st.theta_y))[:, :, 0]
     axes = jnp.stack([axis_y, axis_x], 1).reshape(2 * n, 3)
     z_axes = st.rods[:, :, 2]
     mids = st.joints + 0.5 * model.segment_length * z_axes

@@ -59,6 +59,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._checks import is_concrete
 from ..rod import FlexibleSegment, GuideTubes, RigidSegment, RigidWrist, ShaftDrivenRobot, ShaftLoads
 from ..rod import straight, TendonRobot
 
@@ -188,15 +189,11 @@ def dong2025(
 MAX_SAMPLE_FORCE = 10.0  # [N], workspace sampling: our choice
 
 
-def _concrete(x) -> bool:
-    return not isinstance(x, jax.core.Tracer)
-
-
 def dong2025_actuation(robot, cases):
     forces = cases["shaft_forces"]
     angles = cases["shaft_angles"]
     tip_mass = cases["tip_mass"]
-    if _concrete(forces) and _concrete(angles) and _concrete(tip_mass):
+    if is_concrete(forces, angles, tip_mass):
         forces, angles, tip_mass = np.asarray(forces), np.asarray(angles), np.asarray(tip_mass)
         if np.any(tip_mass < 0):
             i = int(np.nonzero(tip_mass < 0)[0][0])

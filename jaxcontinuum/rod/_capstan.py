@@ -38,6 +38,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float
 
+from .._checks import is_concrete
+
 
 def _vector(x):
     return jnp.asarray(x, dtype=float)
@@ -67,7 +69,7 @@ class GuideTubes(eqx.Module):
             )
         for name in ("static_friction", "friction_coefficient", "wrap_angle"):
             value = getattr(self, name)
-            if _concrete(value):
+            if is_concrete(value):
                 v = np.asarray(value)
                 if not (np.all(np.isfinite(v)) and np.all(v >= 0)):
                     raise ValueError(f"GuideTubes.{name} must be >= 0 and finite, got {v}.")
@@ -117,7 +119,3 @@ class GuideTubes(eqx.Module):
         static equilibrium (the shaft sticks in between): the pulling and releasing
         values."""
         return self.delivered_tension(input_force, False), self.delivered_tension(input_force, True)
-
-
-def _concrete(x) -> bool:
-    return not isinstance(x, jax.core.Tracer)

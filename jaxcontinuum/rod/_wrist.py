@@ -46,13 +46,11 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float
 
+from .._checks import is_concrete
+
 
 def _scalar(x):
     return jnp.asarray(x, dtype=float)
-
-
-def _concrete(x) -> bool:
-    return not isinstance(x, jax.core.Tracer)
 
 
 def mdh(alpha, a, theta, d):
@@ -127,11 +125,11 @@ class RigidWrist(eqx.Module):
                    "pitch_ratio", "roll_ratio", "grip_ratio")
         for name in lengths:
             v = getattr(self, name)
-            if _concrete(v) and not (np.isfinite(v) and v > 0):
+            if is_concrete(v) and not (np.isfinite(v) and v > 0):
                 raise ValueError(f"RigidWrist.{name} must be positive and finite, got {v}.")
-        if _concrete(self.mass) and not (np.isfinite(self.mass) and self.mass >= 0):
+        if is_concrete(self.mass) and not (np.isfinite(self.mass) and self.mass >= 0):
             raise ValueError(f"RigidWrist.mass must be >= 0 and finite, got {self.mass}.")
-        if _concrete(self.z_min) and _concrete(self.z_max) and not self.z_min < self.z_max:
+        if isis_concrete(self.z_min, self.z_max) and not self.z_min < self.z_max:
             raise ValueError("RigidWrist.z_min must be below z_max.")
         if self.center_of_mass.shape != (3,):
             raise ValueError("RigidWrist.center_of_mass must have shape (3,).")

@@ -23,23 +23,16 @@ bending: `R = Exp(ux, uy, 0) Rz(eps)`; it does not move the disk centre.
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-# Below this theta^2 the Taylor series (to theta^4) is exact to rounding in float64.
-_SMALL = 1e-6
-
-
-def _sinc_and_versine(theta2):
-    """`sin(t)/t` and `(1 - cos t)/t^2` of `t = sqrt(theta2)`, smooth at 0."""
-    small = theta2 < _SMALL
-    safe = jnp.where(small, 1.0, theta2)
-    t = jnp.sqrt(safe)
-    a = jnp.where(small, 1.0 - theta2 / 6.0 + theta2**2 / 120.0, jnp.sin(t) / t)
-    b = jnp.where(small, 0.5 - theta2 / 24.0 + theta2**2 / 720.0, (1.0 - jnp.cos(t)) / safe)
-    return a, b
-
-
-def hat(w: Float[Array, "3"]) -> Float[Array, "3 3"]:
-    z = jnp.zeros_like(w[0])
-    return jnp.array([[z, -w[2], w[1]], [w[2], z, -w[0]], [-w[1], w[0], z]])
+from .._lie import (
+    arc_frame,
+    cosc_sq,
+    cosc_sq_derivative,
+    hat,
+    rot_z,
+    sinc3_sq,
+    sinc_sq,
+    sinc_sq_derivative,
+)
 
 
 def arc_transform(
@@ -55,37 +48,17 @@ def arc_transform(
 
     **Returns:**
 
-    `(R (3, 3), d (3,) [m])`, eqs. 1 and 4.
+    `(R (3, 3), d (3,) [m])`, eqs. 1 and 4 (the constant-curvature arc of `_lie.arc_frame`).
     """
-    ux, uy = u[0], u[1]
-    theta2 = ux * ux + uy * uy
-    a, b = _sinc_and_versine(theta2)
-    w = jnp.stack([ux, uy, jnp.zeros_like(ux)])
-    W = hat(w)
-    R = jnp.eye(3, dtype=u.dtype) + a * W + b * (W @ W)
+    R, d = arc_frame(u[:2], length)
     if u.shape[0] == 3:
-        c, s = jnp.cos(u[2]), jnp.sin(u[2])
-        z, o = jnp.zeros_like(c), jnp.ones_like(c)
-        R = R @ jnp.array([[c, -s, z], [s, c, z], [z, z, o]])
-    d = length * jnp.stack([b * uy, -b * ux, a])
+        R = R @ rot_z(u[2])
     return R, d
 
 
 def arc_point(u: Float[Array, " k"], length: Float[Array, ""], s: float) -> Float[Array, "3"]:
     """The backbone point at the fraction `s` in [0, 1] of a vertebra's arc [m]."""
     return arc_transform(u[:2] * s, length * s)[1]
-
-
-def _derivatives(theta2):
-    """d/d(theta^2) of `sin(t)/t` and `(1 - cos t)/t^2`, smooth at 0."""
-    small = theta2 < _SMALL
-    safe = jnp.where(small, 1.0, theta2)
-    t = jnp.sqrt(safe)
-    s, c = jnp.sin(t), jnp.cos(t)
-    da = jnp.where(small, -1.0 / 6.0 + theta2 / 60.0, (t * c - s) / (2.0 * safe * t))
-    db = jnp.where(small, -1.0 / 24.0 + theta2 / 360.0,
-                   (t * s - 2.0 * (1.0 - c)) / (2.0 * safe * safe))
-    return da, db
 
 
 def arc_jacobians(u: Float[Array, " k"], length: Float[Array, ""]):
@@ -102,12 +75,9 @@ def arc_jacobians(u: Float[Array, " k"], length: Float[Array, ""]):
     """
     ux, uy = u[0], u[1]
     theta2 = ux * ux + uy * uy
-    a, b = _sinc_and_versine(theta2)
-    da, db = _derivatives(theta2)
-    # c = (1 - a) / theta^2 = 1/6 - theta^2/120 + ..., smooth at 0.
-    small = theta2 < _SMALL
-    c = jnp.where(small, 1.0 / 6.0 - theta2 / 120.0 + theta2**2 / 5040.0,
-                  (1.0 - a) / jnp.where(small, 1.0, theta2))
+    b = cosc_sq(theta2)
+    da, db = sinc_sq_derivative(theta2), cosc_sq_derivative(theta2)
+    c = sinc3_sq(theta2)
     w = jnp.stack([ux, uy, jnp.zeros_like(ux)])
     W = hat(w)
     Jl = jnp.eye(3, dtype=u.dtype) + b * W + c * (W @ W)
@@ -120,7 +90,7 @@ def arc_jacobians(u: Float[Array, " k"], length: Float[Array, ""]):
     ])  # (3, 2)
     jw = Jl[:, :2]
     if u.shape[0] == 3:
-        R = jnp.eye(3, dtype=u.dtype) + a * W + b * (W @ W)
+        R, _ = arc_frame(u[:2], length)
         dd = jnp.concatenate([dd, jnp.zeros((3, 1), u.dtype)], axis=1)
         jw = jnp.concatenate([jw, R[:, 2:3]], axis=1)
     return dd, jw

@@ -45,16 +45,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float
 
+from .._checks import concrete
 from .._equilibrium import AbstractEquilibriumModel
 from ._friction import friction_coefficient, next_tension
 from ._kinematics import arc_jacobians, arc_point, arc_transform
-
-
-def _concrete(x):
-    try:
-        return np.asarray(x)
-    except Exception:  # a tracer: the check happens where the value is known
-        return None
 
 
 def _float(x):
@@ -84,13 +78,13 @@ class VertebraLoads(eqx.Module):
     friction_sign: Float[Array, ""] = eqx.field(default_factory=lambda: jnp.ones(()), converter=_float)
 
     def __check_init__(self):
-        t = _concrete(self.tensions)
+        t = concrete(self.tensions)
         if t is not None and np.any(t < 0):
             raise ValueError(
                 f"VertebraLoads: tendon tensions must be >= 0 (a tendon cannot push), got "
                 f"{t}. Release a tendon by setting its tension to 0."
             )
-        s = _concrete(self.friction_sign)
+        s = concrete(self.friction_sign)
         if s is not None and np.any(np.abs(s) > 1):
             raise ValueError(
                 f"VertebraLoads: friction_sign must be in [-1, 1] (+1 pulled, -1 released), "
@@ -268,7 +262,7 @@ class VertebraRobot(AbstractEquilibriumModel):
                                      lambda x: (x >= 0) & (x < 1)),
         }
         for name, (value, rule, ok) in checks.items():
-            x = _concrete(value)
+            x = concrete(value)
             if x is not None and not np.all(ok(x) & ~np.isnan(x)):
                 raise ValueError(f"VertebraRobot: {name} must be {rule}; got {x}.")
 
