@@ -27,7 +27,7 @@ from jaxcontinuum.rod import (
     straight,
     TendonRobot,
 )
-from jaxcontinuum.rod._robot import _WRAP_SMOOTHING, _bend_angle
+from jaxcontinuum.rod._integrate import _WRAP_SMOOTHING, _bend_angle
 
 E, RADIUS, R_T = 60e9, 0.5e-3, 5e-3
 ANGLES = [np.pi / 2, np.pi / 2 + 0.3, -np.pi / 2]  # tendon 2 opposes tendon 0
@@ -97,7 +97,7 @@ def test_equals_an_extra_tendon_that_ends_where_the_tension_drops(s):
     # tensions, which `solve` rejects as actuation: there the equivalent robot's residual
     # at our solution is checked instead (zero there, with a regular Jacobian, means the
     # same equilibrium).
-    res, out_eq = rod._shoot(v[:6], jc.RodLoads(t_eq), record=True)
+    res, out_eq = rod.shoot(v[:6], jc.RodLoads(t_eq), record=True)
     assert float(jnp.max(jnp.abs(res))) < 1e-8
     np.testing.assert_allclose(np.asarray(out_eq.tip_position), np.asarray(out.tip_position),
                                rtol=0, atol=1e-12)

@@ -1,4 +1,6 @@
-from ._robot import RK4 as RK4, RodLoads as RodLoads, RodOutputs as RodOutputs, TendonRobot as TendonRobot
+from ._integrate import RK4 as RK4
+from ._loads import RodLoads as RodLoads, RodOutputs as RodOutputs
+from ._robot import TendonRobot as TendonRobot
 from ._routing import (
     AbstractRouting as AbstractRouting,
     CustomRouting as CustomRouting,

@@ -33,7 +33,6 @@ while lifting it: a straight line of slope `e^{mu phi}` and intercept `f_s`).
 """
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float

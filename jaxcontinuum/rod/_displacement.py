@@ -60,8 +60,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._checks import concrete
 from .._equilibrium import AbstractEquilibriumModel
-from ._robot import RodLoads, RodOutputs, TendonRobot
+from ._loads import RodLoads, RodOutputs
+from ._robot import TendonRobot
 from ._segment import FlexibleSegment
 
 
@@ -159,7 +161,7 @@ class DisplacementControlledRobot(AbstractEquilibriumModel):
       robot, or None (default: none). The tension a tendon carries through a flexible
       segment is then its tension at the robot's base times `exp(-mu_in s theta)`, `theta`
       [rad] the bend angle of the flexible segments before it, `s` its direction (see
-      `TendonRobot._shoot`): pulling, less tension reaches the distal segments; releasing,
+      `TendonRobot.shoot`): pulling, less tension reaches the distal segments; releasing,
       more stays in them. Applies to tension-controlled tendons too.
     """
 
@@ -204,10 +206,7 @@ class DisplacementControlledRobot(AbstractEquilibriumModel):
                     f"DisplacementControlledRobot.{name} must have shape ({num},), got "
                     f"{getattr(self, name).shape}."
                 )
-        try:
-            k = np.asarray(self.stiffness)
-        except Exception:  # traced (under vmap/grad): checked in check_actuation
-            k = None
+        k = concrete(self.stiffness)  # None where traced: checked in check_actuation
         if k is not None and np.any(~(k > 0)):
             raise ValueError(f"DisplacementControlledRobot.stiffness must be positive, got {k}.")
 
@@ -279,27 +278,18 @@ class DisplacementControlledRobot(AbstractEquilibriumModel):
         for j, seg in enumerate(robot.segments):
             if not isinstance(seg, FlexibleSegment):
                 continue
-            act = robot._active(j).astype(dtype)
+            act = robot.tendon_mask(j).astype(dtype)
             r = seg.routing.offsets(jnp.zeros((), dtype))[:, :2]
             both = act[:, None] * act[None, :]
             c = c + both * seg.length * (r @ r.T / seg.k_bt[0] + 1.0 / seg.k_se[2])
+        c_all = c  # tension-controlled tendons shorten the others' paths too
         idx = self._index
         gk = self._gain(phi)[idx]
         c = c[np.ix_(idx, idx)]
         free = np.nonzero(~np.asarray(self.controlled))[0]
-        # Tension-controlled tendons shorten the others' paths too.
-        cfree = jnp.zeros((num, num), dtype)
         e0 = phi.displacements[idx] + self.offset[idx]
         if free.size:
-            for j, seg in enumerate(robot.segments):
-                if not isinstance(seg, FlexibleSegment):
-                    continue
-                act = robot._active(j).astype(dtype)
-                r = seg.routing.offsets(jnp.zeros((), dtype))[:, :2]
-                cfree = cfree + act[:, None] * act[None, :] * seg.length * (
-                    r @ r.T / seg.k_bt[0] + 1.0 / seg.k_se[2]
-                )
-            e0 = e0 - cfree[np.ix_(idx, free)] @ phi.tensions[free]
+            e0 = e0 - c_all[np.ix_(idx, free)] @ phi.tensions[free]
         taut = e0 > 0
         tau = jnp.zeros_like(e0)
         eye = jnp.eye(idx.size, dtype=dtype)
@@ -321,7 +311,7 @@ class DisplacementControlledRobot(AbstractEquilibriumModel):
         wrap = None
         if self.internal_friction is not None:
             wrap = self.internal_friction * phi.direction
-        res_rod, out = self.robot._shoot(v[:6], loads, record=True, wrap_friction=wrap)
+        res_rod, out = self.robot.shoot(v[:6], loads, wrap_friction=wrap)
         idx = self._index
         stretch = phi.displacements + self.offset - out.tendon_displacements
         target = self._gain(phi)[idx] * stretch[idx]

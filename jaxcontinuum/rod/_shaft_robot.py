@@ -22,7 +22,8 @@ from jaxtyping import Array, Bool, Float
 
 from .._equilibrium import AbstractEquilibriumModel
 from ._capstan import GuideTubes
-from ._robot import RodLoads, RodOutputs, TendonRobot
+from ._loads import RodLoads, RodOutputs
+from ._robot import TendonRobot
 from ._wrist import RigidWrist
 
 

@@ -40,7 +40,6 @@ seed measured (section 4.5).
 """
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 import optimistix as optx

@@ -1,0 +1,55 @@
+"""`TendonRobot.shoot`, the rod's public shooting pass, and `tendon_mask`."""
+
+import jax.numpy as jnp
+import numpy as np
+
+import jaxcontinuum as jc
+
+from helpers import hybrid_robot, loads, single_rod
+
+
+def test_shoot_is_the_models_residual_and_outputs():
+    robot = hybrid_robot()
+    phi = loads([1.0, 0.0, 0.5, 0.2], tip_force=(0.05, 0.0, -0.1))
+    sol = jc.solve(robot, phi)
+    residual, out = robot.shoot(sol.value, phi)
+    # At the solution the tip balance holds, and the recorded shape is the solution's.
+    assert np.max(np.abs(np.asarray(residual))) < 1e-8
+    np.testing.assert_allclose(out.tip_position, sol.outputs.tip_position, rtol=0, atol=1e-15)
+    bare, none = robot.shoot(sol.value, phi, record=False)
+    assert none is None
+    np.testing.assert_allclose(bare, residual, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(robot.residual(sol.value, phi), residual, rtol=0, atol=1e-15)
+
+
+def test_shoot_pure_moment_is_a_circular_arc():
+    """A tip moment about x alone: the base wrench is that moment (the guess is exact),
+    and the rod bends on a circle of curvature M / EI (the closed form)."""
+    robot = single_rod()
+    seg = robot.segments[0]
+    ei = float(seg.k_bt[0])
+    moment = 0.3 * ei / float(seg.length)
+    phi = loads([0.0], tip_moment=(moment, 0.0, 0.0))
+    v = robot.initial_guess(phi)
+    residual, out = robot.shoot(v, phi)
+    assert np.max(np.abs(np.asarray(residual))) < 1e-10
+    kappa, length = moment / ei, float(seg.length)
+    want = np.array([0.0, -(1 - np.cos(kappa * length)) / kappa, np.sin(kappa * length) / kappa])
+    # Inextensible closed form: the rod's extension and RK4's error are far below 1e-9 m.
+    np.testing.assert_allclose(out.tip_position, want, rtol=0, atol=1e-9)
+
+
+def test_shoot_unloaded_is_straight():
+    robot = hybrid_robot()
+    phi = loads([0.0, 0.0, 0.0, 0.0])
+    weightless = jc.TendonRobot(robot.segments, robot.termination)
+    residual, out = weightless.shoot(jnp.zeros(6), phi)
+    np.testing.assert_allclose(residual, 0.0, atol=1e-15)
+    np.testing.assert_allclose(out.tip_position, [0.0, 0.0, float(weightless.length)], atol=1e-15)
+
+
+def test_tendon_mask():
+    robot = hybrid_robot()  # tendons end at segments (0, 0, 2, 2)
+    np.testing.assert_array_equal(robot.tendon_mask(0), [1.0, 1.0, 1.0, 1.0])
+    np.testing.assert_array_equal(robot.tendon_mask(1), [0.0, 0.0, 1.0, 1.0])
+    np.testing.assert_array_equal(robot.tendon_mask(2), [0.0, 0.0, 1.0, 1.0])
