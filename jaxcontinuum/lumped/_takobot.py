@@ -330,7 +330,7 @@ class TakoBot(AbstractEquilibriumModel):
     def _spring_mask(self) -> np.ndarray:
         """(n, 8): whether a spring is fitted round eyelet column w in gap j. Dense masks
         rather than gathers/scatters: under `jacfwd` (Newton's Jacobian) batched
-        scatters cost ~100x the residual on the CPU."""
+        scatters cost far more than the residual on the CPU."""
         mask = np.zeros((self.num_units, 8), bool)
         np.put_along_axis(mask, self._spring_wire, True, axis=1)
         return mask
@@ -365,7 +365,7 @@ class TakoBot(AbstractEquilibriumModel):
         tx, ty, twists, slides = self._unpack(v)
         ry = rot_y(ty)
         local = ry @ rot_x(tx)  # eq. 1-3: R_y(theta_y) R_x(theta_x)
-        # A sequential scan: under `jacfwd` it is ~4x cheaper than `associative_scan`.
+        # A sequential scan: under `jacfwd` it is cheaper than `associative_scan`.
         rods = jax.lax.scan(lambda r, q: (r @ q, r @ q), jnp.eye(3, dtype=v.dtype), local)[1]
         eye = jnp.eye(3, dtype=v.dtype)
         prev = jnp.concatenate([eye[None], rods[:-1]], 0)

@@ -87,9 +87,8 @@ def rod_derivatives(seg, s, p, h, strain, u, tensions, f_dist):
 #
 # XLA's CPU loop fusion then duplicates: a value used by many consumers is recomputed
 # inside each consumer's fused kernel, and the duplicates compound through the field
-# (measured on rao2021, a 40-step integration vmapped over 256: 30 037 multiplications in
-# the optimised program against ~1 200 in the source, 101 us per element against 79 us
-# for the matrix form). `_materialize` stops that at four points of the field: a
+# (the optimised program can do many times the source's multiplications, and be slower
+# than the matrix form). `_materialize` stops that at four points of the field: a
 # `lax.cond` on an unbatched predicate that is always true stays a conditional under
 # `vmap`, and its operands are computed into buffers once (`lax.optimization_barrier` is
 # removed by XLA on the CPU before fusion). The false branch, never taken, gives NaN, so

@@ -30,7 +30,6 @@ from .._lie import (
     hat,
     rot_z,
     sinc3_sq,
-    sinc_sq,
     sinc_sq_derivative,
 )
 
