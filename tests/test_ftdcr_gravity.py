@@ -1,6 +1,6 @@
 """The gravity option of `ftdcr_v4_calibration` (issue #8): the fitted gravity vector's
 derivative (implicit function theorem) against central differences at gravity = 0 (where
-`TendonRobot._scales` takes L1 norms of gravity) and away from it, and its recovery from
+`rod._integrate.scales` takes L1 norms of gravity) and away from it, and its recovery from
 synthetic tip data within its standard errors.
 
 Slow (the 3-segment solve and its IFT Jacobian compile: 6 min at load 7.7 on the shared

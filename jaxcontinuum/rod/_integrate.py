@@ -183,7 +183,8 @@ def interface(
     `tens_before`/`tens_after`: every tendon's tension just before and just after the
     interface [N] (zero where a tendon is absent; a drop is the load of a termination,
     or of friction at the interface); `after`: mask of the tendons present after it;
-    `weight`: a point force at the backbone (a disk's weight) [N].
+    `weight`: a point force at the backbone (a disk's weight) [N]; `robot` gives gravity,
+    the tip body, `pass_through_loads` and the interface iterations.
     """
     p, h, strain, u, lt, l0 = y  # strain = v - e3
     dtype = strain.dtype
