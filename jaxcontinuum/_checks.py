@@ -17,3 +17,22 @@ def concrete(x, dtype=None) -> np.ndarray | None:
     """`x` as a NumPy array, or None where it is traced (then it is checked where its
     value is known)."""
     return np.asarray(x, dtype=dtype) if is_concrete(x) else None
+
+
+def check_values(owner: str, rule: str, ok, **fields) -> None:
+    """`ValueError` naming the field and its value for each concrete field whose values
+    are not all `ok` (`ok` maps a NumPy array to booleans; `rule` says it in words)."""
+    for name, value in fields.items():
+        v = concrete(value)
+        if v is not None and not np.all(ok(v)):
+            raise ValueError(f"{owner}.{name} must be {rule}, got {v}.")
+
+
+def check_positive(owner: str, **fields) -> None:
+    """`check_values` for fields that must be positive and finite."""
+    check_values(owner, "positive and finite", lambda v: np.isfinite(v) & (v > 0), **fields)
+
+
+def check_nonnegative(owner: str, **fields) -> None:
+    """`check_values` for fields that must be >= 0 and finite."""
+    check_values(owner, ">= 0 and finite", lambda v: np.isfinite(v) & (v >= 0), **fields)

@@ -34,10 +34,9 @@ while lifting it: a straight line of slope `e^{mu phi}` and intercept `f_s`).
 
 import equinox as eqx
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, Bool, Float
 
-from .._checks import is_concrete
+from .._checks import check_nonnegative
 
 
 def _vector(x):
@@ -66,12 +65,12 @@ class GuideTubes(eqx.Module):
                 "GuideTubes.static_friction, friction_coefficient and wrap_angle must be "
                 f"vectors of one length; got shapes {sorted(shapes)}."
             )
-        for name in ("static_friction", "friction_coefficient", "wrap_angle"):
-            value = getattr(self, name)
-            if is_concrete(value):
-                v = np.asarray(value)
-                if not (np.all(np.isfinite(v)) and np.all(v >= 0)):
-                    raise ValueError(f"GuideTubes.{name} must be >= 0 and finite, got {v}.")
+        check_nonnegative(
+            "GuideTubes",
+            static_friction=self.static_friction,
+            friction_coefficient=self.friction_coefficient,
+            wrap_angle=self.wrap_angle,
+        )
 
     @property
     def num_shafts(self) -> int:

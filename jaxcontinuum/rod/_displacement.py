@@ -60,7 +60,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .._checks import concrete
+from .._checks import check_values
 from .._equilibrium import AbstractEquilibriumModel
 from ._loads import RodLoads, RodOutputs
 from ._robot import TendonRobot
@@ -206,9 +206,9 @@ class DisplacementControlledRobot(AbstractEquilibriumModel):
                     f"DisplacementControlledRobot.{name} must have shape ({num},), got "
                     f"{getattr(self, name).shape}."
                 )
-        k = concrete(self.stiffness)  # None where traced: checked in check_actuation
-        if k is not None and np.any(~(k > 0)):
-            raise ValueError(f"DisplacementControlledRobot.stiffness must be positive, got {k}.")
+        # Where traced (under vmap/grad), checked in check_actuation.
+        check_values("DisplacementControlledRobot", "positive", lambda k: k > 0,
+                     stiffness=self.stiffness)
 
     # ---- structure ---------------------------------------------------------------------
 

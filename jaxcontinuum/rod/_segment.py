@@ -1,31 +1,16 @@
 """Segments of a rod robot: flexible Cosserat segments and rigid segments between them."""
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._checks import check_nonnegative, check_positive, concrete
 from ._routing import AbstractRouting
 
 
 def _scalar(x):
     return jnp.asarray(x, dtype=float)
-
-
-def _known(x):
-    """The value of `x` if it is concrete (not traced), else None."""
-    if isinstance(x, jax.core.Tracer):
-        return None
-    return np.asarray(x)
-
-
-def check_positive(owner: str, **fields):
-    """Eager `ValueError` for concrete non-positive or non-finite values."""
-    for name, value in fields.items():
-        v = _known(value)
-        if v is not None and not (np.all(np.isfinite(v)) and np.all(v > 0)):
-            raise ValueError(f"{owner}.{name} must be positive and finite, got {v}.")
 
 
 class FlexibleSegment(eqx.Module):
@@ -75,18 +60,20 @@ class FlexibleSegment(eqx.Module):
             shear_modulus=self.shear_modulus,
             outer_radius=self.outer_radius,
         )
-        for name in ("inner_radius", "density", "disk_mass"):
-            v = _known(getattr(self, name))
-            if v is not None and not (np.isfinite(v) and v >= 0):
-                raise ValueError(f"FlexibleSegment.{name} must be >= 0 and finite, got {v}.")
-        inner, outer = _known(self.inner_radius), _known(self.outer_radius)
+        check_nonnegative(
+            "FlexibleSegment",
+            inner_radius=self.inner_radius,
+            density=self.density,
+            disk_mass=self.disk_mass,
+        )
+        inner, outer = concrete(self.inner_radius), concrete(self.outer_radius)
         if inner is not None and outer is not None and inner >= outer:
             raise ValueError(
                 f"FlexibleSegment.inner_radius ({inner}) must be below outer_radius ({outer})."
             )
         offsets = getattr(self.routing, "offsets_", None)
         if self.disk_radius is not None and offsets is not None:
-            radius, off = _known(self.disk_radius), _known(offsets)
+            radius, off = concrete(self.disk_radius), concrete(offsets)
             if radius is not None and off is not None:
                 reach = np.linalg.norm(off[:, :2], axis=-1)
                 if np.any(reach > radius):
@@ -150,9 +137,7 @@ class RigidSegment(eqx.Module):
         self.length = _scalar(length)
         self.mass = _scalar(mass)
         check_positive("RigidSegment", length=self.length)
-        m = _known(self.mass)
-        if m is not None and not (np.isfinite(m) and m >= 0):
-            raise ValueError(f"RigidSegment.mass must be >= 0 and finite, got {m}.")
+        check_nonnegative("RigidSegment", mass=self.mass)
         if center_of_mass is None:
             center_of_mass = jnp.stack([jnp.zeros(()), jnp.zeros(()), 0.5 * self.length])
         self.center_of_mass = jnp.asarray(center_of_mass, dtype=float)

@@ -45,7 +45,7 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float
 
-from .._checks import is_concrete
+from .._checks import check_nonnegative, check_positive, is_concrete
 
 
 def _scalar(x):
@@ -122,13 +122,9 @@ class RigidWrist(eqx.Module):
     def __check_init__(self):
         lengths = ("a0", "a1", "a2", "a3", "a4", "a5", "a6", "lead", "z_max", "z_min",
                    "pitch_ratio", "roll_ratio", "grip_ratio")
-        for name in lengths:
-            v = getattr(self, name)
-            if is_concrete(v) and not (np.isfinite(v) and v > 0):
-                raise ValueError(f"RigidWrist.{name} must be positive and finite, got {v}.")
-        if is_concrete(self.mass) and not (np.isfinite(self.mass) and self.mass >= 0):
-            raise ValueError(f"RigidWrist.mass must be >= 0 and finite, got {self.mass}.")
-        if isis_concrete(self.z_min, self.z_max) and not self.z_min < self.z_max:
+        check_positive("RigidWrist", **{name: getattr(self, name) for name in lengths})
+        check_nonnegative("RigidWrist", mass=self.mass)
+        if is_concrete(self.z_min, self.z_max) and not self.z_min < self.z_max:
             raise ValueError("RigidWrist.z_min must be below z_max.")
         if self.center_of_mass.shape != (3,):
             raise ValueError("RigidWrist.center_of_mass must have shape (3,).")
