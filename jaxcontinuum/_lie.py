@@ -1,4 +1,6 @@
-"""Rotations: hat/vee maps, unit quaternions and homogeneous transforms.
+"""Rotations, once for the whole package: hat/vee maps, elementary rotations, unit
+quaternions, homogeneous transforms, the coefficients of the SO(3) exponential (sinc
+series) and the constant-curvature arc frame.
 
 Quaternions are stored scalar-first, `(w, x, y, z)`, and act on body-frame vectors
 so that `R(h) @ x_body = x_world`.
