@@ -33,10 +33,10 @@ while lifting it: a straight line of slope `e^{mu phi}` and intercept `f_s`).
 """
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, Bool, Float
+
+from .._checks import check_nonnegative
 
 
 def _vector(x):
@@ -65,12 +65,12 @@ class GuideTubes(eqx.Module):
                 "GuideTubes.static_friction, friction_coefficient and wrap_angle must be "
                 f"vectors of one length; got shapes {sorted(shapes)}."
             )
-        for name in ("static_friction", "friction_coefficient", "wrap_angle"):
-            value = getattr(self, name)
-            if _concrete(value):
-                v = np.asarray(value)
-                if not (np.all(np.isfinite(v)) and np.all(v >= 0)):
-                    raise ValueError(f"GuideTubes.{name} must be >= 0 and finite, got {v}.")
+        check_nonnegative(
+            "GuideTubes",
+            static_friction=self.static_friction,
+            friction_coefficient=self.friction_coefficient,
+            wrap_angle=self.wrap_angle,
+        )
 
     @property
     def num_shafts(self) -> int:
@@ -117,7 +117,3 @@ class GuideTubes(eqx.Module):
         static equilibrium (the shaft sticks in between): the pulling and releasing
         values."""
         return self.delivered_tension(input_force, False), self.delivered_tension(input_force, True)
-
-
-def _concrete(x) -> bool:
-    return not isinstance(x, jax.core.Tracer)

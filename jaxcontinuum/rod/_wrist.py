@@ -40,19 +40,16 @@ seed measured (section 4.5).
 """
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float
 
+from .._checks import check_nonnegative, check_positive, is_concrete
+
 
 def _scalar(x):
     return jnp.asarray(x, dtype=float)
-
-
-def _concrete(x) -> bool:
-    return not isinstance(x, jax.core.Tracer)
 
 
 def mdh(alpha, a, theta, d):
@@ -125,13 +122,9 @@ class RigidWrist(eqx.Module):
     def __check_init__(self):
         lengths = ("a0", "a1", "a2", "a3", "a4", "a5", "a6", "lead", "z_max", "z_min",
                    "pitch_ratio", "roll_ratio", "grip_ratio")
-        for name in lengths:
-            v = getattr(self, name)
-            if _concrete(v) and not (np.isfinite(v) and v > 0):
-                raise ValueError(f"RigidWrist.{name} must be positive and finite, got {v}.")
-        if _concrete(self.mass) and not (np.isfinite(self.mass) and self.mass >= 0):
-            raise ValueError(f"RigidWrist.mass must be >= 0 and finite, got {self.mass}.")
-        if _concrete(self.z_min) and _concrete(self.z_max) and not self.z_min < self.z_max:
+        check_positive("RigidWrist", **{name: getattr(self, name) for name in lengths})
+        check_nonnegative("RigidWrist", mass=self.mass)
+        if is_concrete(self.z_min, self.z_max) and not self.z_min < self.z_max:
             raise ValueError("RigidWrist.z_min must be below z_max.")
         if self.center_of_mass.shape != (3,):
             raise ValueError("RigidWrist.center_of_mass must have shape (3,).")
