@@ -3,11 +3,11 @@
 
 Per target: minimise `|p(x) - p*|^2 / L^2` over the configuration `x` (curvature vectors
 or arc angles, smooth at the straight robot), with the Jacobian by forward-mode autodiff
-of the exact CC transforms, the Marquardt scaling `lambda diag(J^T J)` (plus a small
-floor: the straight robot has a rank-2 position Jacobian), the damping divided by 3 on an
-accepted step and doubled on a rejected one. A fixed number of iterations runs for every
-target (converged ones are frozen by their zero step), so the whole batch is one fused
-XLA loop. Several starting points are tried per target and the best kept.
+of the exact CC transforms, Levenberg's damping `lambda I` (the damped minimum-norm step
+where the robot is redundant), the damping divided by 3 on an accepted step and doubled
+on a rejected one (`jaxcontinuum._solver.levenberg_marquardt`). Each target stops at its
+tolerance or its iteration budget; under `vmap` the whole batch is one fused XLA loop.
+Several starting points are tried per target and the best kept.
 
 A target is *solved* when the tip error is below `tol` [m] and the configuration is
 within the robot's limits; an unreachable target (beyond the robot's reach or outside the
@@ -15,17 +15,14 @@ limits) is reported `success = False` with its best configuration and error, nev
 solution.
 """
 
-from collections.abc import Callable
-
 import equinox as eqx
 import jax
-import jax.lax as lax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Bool, Float
 
-import numpy as np
-
-from ._cc import compose, peripheral_length_change, tip_position_components
+from .._solver.levenberg_marquardt import cholesky_solve_unrolled, levenberg_marquardt
+from ._cc import peripheral_length_change, tip_position_components
 
 
 class IKSolution(eqx.Module):
@@ -45,61 +42,32 @@ class IKSolution(eqx.Module):
     iterations: int = eqx.field(static=True)
 
 
-def _solve_spd(M, b):
-    """`M^-1 b` for a small symmetric positive definite `M` by an unrolled Cholesky
-    factorisation: elementwise under `vmap` (jaxlib's batched LAPACK is slow for tiny
-    matrices and has deadlocked on two cores for ~1000 of them, see `_sweep.py`)."""
-    n = M.shape[0]
-    Lc = [[None] * n for _ in range(n)]
-    for i in range(n):
-        for j in range(i + 1):
-            acc = M[i, j] - sum(Lc[i][k] * Lc[j][k] for k in range(j))
-            Lc[i][j] = jnp.sqrt(acc) if i == j else acc / Lc[j][j]
-    y = []
-    for i in range(n):
-        y.append((b[i] - sum(Lc[i][k] * y[k] for k in range(i))) / Lc[i][i])
-    x = [None] * n
-    for i in reversed(range(n)):
-        x[i] = (y[i] - sum(Lc[k][i] * x[k] for k in range(i + 1, n))) / Lc[i][i]
-    return jnp.stack(x)
-
-
 def _lm_single(fk, target, x0, scale, iterations, tol, excess):
     # The limits enter as a penalty residual `max(0, |x_k| - max_bend)` (zero inside,
     # C^1 at the boundary): a target reachable within the limits has a zero-residual
     # solution, and LM walks along the redundant directions to it. (Projecting every
-    # iterate instead stalled at the boundary for 0.3 % of the benchmark targets.)
+    # iterate instead stalled at the boundary for some targets.)
     def res(x):
         return jnp.concatenate([(fk(x) - target) / scale, excess(x)])
 
-    def step(x, lam, r):
-        J = jax.jacfwd(res)(x)
-        m, n = J.shape
-        if n >= m:
-            # Redundant (or square): the damped minimum-norm step
-            # dx = -J^T (J J^T + lam I)^-1 r, an m x m solve.
-            return -J.T @ _solve_spd(J @ J.T + lam * jnp.eye(m), r)
-        return -_solve_spd(J.T @ J + lam * jnp.eye(n), J.T @ r)
+    def with_value(x):
+        r = res(x)
+        return r, r
 
-    def cond(carry):
-        _, _, _, cost, k = carry
-        return (k < iterations) & (cost > (0.1 * tol / scale) ** 2)
+    def evaluate(x, aux):
+        J, r = jax.jacfwd(with_value, has_aux=True)(x)
+        return r, J, aux, jnp.array(True)
 
-    def body(carry):
-        x, lam, r, cost, k = carry
-        x_new = x + step(x, lam, r)
-        r_new = res(x_new)
-        cost_new = r_new @ r_new
-        better = cost_new < cost
-        x = jnp.where(better, x_new, x)
-        r = jnp.where(better, r_new, r)
-        cost = jnp.where(better, cost_new, cost)
-        lam = jnp.clip(jnp.where(better, lam / 3.0, lam * 2.0), 1e-12, 1e6)
-        return x, lam, r, cost, k + 1
-
-    r0 = res(x0)
-    x, _, r, cost, k = lax.while_loop(cond, body, (x0, jnp.asarray(1e-3, x0.dtype), r0, r0 @ r0, 0))
-    return x
+    m = jax.eval_shape(res, x0).shape[0]
+    # Levenberg's damping `lam I` (no Marquardt scaling), the damped minimum-norm step
+    # `-J^T (J J^T + lam I)^-1 r` where the robot is redundant, solved by an unrolled
+    # Cholesky factorisation (elementwise under `vmap`).
+    out = levenberg_marquardt(
+        evaluate, x0, None, num_residuals=m, tol=0.1 * tol / scale,
+        max_iterations=iterations, lam0=1e-3, down=3.0, up=2.0, lam_min=1e-12, lam_max=1e6,
+        linear_solve=cholesky_solve_unrolled, wide="auto",
+    )
+    return out.x
 
 
 class CCKinematics(eqx.Module):

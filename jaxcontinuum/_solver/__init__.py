@@ -1,0 +1,1 @@
+"""Solvers shared by every model: Newton, Broyden, Levenberg-Marquardt."""
