@@ -3,9 +3,10 @@
 Given goal values `p*_j` of some output (e.g. the tip's x and y) at `n` points of a
 trajectory, find actuations `tau_j` within bounds such that `p(v(tau_j), tau_j) = p*_j`,
 where `v(tau)` is the model's equilibrium. This replaces the genetic algorithm of seed 003
-(section 3.2, eqs. 45-54; 30 to 90 hours in MATLAB) by a projected Levenberg-Marquardt
+(section 3.2, eqs. 45-54) by a projected Levenberg-Marquardt
 iteration per goal point, with the Jacobian `dp/dtau` from the implicit function theorem
-(forward mode through `jaxcontinuum.solve`, never through its iterations):
+(`equilibrium_jacobian` at the solved equilibrium, never through the solver's
+iterations):
 
 - **bounds** `lower <= tau <= upper` (eq. 54) by projection of every step onto the box;
 - **the antagonistic rule** (eqs. 49-50: a tendon and its antagonist never pull
@@ -34,6 +35,8 @@ from jaxtyping import Array, Bool, Float, Int, PyTree
 
 from . import _export_cache
 from ._equilibrium import AbstractEquilibriumModel, solve
+from ._jacobian import equilibrium_jacobian
+from ._solver.levenberg_marquardt import levenberg_marquardt, marquardt_shifted
 
 
 class TrajectoryResult(eqx.Module):
@@ -118,61 +121,47 @@ def _problem(num_actuators, lower, upper, pairs):
 
 
 def _evaluate(model, problem, make_actuation, output, x, v, target, sqrt_w, max_steps):
-    """Residual, its Jacobian in `x`, the equilibrium and whether it converged."""
+    """Residual, its Jacobian in `x` (implicit function theorem at the solved
+    equilibrium, `equilibrium_jacobian`), the output, the equilibrium and whether it
+    converged."""
 
-    def f(x):
-        sol = solve(model, make_actuation(problem.actuation(x)), guess=v,
-                    max_steps=max_steps, max_continuation_steps=8)
-        p = output(sol.outputs)
-        return sqrt_w * (p - target), (p, sol.value, sol.converged)
+    def build(x):
+        return model, model.check_actuation(make_actuation(problem.actuation(x)))
 
-    J, (p, value, ok) = jax.jacfwd(f, has_aux=True)(x)
+    sol = solve(model, build(x)[1], guess=v, max_steps=max_steps, max_continuation_steps=8)
+    p = output(sol.outputs)
+    J = sqrt_w[:, None] * equilibrium_jacobian(build, sol.value, x, lambda out, _: output(out))
     r = sqrt_w * (p - target)
-    return r, J, p, value, ok
+    return r, J, p, sol.value, sol.converged
 
 
 def _lm(model, problem, make_actuation, output, x, v, target, sqrt_w, tol, max_iterations,
         max_steps):
-    """Projected Levenberg-Marquardt from `(x, v)`. One evaluation per iteration (the
-    first iteration evaluates the start), so the solve is traced once."""
-    lo, hi = problem.bounds()
-    x = jnp.clip(x, lo, hi)
+    """Projected Levenberg-Marquardt from `(x, v)` (`levenberg_marquardt` with Marquardt
+    scaling, the box of `problem.bounds()`, and a stop when the step stalls or the
+    damping explodes: a bound or a local minimum). The start is evaluated as the first
+    iteration, so the solve is traced once."""
+
+    def evaluate(x, aux):
+        v, _ = aux
+        r, J, p, v2, ok = _evaluate(model, problem, make_actuation, output, x, v, target,
+                                    sqrt_w, max_steps)
+        return r, J, (v2, p), ok
+
     m = target.shape[0]
-    dtype = x.dtype
-    init = (x, v, jnp.zeros(m, dtype), jnp.zeros((m, x.shape[0]), dtype), jnp.zeros(m, dtype),
-            jnp.asarray(jnp.inf, dtype), jnp.array(False), jnp.asarray(1e-3, dtype),
-            jnp.array(0), jnp.array(False), x)
+    res = levenberg_marquardt(
+        evaluate, x, (v, jnp.zeros(m, x.dtype)), num_residuals=m, tol=tol,
+        max_iterations=max_iterations, scaling=marquardt_shifted, bounds=problem.bounds(),
+        stall_step=1e-12, stall_damping=1e10, evaluate_start_in_loop=True,
+        **_DAMPING,
+    )
+    v, p = res.aux
+    return res.x, v, p, jnp.sqrt(res.cost), res.ok, res.iterations
 
-    def cond(c):
-        cost, it, stalled = c[5], c[8], c[9]
-        return (jnp.sqrt(cost) > tol) & (it < max_iterations) & ~stalled
 
-    def body(c):
-        x, v, r, J, p, cost, ok, lam, it, _, trial = c
-        r2, J2, p2, v2, ok2 = _evaluate(model, problem, make_actuation, output, trial, v,
-                                        target, sqrt_w, max_steps)
-        cost2 = jnp.where(ok2 & jnp.all(jnp.isfinite(r2)) & jnp.all(jnp.isfinite(J2)),
-                          jnp.sum(r2 * r2), jnp.inf)
-        accept = cost2 < cost
-        pick = lambda a, b: jnp.where(accept, a, b)  # noqa: E731
-        x, v, r, J, p, ok = (pick(trial, x), pick(v2, v), pick(r2, r), pick(J2, J),
-                             pick(p2, p), pick(ok2, ok))
-        cost = jnp.minimum(cost2, cost)
-        lam = jnp.where(accept, jnp.maximum(lam / 3.0, 1e-9), lam * 4.0)
-        # The next trial point from the accepted one.
-        JtJ = J.T @ J
-        scale = jnp.diag(JtJ) + 1e-12 * (1.0 + jnp.trace(JtJ))
-        step = -jnp.linalg.solve(JtJ + lam * jnp.diag(scale), J.T @ r)
-        step = jnp.where(jnp.all(jnp.isfinite(step)), step, 0.0)
-        trial = jnp.clip(x + step, lo, hi)
-        # Stalled: the next step barely moves (a bound or a local minimum), or the
-        # damping exploded (no descent found); a failed start has cost inf and stalls.
-        moved = jnp.max(jnp.abs(trial - x) / (hi - lo))
-        stalled = (moved < 1e-12) | (lam > 1e10) | ~jnp.isfinite(cost)
-        return x, v, r, J, p, cost, ok, lam, it + 1, stalled, trial
-
-    x, v, _, _, p, cost, ok, _, it, _, _ = lax.while_loop(cond, body, init)
-    return x, v, p, jnp.sqrt(cost), ok, it
+# The damping rule (`lm_damping`): start 1e-3, / 3 on an accepted trial, x 4 on a
+# rejected one.
+_DAMPING = {"lam0": 1e-3, "down": 3.0, "up": 4.0, "lam_min": 1e-9}
 
 
 def _run(model, problem, make_actuation, output, targets, x0, v0, starts, sqrt_w, tol,
