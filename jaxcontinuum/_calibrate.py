@@ -18,13 +18,15 @@ the modulus of every segment). Each is fitted through a reparametrisation `x = T
 without constraints. The least-squares problem `min_z sum_i rho(|p_i(z) - y_i|^2)` is
 solved by
 
-- `method="lm"` (default): Levenberg-Marquardt with Marquardt scaling on the host: each
+- `method="lm"` (default): Levenberg-Marquardt with Marquardt scaling on the host (the
+  shared step and damping rule of `_solver.levenberg_marquardt`; its evaluations solve
+  batches of equilibria, so they run outside the loop's trace): each
   iteration solves every sample (vmapped, warm-started from the previous iteration's
   equilibria, which makes the per-sample Newton solves two or three iterations) and
-  takes the Jacobian `dp/dz` by the implicit function theorem written out at the solved
-  equilibria, `dp/dz|_v - dp/dv (dw/dv)^-1 dw/dz` (forward mode through one residual and
-  output evaluation per sample; no unrolled solver, and the Newton loop is compiled once,
-  shared by the Jacobian, the trial steps and validation); progress printed per
+  takes the Jacobian `dp/dz` by the implicit function theorem at the solved equilibria,
+  `dp/dz|_v - dp/dv (dw/dv)^-1 dw/dz` (`equilibrium_jacobian`; no unrolled solver, and
+  the Newton loop is compiled once, shared by the Jacobian, the trial steps and
+  validation); progress printed per
   iteration; solves that fail from a cold start are retried warm-started from their
   neighbour's equilibrium in the inputs' order (recorded order for a recording);
 - `method="optimistix"`: `optx.least_squares` with `optx.LevenbergMarquardt` (warm
@@ -56,7 +58,14 @@ import jax.tree_util as jtu
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._equilibrium import AbstractEquilibriumModel, batch_solver, joint_residual_outputs, solve
+from ._equilibrium import AbstractEquilibriumModel, batch_solver, solve
+from ._jacobian import equilibrium_jacobian
+from ._solver.levenberg_marquardt import (
+    lm_accept,
+    lm_damping,
+    lm_step,
+    marquardt_relative,
+)
 
 
 def rotation_vector_to_matrix(b: Float[Array, "3"]) -> Float[Array, "3 3"]:
@@ -277,25 +286,20 @@ def _residuals(system, plist, keep, z, phi, guess, measured, weights, steps):
 @eqx.filter_jit
 def _ift_jacobian(system, plist, keep, z, phi, values, ok, weights):
     """`d residual / dz` (3N, p) at solved equilibria `values`, by the implicit function
-    theorem written out: with `w(v, z) = 0` at `v*`, `dv*/dz = -(dw/dv)^-1 dw/dz`, so
-    `dp/dz = dp/dz|_v + dp/dv dv*/dz` (forward mode through one residual and one output
-    evaluation per sample; no Newton loop is compiled here). Rows of samples that did
-    not converge (or have zero weight) are zero."""
+    theorem (`equilibrium_jacobian` with `x = z`: the parameters move the model, the
+    actuation check and the mounting of eq. 1). Rows of samples that did not converge
+    (or have zero weight) are zero."""
 
     def one(phi_i, v_i, ok_i, w_i):
-        def f(v, zz):
+        def build(zz):
             s = _apply(system, plist, zz, keep)
-            ph = s.model.check_actuation(phi_i)
-            # One evaluation of both where the model can (a rod integrates once: the
-            # FTDCR v4 Jacobian of 96 samples took 2.1 s instead of 3.8 s).
-            w, out = joint_residual_outputs(s.model, v, ph)
-            return w, s.predict(out)
+            return s.model, s.model.check_actuation(phi_i)
 
-        (wv, wz), (pv, pz) = jax.jacfwd(f, argnums=(0, 1))(v_i, z)
+        def point(out, zz):
+            return _apply(system, plist, zz, keep).predict(out)
+
         good = ok_i & (w_i != 0)
-        wv = jnp.where(good, wv, jnp.eye(wv.shape[0], dtype=wv.dtype))
-        j = pz - pv @ jnp.linalg.solve(wv, wz)
-        return jnp.where(good, j * w_i, 0.0)
+        return equilibrium_jacobian(build, v_i, z, point, valid=good) * w_i
 
     jac = jax.vmap(one)(phi, values, ok, weights)
     return jac.reshape(-1, jac.shape[-1])
@@ -396,9 +400,8 @@ def predict_chunked(system, plist, keep, z, phi, chunk, steps, retries: int = 2,
     by actuation continuation along the order of `phi` (`_walk`: from the nearest
     converged sample, by the shared layer's `solve(..., continuation_start=...)`, with at
     most `max_attempts` adaptive steps of the interpolated actuation): a direct solve
-    from a neighbour's equilibrium can miss, through a strongly nonlinear stretch (the
-    gravity-loaded FTDCR v4 fit: 69 of 443 validation samples in runs of up to 17
-    consecutive rows), what small steps along the recording follow. Samples that
+    from a neighbour's equilibrium can miss, through a strongly nonlinear stretch (runs
+    of consecutive rows), what small steps along the recording follow. Samples that
     converge before the walk are not touched by it; one compiled single-sample solve
     serves every walked sample. With `return_values`, the equilibria (N, unknowns) are
     returned too."""
@@ -406,8 +409,7 @@ def predict_chunked(system, plist, keep, z, phi, chunk, steps, retries: int = 2,
         raise ValueError(f"predict_chunked: max_attempts must be an integer >= 1, got {max_attempts!r}.")
     m = _batch_size(phi)
     # The cold start of the model *with these parameters*: the prior's start is poor once
-    # the fitted tendon stiffness and offsets have moved (a 40-iteration FTDCR v4 fit
-    # converged 139 of 443 validation solves from the prior's start, 438 from its own).
+    # the fitted tendon stiffness and offsets have moved.
     guess = np.asarray(_initial_guess(_apply(system, plist, jnp.asarray(z), keep).model, phi))
 
     def run(index, guess_all):
@@ -472,6 +474,11 @@ def _robust_weights(r, loss, c):
     if loss == "cauchy":
         return 1.0 / np.sqrt(1.0 + (e / c) ** 2)
     raise ValueError(f"loss must be 'linear', 'huber' or 'cauchy', got {loss!r}.")
+
+
+# The damping rule of the host-side LM (`lm_damping`): start 1e-3, / 3 on an accepted
+# step, x 4 on a rejected trial (at most 10 trials per iteration).
+_DAMPING = {"down": 3.0, "up": 4.0, "lam_min": 1e-9}
 
 
 def calibrate(
@@ -629,24 +636,21 @@ def calibrate(
                 jac = jac / safe[:, None] * np.repeat(w_new, 3)[:, None]
                 weights = w_new
                 cost = 0.5 * float(np.sum(r**2))
-            js = jac[:, sidx]
-            a = js.T @ js
-            g = js.T @ r
-            d = np.maximum(np.diag(a), 1e-12 * max(np.diag(a).max(), 1e-300))
+            js, rj, z_sel = jnp.asarray(jac[:, sidx]), jnp.asarray(r), jnp.asarray(z[sidx])
             improved = False
             for _ in range(10):
                 z_try = z.copy()
-                z_try[sidx] += -np.linalg.solve(a + lam * np.diag(d), g)
+                z_try[sidx] = np.asarray(lm_step(js, rj, lam, z_sel, scaling=marquardt_relative))
                 r_try, _, g_try, ok_try = _residuals(
                     system, plist, keep, jnp.asarray(z_try), inputs, guess, measured, weights, steps
                 )
                 ok_try = np.asarray(ok_try)
                 r_try = np.asarray(r_try)
                 cost_try = 0.5 * float(np.sum(r_try**2)) if np.all(ok_try | (weights == 0)) else np.inf
-                if np.isfinite(cost_try) and cost_try < cost:
+                if bool(lm_accept(cost_try, cost)):
                     improved = True
                     break
-                lam *= 4.0
+                lam = float(lm_damping(False, lam, **_DAMPING))
             iterations = it + 1
             if not improved:
                 log(f"  iter {it + 1}: no decrease (lambda {lam:.1e}); stopping")
@@ -658,7 +662,7 @@ def calibrate(
             )
             jac, r = np.asarray(jac), np.asarray(r)
             cost = 0.5 * float(np.sum(r**2))
-            lam = max(lam / 3.0, 1e-9)
+            lam = float(lm_damping(True, lam, **_DAMPING))
             elapsed = time.perf_counter() - t_start
             history.append((it + 1, cost, lam, elapsed))
             rms = np.sqrt(2 * cost / max(weights.astype(bool).sum(), 1)) * 1e3
