@@ -7,9 +7,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import Springs, central_difference
 
 import jaxcontinuum as jc
-from helpers import central_difference, Springs
 from jaxcontinuum._jacobian import equilibrium_jacobian
 
 
