@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int, PyTree
 
-from . import _export_cache
+from . import _scheduling
 from ._equilibrium import AbstractEquilibriumModel, solve
 
 
@@ -177,19 +177,14 @@ def _lm(model, problem, make_actuation, output, x, v, target, sqrt_w, tol, max_i
 
 def _run(model, problem, make_actuation, output, targets, x0, v0, starts, sqrt_w, tol,
          max_iterations, max_steps):
-    """One chunk of goal points: through the command line's cache of exported programs
-    where that is on (`_export_cache`; `make_actuation` and `output` are then part of the
-    key, so they must be picklable: module-level functions or modules), else jitted."""
-    if _export_cache.enabled():
-        out = _export_cache.call(
-            _run_impl, "jaxcontinuum._trajectory.run",
-            (model, problem, make_actuation, output, targets, x0, v0, starts, sqrt_w, tol),
-            (max_iterations, max_steps),
-        )
-        if out is not None:
-            return out
-    return _run_jit(model, problem, make_actuation, output, targets, x0, v0, starts, sqrt_w,
-                    tol, max_iterations, max_steps)
+    """One chunk of goal points, jitted, through the runner now in use
+    (`_scheduling.set_runner`; a caching runner may key on `make_actuation` and `output`,
+    so they should be picklable: module-level functions or modules)."""
+    return _scheduling.run(
+        _run_jit, "jaxcontinuum._trajectory.run",
+        (model, problem, make_actuation, output, targets, x0, v0, starts, sqrt_w, tol),
+        (max_iterations, max_steps),
+    )
 
 
 def _run_impl(model, problem, make_actuation, output, targets, x0, v0, starts, sqrt_w, tol,

@@ -272,8 +272,8 @@ def robot_document(robot: eqx.Module, kind: str | None = None) -> dict:
 def _kind_of(robot) -> str:
     from . import presets
 
-    for name, preset in presets.PRESETS.items():
-        if preset.model_type is not None and isinstance(robot, preset.model_type):
+    for name, model_type in presets.MODEL_TYPES.items():
+        if isinstance(robot, model_type):
             return name
     raise ValueError(
         f"no preset drives a {type(robot).__name__}; pass kind= (the preset whose load "

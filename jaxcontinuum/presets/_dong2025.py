@@ -53,13 +53,12 @@ Assumptions for what the seed omits (each a keyword of `dong2025`):
   with which the section-4.4 drives bend each segment by several radians.
 """
 
-import warnings
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..rod import FlexibleSegment, GuideTubes, RigidSegment, RigidWrist, ShaftDrivenRobot, ShaftLoads
+from ..rod import FlexibleSegment, GuideTubes, RigidSegment, RigidWrist, ShaftDrivenRobot
 from ..rod import straight, TendonRobot
 
 GRAVITY = 9.81  # [m/s^2], eq. 23
@@ -183,117 +182,5 @@ def dong2025(
     return ShaftDrivenRobot(rod=rod, tubes=dong2025_tubes(), wrist=dong2025_wrist(wrist_mass))
 
 
-# ---- the command line's view (see `_registry.Preset`) ------------------------------------
-
-MAX_SAMPLE_FORCE = 10.0  # [N], workspace sampling: our choice
-
-
 def _concrete(x) -> bool:
     return not isinstance(x, jax.core.Tracer)
-
-
-def dong2025_actuation(robot, cases):
-    forces = cases["shaft_forces"]
-    angles = cases["shaft_angles"]
-    tip_mass = cases["tip_mass"]
-    if _concrete(forces) and _concrete(angles) and _concrete(tip_mass):
-        forces, angles, tip_mass = np.asarray(forces), np.asarray(angles), np.asarray(tip_mass)
-        if np.any(tip_mass < 0):
-            i = int(np.nonzero(tip_mass < 0)[0][0])
-            raise ValueError(f"case {i}: tip_mass must be >= 0 kg, got {tip_mass[i]}.")
-        if np.any(forces < 0):
-            i = int(np.nonzero(np.any(forces < 0, axis=-1))[0][0])
-            raise ValueError(f"case {i}: shaft_forces must be >= 0 N (a shaft cannot push).")
-        for i in range(angles.shape[0]):
-            pitch, _, travel = (np.asarray(x) for x in robot.wrist.joints(angles[i]))
-            robot.wrist.check(pitch, travel, where=f"case {i}: shaft_angles: ")
-        stuck = (forces > 0) & ~np.asarray(robot.tubes.moving(forces))
-        if np.any(stuck):
-            where = [(int(i), [int(j) + 1 for j in np.nonzero(row)[0]]) for i, row in enumerate(stuck) if row.any()]
-            warnings.warn(
-                "shaft force below its tube's static friction, so that shaft does not move "
-                f"(delivers 0 N): (case, shafts) {where[:10]}",
-                stacklevel=2,
-            )
-    return ShaftLoads(forces, angles, tip_mass)
-
-
-def dong2025_report(robot, outputs):
-    grip = outputs.gripper_frame
-    return {
-        "tip_position": grip[:, :3, 3],
-        "tip_rotation": grip[:, :3, :3],
-        "disk_positions": outputs.rod.disk_frames[:, :, :3, 3],
-        "flexible_tip_position": outputs.rod.tip_position,
-        "delivered_tensions": outputs.tensions,
-        "shaft_moving": outputs.moving,
-        "pitch": outputs.pitch,
-        "roll": outputs.roll,
-        "gripper_opening": outputs.gripper_opening,
-        "nut_travel": outputs.nut_travel,
-    }
-
-
-_REPORT_HELP = """\
-"tip_position":          gripper frame (DH 15) origin [x, y, z]      [m]
-"tip_rotation":          gripper frame axes (3x3 rows)
-"disk_positions":        [[x, y, z], ...] base disk first             [m]
-"flexible_tip_position": end of the distal flexible segment           [m]
-"delivered_tensions":    tensions at the robot after the guide tubes  [N]
-"shaft_moving":          per shaft: false = below static friction, no motion
-"pitch", "roll":         wrist joints                                 [rad]
-"gripper_opening":       jaw opening from closed                      [rad]
-"nut_travel":            lead-screw nut travel from closed            [m]"""
-
-
-def dong2025_sample(robot, n, seed):
-    rng = np.random.default_rng(seed)
-    # Active shafts above their tube's static friction (else they would not move).
-    low = np.asarray(robot.tubes.static_friction)
-    forces = rng.uniform(low, MAX_SAMPLE_FORCE, (n, 6)) * (rng.random((n, 6)) < 0.5)
-    w = robot.wrist
-    pitch = rng.uniform(float(w.pitch_min), float(w.pitch_max), n)
-    roll = rng.uniform(-np.pi, np.pi, n)
-    travel = rng.uniform(0.0, float(w.stroke), n)
-    angles = np.stack([np.asarray(w.shaft_angles(p, r, d)) for p, r, d in zip(pitch, roll, travel)]) if n else np.zeros((0, 3))
-    return {"shaft_forces": forces, "shaft_angles": angles, "tip_mass": np.zeros(n)}
-
-
-def dong2025_shape(outputs, i):
-    return outputs.rod.node_positions[i], outputs.rod.disk_frames[i, :, :3, 3]
-
-
-def _preset():
-    from ._registry import CaseKey, Preset
-
-    return Preset(
-        name="dong2025",
-        summary=(
-            "Dong et al. (2025) rigid-flexible robot: 2 flexible segments + rigid link, "
-            "6 shafts through guide tubes (capstan friction), pitch-roll wrist and gripper"
-        ),
-        build=dong2025,
-        case_keys=(
-            CaseKey("shaft_forces", 6, "N", "shafts 1-6 as measured at the motors "
-                    "(1-3 end distally, 4-6 proximally)", minimum=0.0),
-            CaseKey("shaft_angles", 3, "rad", "motor twist of the roll, gripper and pitch "
-                    "shafts (1, 2, 3)", default=0.0),
-            CaseKey("tip_mass", 1, "kg", "payload held at the gripper", default=0.0,
-                    minimum=0.0, scalar=True),
-        ),
-        actuation=dong2025_actuation,
-        report=dong2025_report,
-        report_help=_REPORT_HELP,
-        tip_position=lambda outputs: outputs.gripper_frame[:3, 3],
-        jacobian_key="shaft_forces",
-        sample=dong2025_sample,
-        sample_help=(
-            "each shaft idle with probability 1/2, else uniform from its tube's static "
-            "friction to 10 N; pitch, roll "
-            "and gripper travel uniform over their ranges; no payload"
-        ),
-        shape=dong2025_shape,
-    )
-
-
-DONG2025 = _preset()

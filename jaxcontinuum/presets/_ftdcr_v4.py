@@ -170,63 +170,6 @@ def ftdcr_v4_calibration(
     return system, params, bounds, scales
 
 
-def actuation(model, cases):
-    d = np.asarray(cases["tendon_displacements"], float)
-    s = np.asarray(cases.get("direction", np.zeros_like(d)), float)
-    if np.any(np.abs(s) > 1):
-        raise ValueError("case key 'direction' must lie in [-1, 1] (+1 pulling, -1 releasing).")
-    z = np.zeros_like(d)
-    n = d.shape[0]
-    return DisplacementLoads(d, z, s, np.zeros((n, 3)), np.zeros((n, 3)))
-
-
-def report(model, outputs):
-    return {
-        "tip_position": np.asarray(outputs.rod.tip_position),
-        "tip_rotation": np.asarray(outputs.rod.tip_rotation),
-        "disk_positions": np.asarray(outputs.rod.disk_frames[:, :, :3, 3]),
-        "tensions": np.asarray(outputs.tensions),
-    }
-
-
-def sample(model, n, seed):
-    rng = np.random.default_rng(seed)
-    # The recorded commands span about -10 mm (released) to +5 mm (pulled).
-    return {"tendon_displacements": rng.uniform(-2e-3, 4e-3, (n, 9)), "direction": np.zeros((n, 9))}
-
-
-def _preset():
-    from ._registry import CaseKey, Preset
-
-    return Preset(
-        name="ftdcr_v4",
-        summary="FTDCR v4 (opencr-mujoco data): 3 x 3 displacement-controlled tendons, 186.5 mm",
-        build=ftdcr_v4,
-        case_keys=(
-            CaseKey("tendon_displacements", 9, "m",
-                    "tendon k of segment k // 3, positive = pulled (the data's servo column order)"),
-            CaseKey("direction", 9, "-", "last motion of each tendon: +1 pull, -1 release, 0 none",
-                    default=0.0),
-        ),
-        actuation=actuation,
-        report=report,
-        report_help=(
-            '"tip_position": [x, y, z] [m]\n"tip_rotation": 3x3\n'
-            '"disk_positions": [[x, y, z], ...] [m]\n"tensions": per tendon [N]'
-        ),
-        tip_position=lambda outputs: outputs.rod.tip_position,
-        jacobian_key="tendon_displacements",
-        sample=sample,
-        sample_help="tendon displacements uniform in [-2, 4] mm, no friction direction",
-        shape=lambda outputs, i: (np.asarray(outputs.rod.node_positions[i]),
-                                  np.asarray(outputs.rod.disk_frames[i, :, :3, 3])),
-        model_type=DisplacementControlledRobot,
-    )
-
-
-FTDCR_V4 = _preset()
-
-
 def ftdcr_v4_loads(data, friction: bool = True, memory: bool = False) -> DisplacementLoads:
     """The batched actuation of a `MotionData` recording of this robot: its tendon
     displacements [m] and, for the friction law, the direction of each tendon's last

@@ -1,7 +1,7 @@
-"""`jaxcontinuum calibrate ROBOT --train TRAIN.csv --val VAL.csv --out DIR`: the logic.
+"""`jaxcontinuum calibrate ROBOT --train TRAIN.csv --val VAL.csv --out DIR`.
 
-`calibrate_command` fits a robot that has a calibration description (a preset listed in
-`CALIBRATIONS`: its mounted model, parameters with priors and bounds, and how a recording
+`calibrate_command` fits a robot that has a calibration description (an adapter with a
+`calibration`: its mounted model, parameters with priors and bounds, and how a recording
 becomes its actuation) to a motion-capture CSV (`jaxcontinuum._data.load_motion_csv`:
 opencr or generic format), and writes to `DIR`:
 
@@ -14,26 +14,25 @@ opencr or generic format), and writes to `DIR`:
 """
 
 import json
+import os
+import tempfile
 from pathlib import Path
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
-from ._data import select_samples
+from .. import io
+from .._calibrate import calibrate
+from .._data import load_motion_csv, pattern_family, select_samples
+from ._adapters import ADAPTERS
+from ._args import fill, positive_float, positive_int, UNITS
+from ._errors import UsageError
 
 
-def _calibrations():
-    from .presets._ftdcr_v4 import ftdcr_v4_calibration, ftdcr_v4_loads, LENGTH
-
-    return {"ftdcr_v4": (ftdcr_v4_calibration, ftdcr_v4_loads, 9, LENGTH)}
-
-
-def _mappings(robot):
-    from .presets._ftdcr_v4 import ftdcr_v4_mappings, permute_loads
-
-    return {"ftdcr_v4": (ftdcr_v4_mappings, permute_loads)}[robot]
-
-
-CALIBRATIONS = ("ftdcr_v4",)
+def _calibratable() -> tuple:
+    """The robots `calibrate` accepts: those whose adapter has a `calibration`."""
+    return tuple(name for name, a in ADAPTERS.items() if a.calibration is not None)
 
 
 def _subsample(data, max_samples, select="even"):
@@ -50,7 +49,7 @@ def mapping_names(robot: str) -> list[str]:
 
 def _named_mappings(robot: str) -> dict:
     """Every named numbering: the whole-robot ones and the per-segment ones."""
-    candidates_fn, _ = _mappings(robot)
+    candidates_fn = ADAPTERS[robot].calibration.mappings
     return {**candidates_fn(per_segment=False), **candidates_fn(per_segment=True)}
 
 
@@ -73,7 +72,7 @@ def calibrate_command(
     mapping_samples: int | None = None,
     mapping_iterations: int = 3,
 ) -> dict:
-    """Calibrate `robot` (a name in `CALIBRATIONS`) on `train`, evaluate on `val`, write
+    """Calibrate `robot` (a robot whose adapter has a `calibration`) on `train`, evaluate on `val`, write
     the robot file, `report.json` and plots to `out` (module docstring).
 
     **Arguments:** `friction`: fit the friction-hysteresis law (else friction is 0);
@@ -96,19 +95,12 @@ def calibrate_command(
     **Returns:** the report dictionary. Raises `ValueError` for an unknown robot or bad
     data (see `load_motion_csv`).
     """
-    import jax
-    import jax.numpy as jnp
-
-    from . import io
-    from ._calibrate import calibrate
-    from ._data import load_motion_csv, pattern_family
-
     if select not in ("even", "spread"):
         raise ValueError(f"select must be 'even' or 'spread', got {select!r}.")
-    table = _calibrations()
-    if robot not in table:
-        raise ValueError(f"no calibration description for {robot!r}; calibratable robots: {', '.join(CALIBRATIONS)}.")
-    describe, to_loads, num_inputs, length = table[robot]
+    if robot not in _calibratable():
+        raise ValueError(f"no calibration description for {robot!r}; calibratable robots: {', '.join(_calibratable())}.")
+    cal = ADAPTERS[robot].calibration
+    describe, to_loads, num_inputs, length = cal.describe, cal.loads, cal.num_inputs, cal.length
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     tr = load_motion_csv(train, num_inputs=num_inputs)
@@ -119,7 +111,7 @@ def calibrate_command(
     itr = _subsample(tr, max_samples, select)
     loads_tr = to_loads(tr, friction)
     loads_va = to_loads(va, friction) if va is not None else None
-    candidates_fn, permute = _mappings(robot)
+    candidates_fn, permute = cal.mappings, cal.permute
     every = _named_mappings(robot)
     mapping_report = None
     if mapping in ("search", "search_segments"):
@@ -226,3 +218,125 @@ def _plots(out, meas_tr, pred_tr, meas_va, pred_va):
     fig.tight_layout()
     fig.savefig(out / "error_histogram.png", dpi=100)
     plt.close(fig)
+
+
+def run(args) -> int:
+    calibratable = _calibratable()
+    if args.robot not in calibratable:
+        raise UsageError(
+            f"no calibration description for {args.robot!r}; calibratable robots: "
+            f"{', '.join(calibratable)}."
+        )
+    # Every input is read and checked before the (long) fit: a bad file fails in a second.
+    num_inputs = ADAPTERS[args.robot].calibration.num_inputs
+    mappings = mapping_names(args.robot)
+    if args.mapping not in mappings:
+        raise UsageError(
+            f"--mapping must be one of {', '.join(mappings)} for {args.robot}, got {args.mapping!r}."
+        )
+    for path in (args.train, args.val):
+        if path is None:
+            continue
+        try:
+            load_motion_csv(path, num_inputs=num_inputs, verbose=False)
+        except ValueError as e:
+            raise UsageError(str(e)) from None
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"cannot write to {args.out!r}: it is a file, not a directory.")
+    parent = out.resolve().parent
+    if not parent.is_dir():
+        raise UsageError(f"cannot write to {args.out!r}: directory {str(parent)!r} does not exist.")
+    # The results go to a temporary directory beside DIR and are moved into DIR only when
+    # all of them are written: an interrupted or failed fit leaves nothing half-written.
+    try:
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=parent))
+    except OSError as e:
+        raise UsageError(f"cannot write to {args.out!r}: {e.strerror}.") from None
+    try:
+        try:
+            report = calibrate_command(
+                args.robot, args.train, tmp, args.val, friction=not args.no_friction,
+                gravity=args.gravity, internal_friction=args.internal_friction,
+                max_samples=args.samples, select=args.select, max_iterations=args.iterations,
+                time_limit=args.time_limit, loss=args.loss, verbose=True, mapping=args.mapping,
+            )
+        except ValueError as e:
+            raise UsageError(str(e)) from None
+        out.mkdir(exist_ok=True)
+        for f in sorted(tmp.iterdir()):
+            os.replace(f, out / f.name)
+    finally:
+        for f in tmp.iterdir():
+            f.unlink()
+        tmp.rmdir()
+    val = report.get("val_rmse_mm")
+    print(
+        f"train RMSE {report['train_rmse_mm']:.2f} mm"
+        + ("" if val is None else f", validation RMSE {val:.2f} mm")
+        + f" (after removing the mean offset); wrote {', '.join(sorted(p.name for p in out.iterdir()))} to {args.out}"
+    )
+    return 0
+
+
+def add_parser(sub, fmt) -> None:
+    p = sub.add_parser(
+        "calibrate",
+        help="fit a robot's parameters to motion-capture data",
+        description=fill(
+            "Fit the stiffness, friction, pretension and geometry parameters of ROBOT to a "
+            "motion-capture recording (TRAIN.csv) by Levenberg-Marquardt through the "
+            "equilibrium (implicit function theorem), evaluate on VAL.csv, and write to DIR: "
+            "robot.toml (the fitted robot, usable as ROBOT elsewhere), report.json "
+            "(train_rmse_mm, val_rmse_mm after removing the mean offset, fitted values and "
+            "their standard errors, unidentifiable parameters, per-pattern errors) and PNG "
+            "plots (measured against predicted tip, error histogram)."
+        ),
+        epilog="""\
+ROBOT: a robot with a calibration description (its parameters, priors and bounds):
+  ftdcr_v4  the 3-segment, 9-tendon FTDCR v4 of the opencr data set
+
+CSV formats (the format is told by the header):
+  opencr:  servo_<id>_mm columns (tendon displacements [mm], in tendon order),
+           tip_x, tip_y, tip_z [mm], optional timestamp and pattern_label
+  generic: input_0 ... input_<k-1> (displacements [m]), x, y, z [m], optional
+           time [s] and pattern
+Rows with NaN are skipped and reported; missing or extra columns and positions that look
+1000 times off (a unit mistake) are refused.
+
+""" + UNITS,
+        formatter_class=fmt,
+    )
+    p.add_argument("robot", metavar="ROBOT", help="a calibratable preset (see below)")
+    p.add_argument("--train", required=True, metavar="TRAIN.csv", help="the recording to fit")
+    p.add_argument("--val", default=None, metavar="VAL.csv", help="a recording to evaluate on (optional)")
+    p.add_argument("--out", "-o", required=True, metavar="DIR", help="output directory (created if missing)")
+    p.add_argument("--samples", type=positive_int, default=None, metavar="N",
+                   help="fit on at most N training samples, chosen by --select (default: all)")
+    p.add_argument("--select", choices=("even", "spread"), default="even",
+                   help="which N: evenly spaced along the recording, or half of them evenly "
+                        "spaced and half spread over the measured workspace, out to its "
+                        "largest deflections (default: %(default)s)")
+    p.add_argument("--iterations", type=positive_int, default=65, metavar="K",
+                   help="Levenberg-Marquardt iterations at most (default: %(default)s; a "
+                        "96-sample ftdcr_v4 fit takes about 5 min for them on 2 cores, and "
+                        "--time-limit stops a longer one)")
+    p.add_argument("--time-limit", type=positive_float, default=540.0, metavar="SECONDS",
+                   help="stop the fit after this wall time [s] (default: %(default)s)")
+    p.add_argument("--loss", choices=("linear", "huber", "cauchy"), default="linear",
+                   help="least-squares loss; huber and cauchy down-weight outliers (default: %(default)s)")
+    p.add_argument("--no-friction", action="store_true",
+                   help="fit without the tendon friction-hysteresis model (friction 0)")
+    p.add_argument("--internal-friction", action="store_true",
+                   help="also fit capstan friction at the disks inside the robot, per radian "
+                        "of bend (needs the friction model)")
+    p.add_argument("--gravity", action="store_true",
+                   help="give the backbone its weight (ftdcr_v4: the source's effective density) "
+                        "and fit the gravity vector [m/s^2, base frame], starting at 0")
+    p.add_argument("--mapping", default="given", metavar="MAPPING",
+                   help="how the recording's servo columns drive the model's tendons: 'given' "
+                        "(column order as recorded), another numbering of the robot's (for "
+                        "ftdcr_v4: 'mirrored', or 'mirrored_0' .. per segment), or 'search' / "
+                        "'search_segments' (fit each candidate briefly and keep the best; the "
+                        "report's 'mapping' lists their errors) (default: %(default)s)")
+    p.set_defaults(run=run)

@@ -1,12 +1,11 @@
-"""A disk cache of exported (traced and lowered) programs, for the command line.
+"""The command line's caches: JAX's persistent compilation cache and a disk cache of
+exported (traced and lowered) programs, handed to the batch layer as its runner.
 
 JAX's persistent compilation cache skips XLA's compilation on a second run, but not the
-tracing and lowering that come before it: for a rod robot's chunked solve that is most
-of a run (measured on `rao2021_small`, batch 8, on the 2-core CPU: 11 s of tracing and
-lowering, 38 s of compilation, 0.02 s of solving). This module stores the lowered
-program itself with `jax.export`, keyed by everything that determines it, so that a
-second run deserialises it (milliseconds), compiles it from the persistent cache, and
-runs: 5.8 s for the whole `rao2021_small` process above, import included, against 52 s.
+tracing and lowering that come before it, which for a rod robot's chunked solve is most
+of a run. This module stores the lowered program itself with `jax.export`, keyed by
+everything that determines it, so that a second run deserialises it, compiles it from
+the persistent cache, and runs.
 
 What makes up the key: the function's name, the versions of Python, jax, jaxlib,
 equinox, optimistix, lineax and diffrax, a hash of this package's source files, the
@@ -20,11 +19,12 @@ a model's static field) is simply not cached.
 An entry holds the serialised `jax.export.Exported` and a pickled skeleton of the output
 structure; the directory should be private to the user, like `~/.cache` (unpickling
 runs code). Entries are written atomically. Any failure here (a missing `flatbuffers`,
-an unwritable directory, an unexportable program) falls back to the normal `jax.jit`
-path with one warning, never fails the command.
+an unwritable directory, an unexportable program) falls back to the jitted function with
+one warning, never fails the command.
 
-The cache is off unless `enable` is called (the command line does, with the directory
-beside its XLA cache); the library's functions otherwise use plain `jax.jit`.
+The cache is off unless `enable` is called with a directory (`enable_caches` does, beside
+the XLA cache); `enable` then installs `runner` with `jaxcontinuum._scheduling.set_runner`,
+so the library's batched solves and trajectory optimisations go through it.
 """
 
 import hashlib
@@ -33,7 +33,6 @@ import io
 import os
 import pickle
 import sys
-import tempfile
 import threading
 import warnings
 from collections.abc import Callable
@@ -44,6 +43,9 @@ import jax
 import jax.tree_util as jtu
 import numpy as np
 
+from .. import _scheduling
+from .._files import AtomicFile
+
 _DIRECTORY: Path | None = None
 _SOURCE_HASH: str | None = None
 # Per process: loaded programs by key, and the keys that failed (not retried).
@@ -52,14 +54,41 @@ _FAILED: set[str] = set()
 _LOCK = threading.Lock()
 _WARNED = False
 _SUFFIX = ".jcx"
-# Entries kept (least recently used dropped first); one is ~0.6 MB for a rod chunk.
+# Entries kept (least recently used dropped first): a bound on the directory's size.
 MAX_ENTRIES = 64
 
 
 def enable(directory: str | os.PathLike | None) -> None:
-    """Store and reuse exported programs under `directory` (`None` turns it off)."""
+    """Store and reuse exported programs under `directory` and run the batch layer's
+    programs through them (`runner`); `None` turns both off."""
     global _DIRECTORY
     _DIRECTORY = None if directory is None else Path(directory)
+    _scheduling.set_runner(None if directory is None else runner)
+
+
+def runner(fn: Callable, name: str, args, static: tuple = ()):
+    """The batch layer's runner (`jaxcontinuum._scheduling.Runner`): `fn(*args, *static)`
+    through the cache where it can be used, else `fn` itself."""
+    out = call(fn, name, args, static)
+    return fn(*args, *static) if out is None else out
+
+
+def error_mode(nan: bool = False):
+    """equinox's mode for runtime checks (`eqx.error_if`), after switching it to `"nan"`
+    if `nan` and `EQX_ON_ERROR` is not set explicitly.
+
+    Exported programs cannot hold host callbacks, which a failed check is in equinox's
+    default mode; in "nan" mode a failed check gives NaN, and the case is reported as not
+    converged. equinox reads `EQX_ON_ERROR` once, when it is imported, which happens
+    before the command line runs (the package imports it), so the setting is changed in
+    its module: the one private name of equinox this package touches."""
+    try:
+        import equinox._errors as eqx_errors
+    except ImportError:
+        return None
+    if nan and "EQX_ON_ERROR" not in os.environ and hasattr(eqx_errors, "EQX_ON_ERROR"):
+        eqx_errors.EQX_ON_ERROR = "nan"
+    return getattr(eqx_errors, "EQX_ON_ERROR", None)
 
 
 def enabled() -> bool:
@@ -72,7 +101,7 @@ def _source_hash() -> str:
     global _SOURCE_HASH
     if _SOURCE_HASH is None:
         h = hashlib.sha256()
-        root = Path(__file__).resolve().parent
+        root = Path(__file__).resolve().parent.parent  # the whole package
         for p in sorted(root.rglob("*.py")):
             h.update(str(p.relative_to(root)).encode())
             h.update(p.read_bytes())
@@ -109,12 +138,7 @@ def _key(name: str, args, static: tuple) -> tuple[str, list, list, Any, list]:
     mask = [_is_array(x) for x in leaves]
     arrays = [np.asarray(x) if isinstance(x, np.generic) else x for x, a in zip(leaves, mask) if a]
     statics = [x for x, a in zip(leaves, mask) if not a]
-    try:
-        import equinox._errors as eqx_errors
-
-        on_error = getattr(eqx_errors, "EQX_ON_ERROR", None)
-    except ImportError:
-        on_error = None
+    on_error = error_mode()
     placeholder = iter([("array", tuple(a.shape), str(a.dtype)) for a in arrays])
     skeleton = jtu.tree_unflatten(treedef, [next(placeholder) if a else x for x, a in zip(leaves, mask)])
     description = (
@@ -157,7 +181,7 @@ def call(fn: Callable, name: str, args, static: tuple = ()):
     try:
         entry = _LOADED.get(key)
         if entry is None:
-            # Chunks solved in threads (`_sweep.in_order`) load or export an entry once;
+            # Chunks solved in threads (`_scheduling.in_order`) load or export an entry once;
             # calls of entries already loaded do not wait for the lock.
             with _LOCK:
                 if key not in _LOADED:
@@ -224,16 +248,47 @@ def _export(key, fn, arrays, mask, treedef, statics, static):
     out_treedef = structure[0]
     out_skeleton = jtu.tree_unflatten(out_treedef, list(range(out_treedef.num_leaves)))
     blob = pickle.dumps({"exported": bytes(exported.serialize()), "outputs": out_skeleton}, protocol=4)
-    tmp = None
     try:
         _DIRECTORY.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=_DIRECTORY, suffix=".tmp")
-        with os.fdopen(fd, "wb") as f:
+        # No fsync: a lost entry only costs a second export.
+        with AtomicFile(_path(key), "wb", fsync=False) as f:
             f.write(blob)
-        os.replace(tmp, _path(key))
         _prune()
     except OSError as e:
-        _warn(f"cannot write {_DIRECTORY}: {e.strerror}")
-        if tmp is not None and os.path.exists(tmp):
-            os.remove(tmp)
+        _warn(f"cannot write {_DIRECTORY}: {e.strerror or e}")
     return exported, out_skeleton
+
+
+# ---- both caches, as the command line turns them on --------------------------------------
+
+
+def enable_caches() -> None:
+    """Caches so that a second run of the same command starts in seconds: JAX's
+    persistent compilation cache (compiled executables, in `xla/`) and our cache of
+    exported, already traced and lowered solver programs (`exported/`, this module's);
+    together they skip tracing and compiling.
+
+    The directory is `$JAXCONTINUUM_CACHE_DIR`, else `$XDG_CACHE_HOME/jaxcontinuum`,
+    else `~/.cache/jaxcontinuum`; `JAXCONTINUUM_CACHE_DIR=""` turns both off.
+    """
+    path = os.environ.get("JAXCONTINUUM_CACHE_DIR")
+    if path is None:
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        path = os.path.join(base, "jaxcontinuum")
+    if not path:
+        enable(None)
+        return
+    xla = os.path.join(path, "xla")
+    try:
+        os.makedirs(xla, exist_ok=True)
+    except OSError:
+        return  # an unwritable cache only costs time; never fail a command for it
+    # The cache cannot store executables with host callbacks, which equinox's runtime
+    # checks are unless they give NaN (`error_mode`); an explicit EQX_ON_ERROR is respected.
+    error_mode(nan=True)
+    jax.config.update("jax_compilation_cache_dir", xla)
+    # Cache every compilation, the small ones too: the few dozen eager operations that
+    # set up a command (e.g. `ik`'s starting point) add up to much of a second run.
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    enable(os.path.join(path, "exported"))

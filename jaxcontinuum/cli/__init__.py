@@ -1,0 +1,75 @@
+"""The `jaxcontinuum` command line: solve load cases, sample workspaces, list presets.
+
+Every command works in float64 and SI units (m, N, N m); plots are in mm. Input is
+validated in full before anything is compiled or solved, so a bad file fails in a second
+with every problem listed, not after a minute of compilation; outputs are written to a
+temporary file in the target directory and renamed into place, so a file at the output
+path is always complete.
+
+Exit status: 0 on success (including solves that did not converge: they are reported per
+case), 2 for invalid arguments, input or output paths (or a failed write), 130 if
+interrupted.
+
+Layout: one module per command (`solve`, `workspace`, `draw`, `ik` with
+`optimise-trajectory`, `calibrate`, `robot`, `presets`), each with `add_parser` and
+`run`; `_adapters/` says how each model plugs in (one registration per model); `_io`
+reads cases and writes outputs; `_cache` holds the caches, handed to the library's batch
+layer as its runner.
+"""
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+import jax
+
+from .. import __version__
+from . import calibrate, draw, ik, presets, robot, solve, workspace
+from ._args import fill, UNITS
+from ._cache import enable_caches
+from ._errors import PROG, UsageError
+
+
+def _parser() -> argparse.ArgumentParser:
+    fmt = argparse.RawDescriptionHelpFormatter
+    parser = argparse.ArgumentParser(
+        prog=PROG,
+        description="Mechanics of continuum robots: equilibrium solves and workspaces.",
+        epilog=fill(
+            "Each run compiles the batched solver once before solving (about a minute on "
+            "two CPU cores); inputs and output paths are checked before that."
+        )
+        + "\n\nexit status: 0 on success (cases that did not converge are reported in the "
+        "output),\n2 for invalid arguments, input or output paths.\n\n" + UNITS,
+        formatter_class=fmt,
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    # In the order `--help` lists them.
+    for command in (solve, workspace, draw, ik, calibrate, robot, presets):
+        command.add_parser(sub, fmt)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line with `argv` (default: `sys.argv[1:]`); returns the exit status."""
+    # Before any array is made: the solver's tolerances (1e-9) need float64.
+    jax.config.update("jax_enable_x64", True)
+    enable_caches()
+    parser = _parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # --help, --version and usage errors; return, don't exit
+        return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
+    try:
+        return args.run(args)
+    except UsageError as e:
+        print(f"{PROG} {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:  # e.g. a full disk while writing; the temporary file is gone
+        print(f"{PROG} {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{PROG} {args.command}: interrupted; nothing written.", file=sys.stderr)
+        return 130

@@ -1,0 +1,58 @@
+"""Argument types and the help texts several commands share."""
+
+import argparse
+import textwrap
+
+import numpy as np
+
+
+def int_at_least(minimum: int, what: str):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {value}")
+        return value
+
+    return parse
+
+
+positive_int = int_at_least(1, "a positive integer")
+seed = int_at_least(0, "an integer >= 0")
+
+
+def positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not (value > 0 and np.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
+
+
+ROBOT_HELP = (
+    "a preset robot (see `jaxcontinuum presets`) or a robot file, .toml or .json (see "
+    "`jaxcontinuum robot`)"
+)
+
+UNITS = """\
+caches: $JAXCONTINUUM_CACHE_DIR (default ~/.cache/jaxcontinuum; "" = off)
+
+units: SI throughout, in the robot's base frame: lengths and positions in m (plots in mm),
+forces in N, moments in N m, angles in rad, masses in kg; residuals are dimensionless.
+All computation is float64."""
+
+
+def fill(text: str) -> str:
+    # The raw formatter keeps the epilogs' layout but does not wrap descriptions.
+    return textwrap.fill(text, width=88)
+
+
+WORKERS_HELP = (
+    "batches solved at once, each in a thread (default: 1; 2 uses both cores of a "
+    "2-core CPU; the results do not depend on it; experimental: XLA deadlocked once with "
+    "2 on the snake model)"
+)

@@ -1,0 +1,43 @@
+"""`jaxcontinuum robot ROBOT --output FILE`: a robot written to a TOML or JSON robot file."""
+
+from pathlib import Path
+
+from ._args import fill, ROBOT_HELP
+from ._errors import UsageError
+from ._io import AtomicFile
+from ._io import robot as robot_of
+
+
+def run(args) -> int:
+    robot, preset, label = robot_of(args.robot)
+    path = Path(args.output)
+    if path.suffix.lower() not in (".toml", ".json"):
+        raise UsageError(f"cannot tell the format of {args.output!r}: give a .toml or .json file name.")
+    from ..io import robot_text
+
+    try:
+        # Before the output file is touched: e.g. a robot with custom functions fails here.
+        text = robot_text(robot, path.suffix.lower().lstrip("."), kind=preset.name)
+    except ValueError as e:
+        raise UsageError(f"{label}: {e}") from None
+    with AtomicFile(path) as out:
+        out.write(text)
+    print(f"wrote {label} to {args.output} (kind {preset.name!r}); edit it and pass it as ROBOT.")
+    return 0
+
+
+def add_parser(sub, fmt) -> None:
+    p = sub.add_parser(
+        "robot",
+        help="write a robot (a preset or a robot file) to a TOML or JSON robot file",
+        description=fill(
+            "Write every parameter of ROBOT to a robot file (TOML or JSON, by the suffix), "
+            "which can be edited and passed as ROBOT to any command. Parameters are in SI "
+            "units, as documented by each model class; reading the file back gives the same "
+            "robot bit for bit."
+        ),
+        formatter_class=fmt,
+    )
+    p.add_argument("robot", metavar="ROBOT", help=ROBOT_HELP)
+    p.add_argument("--output", "-o", required=True, metavar="FILE", help="the .toml or .json file to write")
+    p.set_defaults(run=run)
