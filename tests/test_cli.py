@@ -22,6 +22,7 @@ import pytest  # noqa: E402
 import jaxcontinuum as jc  # noqa: E402
 from jaxcontinuum import _sweep  # noqa: E402
 from jaxcontinuum.cli import main  # noqa: E402
+from jaxcontinuum.cli._adapters import ADAPTERS  # noqa: E402
 
 
 ROBOT = "rao2021"
@@ -285,7 +286,7 @@ def test_presets_console_script():
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.splitlines()
     assert len(lines) == len(jc.presets.PRESETS)
-    for name, preset in jc.presets.PRESETS.items():
+    for name, preset in ADAPTERS.items():
         assert any(line.startswith(name + " ") and preset.summary in line for line in lines)
 
 
@@ -365,7 +366,7 @@ def test_draw_command(tmp_path, robot, capsys):
     assert "drew 2 shape(s)" in capsys.readouterr().out  # the failing case is left out
     # The drawing's eyelets: tendon 1 (at +y, 10 mm) on the base disk; tendons 1-3 end
     # at the end of segment 1, so they are absent (NaN) on the tip disk.
-    from jaxcontinuum.presets._rao2021 import rod_drawing
+    from jaxcontinuum.cli._adapters._rod import rod_drawing
 
     sol = jc.solve_batch(robot, _loads_batch(GOOD_CASES[:1]), chunk_size=8)
     d = rod_drawing(robot, sol.outputs, 0)

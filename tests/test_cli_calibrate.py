@@ -127,7 +127,7 @@ def test_unknown_mapping_lists_the_candidates(tmp_path, capsys):
 def test_gravity_flag_reaches_the_calibration(tmp_path, capsys, monkeypatch, flag, expected):
     """`--gravity` is passed to `calibrate_command` (the fit itself is replaced: its
     physics is tested in test_ftdcr_gravity.py); without it, gravity stays off."""
-    from jaxcontinuum import _calibrate_cli
+    from jaxcontinuum.cli import calibrate as _calibrate_cli
 
     seen = {}
 

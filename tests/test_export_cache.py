@@ -1,5 +1,5 @@
 """The command line's cache of exported (traced and lowered) solver programs
-(`jaxcontinuum._export_cache`), on the toy spring model: an entry written by one call
+(`jaxcontinuum.cli._cache`), on the toy spring model: an entry written by one call
 is reused by the next (from disk, without tracing), keys separate what must differ, and
 every failure falls back to the jitted path with the same results."""
 
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import jaxcontinuum as jc
-from jaxcontinuum import _export_cache
+from jaxcontinuum.cli import _cache as _export_cache
 
 from helpers import Springs, springs_root
 
@@ -90,7 +90,7 @@ def test_shape_and_budget_are_part_of_the_key(cache):
     assert len(_entries(cache)) == 1
     jc.solve_batch(MODEL, FORCES, chunk_size=16, solver=NEWTON, workers=1)  # another chunk shape
     assert len(_entries(cache)) == 2
-    from jaxcontinuum._sweep import _solve_chunk
+    from jaxcontinuum._batch import _solve_chunk
 
     _solve_chunk(MODEL, FORCES[:8], 5, 0, None, NEWTON)  # another (static) iteration budget
     assert len(_entries(cache)) == 3
@@ -166,7 +166,7 @@ def test_cli_ik_actuation_is_keyed_by_value():
     another parameter value is traced, not baked in (same structure, same key)."""
     import pickle
 
-    from jaxcontinuum.cli import _CaseActuation, _TipOutput
+    from jaxcontinuum.cli._adapters import CaseActuation as _CaseActuation, TipOutput as _TipOutput
 
     robot = jc.presets.snake()
     others = {"tip_force": np.zeros((1, 3)), "tip_moment": np.zeros((1, 3))}

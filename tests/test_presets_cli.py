@@ -1,4 +1,4 @@
-"""Every registered preset through the command line's protocol (`presets._registry`):
+"""Every registered preset through the command line's protocol (`cli._adapters`):
 its factory, case keys, actuation, report, sampling and drawing, and one end-to-end
 `jaxcontinuum solve` of two sampled cases (slow: one compilation per preset)."""
 
@@ -9,13 +9,14 @@ import pytest
 
 import jaxcontinuum as jc
 from jaxcontinuum.cli import main
+from jaxcontinuum.cli._adapters import ADAPTERS
 
-NAMES = sorted(jc.presets.PRESETS)
+NAMES = sorted(ADAPTERS)
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_preset_protocol(name):
-    preset = jc.presets.PRESETS[name]
+    preset = ADAPTERS[name]
     assert preset.name == name and preset.summary
     robot = preset.build()
     if preset.model_type is not None:
@@ -43,7 +44,7 @@ def test_preset_protocol(name):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", NAMES)
 def test_preset_solves_through_the_cli(name, tmp_path):
-    preset = jc.presets.PRESETS[name]
+    preset = ADAPTERS[name]
     robot = preset.build()
     cases = preset.sample(robot, 2, 1)
     doc = {"cases": [

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 import jaxcontinuum as jc
-from jaxcontinuum import _sweep
+from jaxcontinuum import _batch, _scheduling
 from test_equilibrium_hook import LARGE, PLAIN, SMALL
 
 
@@ -36,7 +36,7 @@ MODEL = MarkedChain(PLAIN.stiffness, PLAIN.hardening)
 LOADS = jnp.stack([SMALL, LARGE, 0.5 * SMALL, -LARGE, 2.0 * SMALL])
 
 
-_SOLVE_CHUNK = _sweep._solve_chunk
+_SOLVE_CHUNK = _batch._solve_chunk
 
 
 def _run(monkeypatch, cpu, warm=None, **kw):
@@ -50,9 +50,9 @@ def _run(monkeypatch, cpu, warm=None, **kw):
         calls.append((one, model.batched, np.shape(phi)))
         return _SOLVE_CHUNK(model, phi, max_steps, max_continuation_steps, warm, kind, from_start, one)
 
-    monkeypatch.setattr(_sweep, "_solve_chunk", record)
-    monkeypatch.setattr(_sweep, "_cpu_only", lambda place: cpu)
-    parts = [sol for _, _, sol in _sweep.iter_solve(MODEL, LOADS, warm=warm, **kw)]
+    monkeypatch.setattr(_batch, "_solve_chunk", record)
+    monkeypatch.setattr(_batch, "_cpu_only", lambda place: cpu)
+    parts = [sol for _, _, sol in _batch.iter_solve(MODEL, LOADS, warm=warm, **kw)]
     sol = jax.tree_util.tree_map(lambda *x: np.concatenate(x), *parts)
     return sol, calls
 
@@ -81,7 +81,7 @@ def test_resolves_run_one_at_a_time_on_a_cpu_and_agree_with_batched_ones(monkeyp
     # form; or one padded batch of `FALLBACK_CHUNK`, in the batch form.
     assert one_calls[1:] and all(c == (True, False, (5,)) for c in one_calls[1:])
     assert len(one_calls[1:]) % 2 == 0
-    assert batched_calls[1:] and all(c == (False, True, (_sweep.FALLBACK_CHUNK, 5)) for c in batched_calls[1:])
+    assert batched_calls[1:] and all(c == (False, True, (_batch.FALLBACK_CHUNK, 5)) for c in batched_calls[1:])
     assert len(one_calls[1:]) == 2 * len(batched_calls[1:])
 
 
@@ -89,14 +89,14 @@ def test_resolves_are_vmapped_where_other_chunks_run_beside_them(monkeypatch):
     """One at a time only where the batch is its own tail (at most a chunk per worker):
     in chunks of 2 (three chunks, one worker) the direct passes of the later chunks
     follow the re-solves of the earlier ones, and the re-solves stay vmapped (a
-    caller cutting a batch into calls says which call is the tail: `_tail`)."""
+    caller cutting a batch into calls says which call is the tail: `tail`)."""
     one, _ = _run(monkeypatch, True)
     wide, calls = _run(monkeypatch, True, chunk_size=2)
     resolves = [c for c in calls if c[2] != (2, 5)]
-    assert resolves and all(c == (False, True, (_sweep.FALLBACK_CHUNK, 5)) for c in resolves)
+    assert resolves and all(c == (False, True, (_batch.FALLBACK_CHUNK, 5)) for c in resolves)
     np.testing.assert_allclose(wide.value, one.value, rtol=0, atol=1e-12)
     assert np.all(wide.converged)
-    _, calls = _run(monkeypatch, True, chunk_size=2, _tail=True)
+    _, calls = _run(monkeypatch, True, chunk_size=2, tail=True)
     resolves = [c for c in calls if c[2] != (2, 5)]
     assert resolves and all(c == (True, False, (5,)) for c in resolves)
 
@@ -114,11 +114,11 @@ class _Place:
 
 
 def test_cpu_only_reads_the_devices_of_the_placement():
-    assert _sweep._cpu_only(_Place("cpu", "cpu"))
-    assert not _sweep._cpu_only(_Place("gpu"))
-    assert not _sweep._cpu_only(_Place("cpu", "gpu"))
+    assert _batch._cpu_only(_Place("cpu", "cpu"))
+    assert not _batch._cpu_only(_Place("gpu"))
+    assert not _batch._cpu_only(_Place("cpu", "gpu"))
     # Without a sharding: the default device.
-    assert _sweep._cpu_only(lambda x: x) == (jax.devices()[0].platform == "cpu")
+    assert _batch._cpu_only(lambda x: x) == (jax.devices()[0].platform == "cpu")
 
 
 def _run_share(share, jobs):
@@ -151,7 +151,7 @@ def test_a_thread_without_resolves_left_takes_another_chunks():
     import threading
     import time
 
-    share = _sweep._TailShare(2)
+    share = _scheduling._TailShare(2)
     ran_on = {}
 
     def slow(chunk):
@@ -173,11 +173,11 @@ def test_shared_resolves_raise_in_the_owners_thread_and_abandoned_chunks_free_th
             raise ValueError("no equilibrium")
         return i
 
-    out = _run_share(_sweep._TailShare(2), [(0, [1], lambda i: i), (1, [2, 4], failing)])
+    out = _run_share(_scheduling._TailShare(2), [(0, [1], lambda i: i), (1, [2, 4], failing)])
     assert out[0] == {1: 1}
     assert isinstance(out[1], ValueError) and "no equilibrium" in str(out[1])
     # A chunk whose direct pass failed never registers: the other returns all the same.
-    share = _sweep._TailShare(2)
+    share = _scheduling._TailShare(2)
     share.abandon(1)
     assert _run_share(share, [(0, [1, 2], lambda i: -i)]) == {0: {1: -1, 2: -2}}
 
@@ -190,19 +190,19 @@ def test_two_chunks_share_their_resolves_and_agree_with_unshared_ones(monkeypatc
     loads = jnp.concatenate([jnp.stack([SMALL * (1 + 0.1 * k) for k in range(8)]),
                              jnp.stack([LARGE, -LARGE, 1.1 * LARGE, -1.1 * LARGE,
                                         SMALL, 0.5 * SMALL, 2.0 * SMALL, -SMALL])])
-    monkeypatch.setattr(_sweep, "_cpu_only", lambda place: True)
+    monkeypatch.setattr(_batch, "_cpu_only", lambda place: True)
     runs = []
-    share_class = _sweep._TailShare
+    share_class = _scheduling._TailShare
 
     class Recorded(share_class):
         def run(self, chunk, items, work):
             runs.append((chunk, list(items)))
             return super().run(chunk, items, work)
 
-    monkeypatch.setattr(_sweep, "_TailShare", Recorded)
+    monkeypatch.setattr(_scheduling, "_TailShare", Recorded)
     shared = jc.solve_batch(MODEL, loads, workers=2)
     assert sorted(runs) == [(0, []), (1, [0, 1, 2, 3])]
-    monkeypatch.setattr(_sweep, "_TailShare", lambda num_chunks: None)
+    monkeypatch.setattr(_scheduling, "_TailShare", lambda num_chunks: None)
     alone = jc.solve_batch(MODEL, loads, workers=2)
     for sol in (shared, alone):
         assert np.all(sol.converged) and np.all(np.asarray(sol.residual) <= 1e-9)

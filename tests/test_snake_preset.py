@@ -8,7 +8,7 @@ import pytest
 
 import jaxcontinuum as jc
 from jaxcontinuum._trajectory import optimise_trajectory
-from jaxcontinuum.presets import PRESETS
+from jaxcontinuum.cli._adapters import ADAPTERS as PRESETS
 from jaxcontinuum.presets._snake import PAIRS
 from jaxcontinuum.vertebra import (
     head_trajectory_3d,

@@ -69,7 +69,7 @@ def test_direct_pass_of_a_batch_iterates_only_where_the_guess_fails(model):
     from the first evaluation and the others' from their solutions (or, failed, the
     unloaded state `solve` returns), which the outputs at the values check."""
     from jaxcontinuum._equilibrium import batch_solver
-    from jaxcontinuum._sweep import _direct_block_size, _solve_chunk_jit, DIRECT_STEPS
+    from jaxcontinuum._batch import _direct_block_size, _solve_chunk_jit, DIRECT_STEPS
 
     rng = np.random.default_rng(0)
     f = rng.uniform(-20.0, 20.0, (16, 2))

@@ -181,7 +181,7 @@ def test_in_order_runs_items_together_and_yields_them_in_order():
     import threading
     import time
 
-    from jaxcontinuum._sweep import in_order
+    from jaxcontinuum._scheduling import in_order
 
     barrier = threading.Barrier(2, timeout=30)
     log = []
@@ -215,7 +215,7 @@ def test_a_program_compiles_once_when_threads_first_call_it_together():
     import threading
     import time
 
-    from jaxcontinuum._sweep import _compile_once, in_order
+    from jaxcontinuum._scheduling import _compile_once, in_order
 
     key = ("test", object())  # never seen before
     log = []
@@ -252,13 +252,13 @@ def test_cpu_workers():
         platform = "gpu"
 
     assert jc.cpu_workers([Accelerator()]) == 1
-    from jaxcontinuum._sweep import _check_workers
+    from jaxcontinuum._scheduling import _check_workers
 
     assert _check_workers(None) == 1  # threads are opt-in
 
 
 def test_default_chunks_share_the_memory_between_workers(tmp_path, monkeypatch):
-    from jaxcontinuum import _bigsweep
+    from jaxcontinuum import _sweep as _bigsweep
 
     memory = 200_000  # bytes: small enough to bound the chunk below 256
     monkeypatch.setattr(_bigsweep, "_available_memory", lambda: memory)

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import jaxcontinuum as jc
-from jaxcontinuum.presets import PRESETS, takobot
+from jaxcontinuum.cli._adapters import ADAPTERS as PRESETS
+from jaxcontinuum.presets import takobot
 from _takobot import REV, SLIDING, solve
 
 
