@@ -32,7 +32,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ._batch import _batch_size, DEFAULT_CHUNK, host_arrays, iter_solve
-from ._files import AtomicFile
+from ._files import AtomicFile, write_atomic
 from ._scheduling import _check_workers, in_order, Progress
 
 _MANIFEST = "manifest.json"
@@ -217,7 +217,7 @@ def sweep(
                 )
             done_chunks = {int(p.stem.split("_")[1]) for p in directory.glob("chunk_*.npz")}
         else:
-            path.write_text(json.dumps(manifest, indent=1) + "\n")
+            write_atomic(path, json.dumps(manifest, indent=1) + "\n")
 
     shard = _Sharded(devices)
     results = []
