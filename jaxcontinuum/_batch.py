@@ -37,11 +37,10 @@ import numpy as np
 from jaxtyping import PyTree
 
 from . import _scheduling
-from ._equilibrium import (
-    _attempt, _inf_norm, AbstractEquilibriumModel, RESULTS, batch_form, batch_solver,
-    default_solver, default_tol, has_continuation_start, has_residual_and_outputs, solve,
-    Solution,
-)
+from ._model import AbstractEquilibriumModel, supplies
+from ._solution import _inf_norm, default_tol, RESULTS, Solution
+from ._solve import batch_solver, solve
+from ._solver.newton import _attempt, default_solver
 from ._scheduling import _check_workers, _compile_once, _extend, _program_key, in_order
 
 def _solve_one_impl(model, phi, warm, max_steps, max_continuation_steps, kind="auto",
@@ -111,7 +110,7 @@ def _direct_pass(model, phi, guesses, solver, max_steps):
     zero = jnp.zeros((), dtype)
     solver = default_solver(tol) if solver is None else solver
     phi = eqx.filter_vmap(model.check_actuation)(phi)
-    joint = has_residual_and_outputs(model)
+    joint = supplies(model, "residual_and_outputs")
     if joint:
         f0, outs0 = eqx.filter_vmap(lambda p, g: model.residual_and_outputs(g, p))(phi, guesses)
     else:
@@ -304,7 +303,7 @@ def iter_solve(
     # continuation from the unloaded state, and what Broyden's method still leaves
     # unconverged, by Newton's (see `DIRECT_STEPS`).
     fallbacks = [(solver, False)] + ([("newton", False)] if batch_solver(solver, model) is not None else [])
-    if has_continuation_start(model):
+    if supplies(model, "continuation_start"):
         fallbacks.insert(0, (solver, True))
     # Re-solves of the direct pass's failures: one at a time on a CPU where the batch is
     # its tail (at most one chunk per worker, or as the caller says), in the model's own
@@ -313,7 +312,7 @@ def iter_solve(
     one_at_a_time = tail and _cpu_only(place)
     single_model = host_arrays(model)
     # The model's form for vmapped solves (the rod's component-wise field), if it has one.
-    model = host_arrays(batch_form(model))
+    model = host_arrays(model.for_batches())
     # Slice and pad on the host: a device array would be copied once per chunk anyway.
     phi = jtu.tree_map(np.asarray, phi)
 

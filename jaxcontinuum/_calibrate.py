@@ -58,7 +58,8 @@ import jax.tree_util as jtu
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._equilibrium import AbstractEquilibriumModel, batch_solver, solve
+from ._model import AbstractEquilibriumModel
+from ._solve import batch_solver, solve
 from ._jacobian import equilibrium_jacobian
 from ._solver.levenberg_marquardt import (
     lm_accept,

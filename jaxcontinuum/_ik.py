@@ -26,7 +26,9 @@ import jax.lax as lax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, PyTree
 
-from ._equilibrium import AbstractEquilibriumModel, solve, Solution
+from ._model import AbstractEquilibriumModel
+from ._solution import Solution
+from ._solve import solve
 from ._jacobian import actuation_jacobian
 
 

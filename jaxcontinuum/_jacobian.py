@@ -18,12 +18,8 @@ import jax.flatten_util
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, PyTree
 
-from ._equilibrium import (
-    AbstractEquilibriumModel,
-    Solution,
-    has_residual_and_outputs,
-    has_residual_jacobian,
-)
+from ._model import AbstractEquilibriumModel, supplies
+from ._solution import Solution
 
 
 def equilibrium_jacobian(
@@ -54,7 +50,7 @@ def equilibrium_jacobian(
     """
     v = jax.lax.stop_gradient(v)
     model0, phi0 = build(x)
-    if has_residual_and_outputs(model0) and not has_residual_jacobian(model0):
+    if supplies(model0, "residual_and_outputs") and not supplies(model0, "residual_jacobian"):
 
         def both(v, x):
             model, phi = build(x)
@@ -73,7 +69,7 @@ def equilibrium_jacobian(
             return model.residual(v, phi)
 
         dp_dv, dp_dx = jax.jacfwd(p, argnums=(0, 1))(v, x)
-        if has_residual_jacobian(model0):
+        if supplies(model0, "residual_jacobian"):
             dw_dv = model0.residual_jacobian(v, phi0)
         else:
             dw_dv = jax.jacfwd(model0.residual, argnums=0)(v, phi0)

@@ -60,7 +60,7 @@ def auto_chunk_size(model, phi_one, num_devices: int = 1, memory: int | None = N
     `DEFAULT_CHUNK` per device (where a CPU chunk vectorises best), a multiple of the
     number of devices.
     """
-    from ._equilibrium import solve
+    from ._solve import solve
 
     shape = jax.eval_shape(lambda m, p: solve(m, p), model, phi_one)
     per_solve = sum(int(np.prod(x.shape)) * x.dtype.itemsize for x in jtu.tree_leaves(shape))
@@ -347,10 +347,5 @@ def sample_tensions(robot, n: int, seed: int = 0) -> np.ndarray:
     slack = rng.random((n, robot.num_tendons)) < 0.5
     return np.where(slack, 0.0, tensions)
 
-
-# Re-exported for `jaxcontinuum/__init__.py`, which imports them from here until it
-# imports them from `_batch` and `_scheduling`.
-from ._batch import compiled_chunk_size as compiled_chunk_size, solve_batch as solve_batch  # noqa: E402
-from ._scheduling import cpu_workers as cpu_workers  # noqa: E402
 
 __all__ = ["auto_chunk_size", "load_sweep", "sample_tensions", "sweep"]

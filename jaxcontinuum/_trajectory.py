@@ -34,7 +34,8 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int, PyTree
 
 from . import _scheduling
-from ._equilibrium import AbstractEquilibriumModel, solve
+from ._model import AbstractEquilibriumModel
+from ._solve import solve
 from ._jacobian import equilibrium_jacobian
 from ._solver.levenberg_marquardt import levenberg_marquardt, marquardt_shifted
 

@@ -9,7 +9,8 @@ import pytest
 
 import jaxcontinuum as jc
 from jaxcontinuum import arc
-from jaxcontinuum.presets._minir2 import MINIR2, max_displacement, minir2
+from jaxcontinuum.cli._adapters._arc import MINIR2
+from jaxcontinuum.presets._minir2 import max_displacement, minir2
 
 from helpers import central_difference
 

@@ -13,7 +13,7 @@ import optimistix as optx
 import pytest
 
 import jaxcontinuum as jc
-from jaxcontinuum._equilibrium import batch_solver
+from jaxcontinuum._solve import batch_solver
 
 from helpers import Springs
 from test_equilibrium_hook import _jacobian, _residual, HARDENING, HOOKED, LARGE, N, PLAIN, SMALL, STIFFNESS
@@ -123,7 +123,7 @@ def test_forward_difference_first_jacobian():
     """A difference quotient's first Jacobian (relative error ~sqrt(eps)) leaves
     Broyden's iterations those of the exact one on the chain; a model with its own
     `residual_jacobian` keeps using it. A bad name is refused."""
-    from jaxcontinuum._equilibrium import _forward_difference_jacobian
+    from jaxcontinuum._solver.broyden import _forward_difference_jacobian
 
     v = jnp.linspace(-0.4, 0.7, 5)
     fd = _forward_difference_jacobian(PLAIN, v, PLAIN.residual(v, SMALL), SMALL)
@@ -145,7 +145,7 @@ def test_forward_difference_jacobian_under_vmap_folds_its_columns():
     code runs much slower), with the same Jacobians: batched actuations, batched
     parameters (a `vmap` over models) and two nested batches, each element within the
     truncation bound of the exact Jacobian."""
-    from jaxcontinuum._equilibrium import _forward_difference_jacobian
+    from jaxcontinuum._solver.broyden import _forward_difference_jacobian
 
     def fd(model, v, phi):
         return _forward_difference_jacobian(model, v, model.residual(v, phi), phi)
@@ -202,7 +202,7 @@ def test_reported_residual_is_the_residual_at_the_value():
     """A converged solve reports the residual norm its last iteration computed (no
     extra evaluation), which is exactly the norm at the returned value; a failed one
     evaluates it at its value, or reports inf with `failure_residual=False`."""
-    from jaxcontinuum._equilibrium import _residual_norm
+    from jaxcontinuum._solution import _residual_norm
 
     for solver in (NEWTON, BROYDEN):
         ok = _solve(PLAIN, SMALL, solver)

@@ -9,7 +9,8 @@ import pytest
 
 from jaxcontinuum._calibrate import aligned_rmse, calibrate, rotation_vector_to_matrix
 from jaxcontinuum._data import load_motion_csv, motion_direction, pattern_family
-from jaxcontinuum.presets import FTDCR_V4, ftdcr_v4, ftdcr_v4_calibration
+from jaxcontinuum.cli._adapters._rod import FTDCR_V4
+from jaxcontinuum.presets import ftdcr_v4, ftdcr_v4_calibration
 from jaxcontinuum.rod import DisplacementLoads
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "opencr-ftdcr-v4"
@@ -169,7 +170,7 @@ def test_servo_mappings_and_permutation():
 
 
 def test_calibrate_command_bad_mapping(tmp_path):
-    from jaxcontinuum._calibrate_cli import calibrate_command
+    from jaxcontinuum.cli.calibrate import calibrate_command
 
     train = _write(tmp_path, HEADER, [_row(servo=0.1 * i) for i in range(20)])
     with pytest.raises(ValueError, match="mapping must be"):

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 import jaxcontinuum as jc
-from jaxcontinuum._equilibrium import _interpolate
+from jaxcontinuum._continuation import _interpolate
 
 
 class Cubic(jc.AbstractEquilibriumModel):

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 import jaxcontinuum as jc
-from jaxcontinuum.presets._dong2025 import DONG2025, dong2025, TOTAL_LENGTH
+from jaxcontinuum.cli._adapters._rod import DONG2025
+from jaxcontinuum.presets._dong2025 import dong2025, TOTAL_LENGTH
 from jaxcontinuum.rod import FlexibleSegment, RigidSegment, ShaftLoads
 
 

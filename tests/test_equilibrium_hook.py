@@ -23,7 +23,7 @@ import pytest
 from jaxtyping import Array, Float
 
 import jaxcontinuum as jc
-from jaxcontinuum._equilibrium import has_residual_jacobian, residual_jacobians
+from jaxcontinuum import residual_jacobians, supplies
 
 from helpers import central_difference
 
@@ -109,10 +109,10 @@ def _grads(model, phi):
 
 
 def test_hook_detected():
-    assert has_residual_jacobian(HOOKED) and not has_residual_jacobian(PLAIN)
+    assert supplies(HOOKED, "residual_jacobian") and not supplies(PLAIN, "residual_jacobian")
     # The wrapper hides the hook and forwards everything else.
     wrapped = jc.ForwardModeJacobian(HOOKED)
-    assert not has_residual_jacobian(wrapped)
+    assert not supplies(wrapped, "residual_jacobian")
     v = jnp.linspace(-1.0, 2.0, N)
     np.testing.assert_array_equal(wrapped.residual(v, LARGE), HOOKED.residual(v, LARGE))
     np.testing.assert_array_equal(wrapped.homotopy(LARGE, 0.5), HOOKED.homotopy(LARGE, 0.5))

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import jaxcontinuum as jc
-from jaxcontinuum._equilibrium import has_residual_and_outputs
+from jaxcontinuum import supplies
 
 from helpers import loads, single_rod, springs_root
 
@@ -55,7 +55,7 @@ def _objective(model_cls):
 
 
 def test_gradient_is_the_closed_form_and_the_plain_paths():
-    assert has_residual_and_outputs(Joint(jnp.asarray(K))) and not has_residual_and_outputs(Plain(K))
+    assert supplies(Joint(jnp.asarray(K)), "residual_and_outputs") and not supplies(Plain(K), "residual_and_outputs")
     before = CALLS["joint"]
     k, phi = jnp.asarray(K), jnp.asarray(F)
     gk, gf = jax.jit(jax.grad(_objective(Joint), argnums=(0, 1)))(k, phi)

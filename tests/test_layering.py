@@ -11,7 +11,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent / "jaxcontinuum"
 MODEL_FAMILIES = ("rod", "lumped", "arc", "vertebra")
 # What presets (numbers with sources, builders) must not need.
-NOT_FOR_PRESETS = ("cli", "_sweep", "_bigsweep", "_batch", "_scheduling", "_calibrate", "plot")
+NOT_FOR_PRESETS = ("cli", "_sweep", "_batch", "_scheduling", "_calibrate", "plot")
 # presets/_ftdcr_v4.py builds its calibration description on `_calibrate.MountedModel`, a
 # model wrapper that lives in `_calibrate` (allowed until it has a module of its own).
 ALLOWED = {("jaxcontinuum.presets._ftdcr_v4", "jaxcontinuum._calibrate")}
@@ -56,7 +56,7 @@ def violations(modules: dict[str, set[str]]) -> list[str]:
         in_cli = _under(importer, "jaxcontinuum.cli")
         in_presets = _under(importer, "jaxcontinuum.presets")
         # The engine: the package's private top-level modules and subpackages
-        # (`_equilibrium`, `_model`, `_solve`, `_solver/`, `_batch`, ...).
+        # (`_model`, `_solve`, `_solver/`, `_batch`, ...).
         in_engine = len(parts) >= 2 and parts[1].startswith("_") and parts[1] != "__init__"
         for target in sorted(targets):
             if any((importer, t) in ALLOWED for t in _prefixes(target)):
@@ -102,7 +102,7 @@ def test_no_import_runs_up_a_floor():
         ("presets/_rao2021.py", "from .._sweep import sample_tensions\n", "presets are robot data only"),
         ("presets/_snake.py", "from ..plot import draw_robots\n", "presets are robot data only"),
         ("_jacobian.py", "from .rod import TendonRobot\n", "the engine imports a model or preset"),
-        ("_equilibrium.py", "from . import presets\n", "the engine imports a model or preset"),
+        ("_solve.py", "from . import presets\n", "the engine imports a model or preset"),
     ],
 )
 def test_a_bad_import_is_caught(importer, source, why):

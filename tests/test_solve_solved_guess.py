@@ -68,7 +68,7 @@ def test_direct_pass_of_a_batch_iterates_only_where_the_guess_fails(model):
     unchanged. With the `residual_and_outputs` hook the outputs of the solved ones come
     from the first evaluation and the others' from their solutions (or, failed, the
     unloaded state `solve` returns), which the outputs at the values check."""
-    from jaxcontinuum._equilibrium import batch_solver
+    from jaxcontinuum._solve import batch_solver
     from jaxcontinuum._batch import _direct_block_size, _solve_chunk_jit, DIRECT_STEPS
 
     rng = np.random.default_rng(0)

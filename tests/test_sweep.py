@@ -258,10 +258,10 @@ def test_cpu_workers():
 
 
 def test_default_chunks_share_the_memory_between_workers(tmp_path, monkeypatch):
-    from jaxcontinuum import _sweep as _bigsweep
+    from jaxcontinuum import _sweep
 
     memory = 200_000  # bytes: small enough to bound the chunk below 256
-    monkeypatch.setattr(_bigsweep, "_available_memory", lambda: memory)
+    monkeypatch.setattr(_sweep, "_available_memory", lambda: memory)
     one = FORCES[0]
     full, half = (jc.auto_chunk_size(MODEL, one, memory=m) for m in (memory, memory // 2))
     assert full > half > 1

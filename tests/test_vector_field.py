@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 
 import jaxcontinuum as jc
-from jaxcontinuum._equilibrium import batch_form
 from jaxcontinuum.rod import CustomRouting, FlexibleSegment, HelicalRouting, straight, TendonRobot
 from jaxcontinuum.rod._vector_field import (
     _materialize,
@@ -133,7 +132,7 @@ def test_robot_forms_agree_in_residual_outputs_and_derivatives():
 
 def test_batched_solves_use_the_component_form_and_agree():
     matrix = _small_robot()
-    comps = batch_form(matrix)
+    comps = matrix.for_batches()
     assert comps.vector_field == "components"
     # Under vmap the flag stays unbatched, so the field keeps its fusion barriers: the
     # compiled batched residual holds the conditionals (4 per field evaluation, one
@@ -162,7 +161,7 @@ def test_batched_solves_use_the_component_form_and_agree():
 
 def test_batch_form_without_the_hook_is_the_model():
     model = Springs(jnp.asarray(2.0))
-    assert batch_form(model) is model
+    assert model.for_batches() is model
 
 
 def test_bad_vector_field_is_refused():
@@ -174,7 +173,7 @@ def test_bad_vector_field_is_refused():
     # A form chosen explicitly is kept in batches too (e.g. to compare the two).
     for form in ("matrix", "components"):
         chosen = dataclasses.replace(robot, vector_field=form)
-        assert batch_form(chosen) is chosen
+        assert chosen.for_batches() is chosen
 
 
 def test_models_wrapping_a_rod_pass_the_form_on():
@@ -185,7 +184,7 @@ def test_models_wrapping_a_rod_pass_the_form_on():
     rod = TendonRobot(segments=(seg,), termination=(0, 0), disk_gravity="averaged")
     model = DisplacementControlledRobot(rod, stiffness=np.array([1000.0, 1.0]), offset=np.zeros(2),
                                         friction=np.array([0.1, 0.0]), controlled=(True, False))
-    batched = batch_form(model)
+    batched = model.for_batches()
     assert batched.robot.vector_field == "components" and model.robot.vector_field is None
     assert batched.controlled == model.controlled
     phi = DisplacementLoads(jnp.array([2e-3, 0.0]), jnp.array([0.0, 0.5]), jnp.array([1.0, 0.0]))
@@ -196,5 +195,5 @@ def test_models_wrapping_a_rod_pass_the_form_on():
 
     np.testing.assert_allclose(residual(batched), residual(model), rtol=1e-10, atol=1e-13)
     shaft = dong2025()
-    assert batch_form(shaft).rod.vector_field == "components"
-    assert batch_form(shaft).wrist is shaft.wrist and batch_form(shaft).tubes is shaft.tubes
+    assert shaft.for_batches().rod.vector_field == "components"
+    assert shaft.for_batches().wrist is shaft.wrist and shaft.for_batches().tubes is shaft.tubes

@@ -34,7 +34,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Float
 
 from .._checks import concrete
-from .._equilibrium import AbstractEquilibriumModel
+from .._model import AbstractEquilibriumModel
 from ._cc import arc_transform, compose
 from ._poe import segment_joints, segment_transforms, tip_generalized_forces
 from ._routing import chord_length, straight_chord_length, tendon_displacements

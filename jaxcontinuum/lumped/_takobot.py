@@ -131,7 +131,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from .._equilibrium import AbstractEquilibriumModel
+from .._model import AbstractEquilibriumModel
 from .._lie import rot_x, rot_y, rot_z
 from ._takobot_jacobian import residual_jacobian as _structured_jacobian
 from ._wires import WIRE_ANGLES, WIRE_MOTOR, WIRE_SIGN

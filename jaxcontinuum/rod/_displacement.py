@@ -61,7 +61,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .._checks import check_values
-from .._equilibrium import AbstractEquilibriumModel
+from .._model import AbstractEquilibriumModel
 from ._loads import RodLoads, RodOutputs
 from ._robot import TendonRobot
 from ._segment import FlexibleSegment

@@ -13,7 +13,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .._equilibrium import AbstractEquilibriumModel
+from .._model import AbstractEquilibriumModel
 from ._integrate import RK4, scales, shoot_rod
 from ._loads import RodLoads, RodOutputs
 from ._segment import FlexibleSegment, RigidSegment

@@ -20,7 +20,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
-from .._equilibrium import AbstractEquilibriumModel
+from .._model import AbstractEquilibriumModel
 from ._capstan import GuideTubes
 from ._loads import RodLoads, RodOutputs
 from ._robot import TendonRobot

@@ -46,7 +46,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Float
 
 from .._checks import concrete
-from .._equilibrium import AbstractEquilibriumModel
+from .._model import AbstractEquilibriumModel
 from ._friction import friction_coefficient, next_tension
 from ._kinematics import arc_jacobians, arc_point, arc_transform
 
