@@ -58,6 +58,7 @@ import jax.tree_util as jtu
 import numpy as np
 from jaxtyping import Array, Float
 
+from ._lie import cosc_sq, hat, sinc_sq
 from ._model import AbstractEquilibriumModel
 from ._solve import batch_solver, solve
 from ._jacobian import equilibrium_jacobian
@@ -70,15 +71,11 @@ from ._solver.levenberg_marquardt import (
 
 
 def rotation_vector_to_matrix(b: Float[Array, "3"]) -> Float[Array, "3 3"]:
-    """Rodrigues' formula `exp(hat(b))`, with a series near zero (smooth at `b = 0`)."""
+    """Rodrigues' formula `exp(hat(b)) = I + sinc(t) K + cosc(t) K^2`, `t = |b|^2`
+    (smooth at `b = 0`)."""
     th2 = jnp.sum(b * b)
-    small = th2 < 1e-8
-    th2s = jnp.where(small, 1.0, th2)
-    th = jnp.sqrt(th2s)
-    a = jnp.where(small, 1.0 - th2 / 6.0, jnp.sin(th) / th)
-    c = jnp.where(small, 0.5 - th2 / 24.0, (1.0 - jnp.cos(th)) / th2s)
-    k = jnp.array([[0.0, -b[2], b[1]], [b[2], 0.0, -b[0]], [-b[1], b[0], 0.0]], dtype=b.dtype)
-    return jnp.eye(3, dtype=b.dtype) + a * k + c * (k @ k)
+    k = hat(b)
+    return jnp.eye(3, dtype=b.dtype) + sinc_sq(th2) * k + cosc_sq(th2) * (k @ k)
 
 
 class MountedModel(eqx.Module):
