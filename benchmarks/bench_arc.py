@@ -28,18 +28,12 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import importlib.metadata
-import json
-import os
-import platform
 import sys
 import time
-from pathlib import Path
 
+import _common as C
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-DEFAULT_OUT = HERE / "results" / "bench_arc.json"
 LENGTHS = np.array([0.1, 0.1])  # m
 MAX_BEND = np.pi / 2  # rad per segment
 TOL = 1e-6  # m
@@ -48,35 +42,6 @@ PUBLISHED = {
     "mean_solve_ms": 42.7,
     "success_rate": 0.62,
 }
-
-
-def _versions():
-    out = {}
-    for pkg in ("jax", "jaxlib", "equinox", "optimistix", "numpy", "scipy"):
-        try:
-            out[pkg] = importlib.metadata.version(pkg)
-        except importlib.metadata.PackageNotFoundError:
-            out[pkg] = None
-    return out
-
-
-def machine_info() -> dict:
-    import jax
-
-    try:
-        load = list(os.getloadavg())
-    except OSError:
-        load = None
-    dev = jax.devices()[0]
-    return {
-        "platform": platform.platform(),
-        "python": sys.version.split()[0],
-        "cpu_count": os.cpu_count(),
-        "load_average_at_start": load,
-        "versions": _versions(),
-        "jax_device": str(dev),
-        "x64": bool(jax.config.jax_enable_x64),
-    }
 
 
 def make_targets(n: int, seed: int = 0):
@@ -176,7 +141,7 @@ def run_baseline(fn, targets, starts):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="small smoke run")
-    ap.add_argument("--out", default=str(DEFAULT_OUT))
+    ap.add_argument("--out", default=None, help="JSON output path (default benchmarks/results/; quick: a temp dir)")
     args = ap.parse_args(argv)
 
     import jax
@@ -231,7 +196,7 @@ def main(argv=None):
     lsq = run_baseline(scipy_lsq, sub, starts)
     jax_sub = float(sol.success[:n_base].mean())
     result = {
-        "machine": machine_info(),
+        "machine": C.machine_info(),
         "target_set": {
             "robot": "two CC segments of 0.1 m",
             "sampling": "per segment bend uniform in [0, pi/2] rad, direction uniform in [0, 2 pi), seed 0",
@@ -255,20 +220,33 @@ def main(argv=None):
         },
         "total_wall_s": time.perf_counter() - t_start,
     }
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2))
-
     print(f"device {result['machine']['jax_device']}, load {result['machine']['load_average_at_start']}")
     print(f"targets: {n} ({result['target_set']['sampling']})")
-    print(f"jaxcontinuum: {jax_row['solves_per_s']:.0f} solves/s batched, success {100 * jax_row['success_rate']:.2f} %, "
+    print(f"jaxcontinuum: {jax_row['solves_per_s']:.0f} solves/s batched, "
+          f"success {100 * jax_row['success_rate']:.2f} %, "
           f"max error {jax_row['max_error_m']:.1e} m, compile ~{jax_row['compile_s_estimate']:.1f} s, "
           f"single-target call {jax_row['single_target_call_ms']:.1f} ms")
     for name, row in (("Newton + FD Jacobian (NumPy)", newton), ("scipy least_squares", lsq)):
         print(f"{name}: {row['mean_ms']:.2f} ms/solve, success {100 * row['success_rate']:.1f} % "
               f"on {row['num_targets']} targets; jax throughput ratio "
               f"{jax_row['solves_per_s'] / row['solves_per_s']:.0f}x")
-    print(f"CRVisToolkit (quoted): {PUBLISHED['mean_solve_ms']} ms/solve, {100 * PUBLISHED['success_rate']:.0f} % success")
+    print(f"CRVisToolkit (quoted): {PUBLISHED['mean_solve_ms']} ms/solve, "
+          f"{100 * PUBLISHED['success_rate']:.0f} % success")
+    ratios = result["ratios"]
+    figures = [
+        C.figure(f"batched IK, {n} targets", jax_row["solves_per_s"], "solves/s",
+                 baseline="NumPy Newton with FD Jacobian", ratio=ratios["jax_throughput_over_newton_fd"],
+                 slowest=f"max error {jax_row['max_error_m']:.1e} m"),
+        C.figure("batched IK against scipy least_squares", jax_row["solves_per_s"], "solves/s",
+                 baseline="scipy.optimize.least_squares", ratio=ratios["jax_throughput_over_scipy"]),
+        C.figure("success rate", jax_row["success_rate"], "fraction"),
+        C.figure("single-target call", jax_row["single_target_call_ms"], "ms",
+                 baseline="CRVisToolkit (quoted), mean",
+                 ratio=PUBLISHED["mean_solve_ms"] / jax_row["single_target_call_ms"]),
+        C.figure("compile (estimate)", jax_row["compile_s_estimate"], "s"),
+    ]
+    C.write_results("bench_arc", result, out=args.out, quick=args.quick, figures=figures,
+                    argv=sys.argv if argv is None else [sys.argv[0], *argv])
     return result
 
 

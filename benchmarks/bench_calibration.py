@@ -2,8 +2,8 @@
 
 In one process (float64, default JAX device):
 
-1. Levenberg-Marquardt through the implicit function theorem (`jaxcontinuum._calibrate.
-   calibrate`, vmapped warm-started solves) of `ftdcr_v4_calibration()` (39 parameter
+1. Levenberg-Marquardt through the implicit function theorem (`jc.calibrate`, vmapped
+   warm-started solves) of `ftdcr_v4_calibration()` (39 parameter
    entries: tendon stiffness and zero offsets, friction, pattern twists, base pose,
    marker) on `--samples` training samples (`--select`: evenly spaced along the
    recording, or half of them spread over the measured workspace); the time to
@@ -22,27 +22,24 @@ In one process (float64, default JAX device):
 
 Usage::
 
-    python benchmarks/bench_calibration.py            # full (tens of minutes on 2 cores)
+    python benchmarks/bench_calibration.py            # full run
     python benchmarks/bench_calibration.py --quick    # smoke run (small subset)
 
-Writes JSON to benchmarks/results/bench_calibration.json (or --out).
+Writes JSON to benchmarks/results/bench_calibration-<UTC>.json (or --out; quick: a temp dir).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import platform
 import sys
 import time
-from pathlib import Path
 
+import _common as C
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-DEFAULT_OUT = HERE / "results" / "bench_calibration.json"
-DATA = HERE.parent.parent / "shared" / "data" / "opencr-ftdcr-v4"
+DATA = C.HERE.parent.parent / "shared" / "data" / "opencr-ftdcr-v4"
 PREFIX = "tdcr_sysid_20260511-183002_"
 
 
@@ -68,7 +65,7 @@ def main(argv=None):
                          "iteration, i.e. without compilation; 10 s with --quick)")
     ap.add_argument("--powell-starts", type=int, default=3,
                     help="number of Powell starts sharing the budget (the prior, then perturbed)")
-    ap.add_argument("--out", default=str(DEFAULT_OUT))
+    ap.add_argument("--out", default=None, help="JSON output path (default benchmarks/results/; quick: a temp dir)")
     args = ap.parse_args(argv)
 
     import jax
@@ -77,21 +74,22 @@ def main(argv=None):
     import jax.numpy as jnp
     import scipy.optimize
 
-    from jaxcontinuum._calibrate import (
-        _make_params, _residuals, aligned_rmse, calibrate, predict_chunked,
-    )
-    from jaxcontinuum._data import load_motion_csv, pattern_family, select_samples
-    from jaxcontinuum.presets._ftdcr_v4 import LENGTH, ftdcr_v4_calibration, ftdcr_v4_loads
+    import jaxcontinuum as jc
+    from jaxcontinuum._calibrate import _make_params, _residuals, predict_chunked
+    from jaxcontinuum._data import pattern_family
+    from jaxcontinuum.presets._ftdcr_v4 import ftdcr_v4_loads, LENGTH
+
+    machine = C.machine_info()
 
     quick = args.quick
-    load_start = list(os.getloadavg())
+    load_start = C.load_average()
     n = args.samples or (16 if quick else 96)
     iters = args.iterations or (2 if quick else 25)
     limit = args.time_limit or (60.0 if quick else 540.0)
     friction = not args.no_friction
-    tr = load_motion_csv(DATA / (PREFIX + "train.csv"), num_inputs=9)
-    va = load_motion_csv(DATA / (PREFIX + "val.csv"), num_inputs=9)
-    idx = select_samples(tr.points, n, args.select)
+    tr = jc.load_motion_csv(DATA / (PREFIX + "train.csv"), num_inputs=9)
+    va = jc.load_motion_csv(DATA / (PREFIX + "val.csv"), num_inputs=9)
+    idx = jc.select_samples(tr.points, n, args.select)
     take = lambda phi, i: jax.tree_util.tree_map(lambda x: jnp.asarray(x)[i], phi)
     # Friction directions come from the whole recordings (previous row), then subsets.
     phi_tr = take(ftdcr_v4_loads(tr, friction, memory=args.friction_memory), idx)
@@ -101,11 +99,11 @@ def main(argv=None):
         iva = np.linspace(0, len(va) - 1, n).astype(int)
         va = va.subset(iva)
         phi_va = take(phi_va, iva)
-    system, params, bounds, scales = ftdcr_v4_calibration(friction=friction, gravity=args.gravity,
+    system, params, bounds, scales = jc.presets.ftdcr_v4_calibration(friction=friction, gravity=args.gravity,
                                                      internal_friction=args.internal_friction)
 
     t0 = time.perf_counter()
-    res = calibrate(system, phi_tr, meas_tr, params, bounds=bounds, scales=scales,
+    res = jc.calibrate(system, phi_tr, meas_tr, params, bounds=bounds, scales=scales,
                     val=(phi_va, va.points), patterns=[pattern_family(p) for p in tr.patterns[idx]],
                     val_patterns=[pattern_family(p) for p in va.patterns],
                     max_iterations=iters, time_limit=limit, verbose=True)
@@ -124,7 +122,7 @@ def main(argv=None):
     _, pred0, guess, ok0 = _residuals(system, plist, keep, jnp.asarray(z0), phi_tr, guess, meas_tr,
                                       np.ones(n), steps)
     w = np.asarray(ok0, float)
-    prior_train = 1e3 * aligned_rmse(np.asarray(pred0)[w > 0], meas_tr[w > 0])
+    prior_train = 1e3 * jc.aligned_rmse(np.asarray(pred0)[w > 0], meas_tr[w > 0])
     evals = [0]
     best = [np.inf, z0]
     clock = {"start": None, "budget": None}
@@ -171,7 +169,6 @@ def main(argv=None):
             break
         clock["budget"] = (t_k - clock["start"]) + share
         best_before, e0 = best[0], evals[0]
-        best_start = [np.inf]
         try:
             out = scipy.optimize.minimize(loss, zs, method="Powell",
                                           options={"maxfev": 100000, "xtol": 1e-4, "ftol": 1e-8})
@@ -189,17 +186,21 @@ def main(argv=None):
     _, pred_p, _, _ = _residuals(system, plist, keep, jnp.asarray(z_best), phi_tr, guess, meas_tr, w, steps)
     pred_pv, ok_pv = predict_chunked(system, plist, keep, z_best, phi_va, n, steps)
     lm = 1e3 * LENGTH
-    powell_train = 1e3 * aligned_rmse(np.asarray(pred_p)[w > 0], meas_tr[w > 0])
-    powell_val = 1e3 * aligned_rmse(pred_pv[ok_pv], va.points[ok_pv])
+    powell_train = 1e3 * jc.aligned_rmse(np.asarray(pred_p)[w > 0], meas_tr[w > 0])
+    powell_val = 1e3 * jc.aligned_rmse(pred_pv[ok_pv], va.points[ok_pv])
     result = {
+        "machine": machine,
         "config": {"quick": quick, "samples": n, "select": args.select, "iterations": iters, "time_limit_s": limit,
-                   "friction": friction, "internal_friction": args.internal_friction, "friction_memory": args.friction_memory, "gravity": args.gravity, "device": str(jax.devices()[0]), "python": sys.version.split()[0],
+                   "friction": friction, "internal_friction": args.internal_friction,
+                   "friction_memory": args.friction_memory, "gravity": args.gravity,
+                   "device": str(jax.devices()[0]), "python": sys.version.split()[0],
                    "jax": jax.__version__, "machine": platform.machine(),
-                   "load_average_start": load_start, "load_average_end": list(os.getloadavg()),
+                   "load_average_start": load_start, "load_average_end": C.load_average(),
                    "note": "2 CPU cores shared with other sessions (see the load averages)"},
         "prior": {"train_rmse_mm": prior_train},
         "lm": {"seconds_total": lm_seconds, "first_iteration_s_incl_compile": first,
-               "seconds_per_iteration": per_iter, "seconds_fit": hist[-1][3] if hist else None, "iterations": res.num_iterations,
+               "seconds_per_iteration": per_iter, "seconds_fit": hist[-1][3] if hist else None,
+               "iterations": res.num_iterations,
                "train_rmse_mm": res.train_rmse_mm, "val_rmse_mm": res.val_rmse_mm,
                "val_rmse_percent_length": 100 * res.val_rmse_mm / lm,
                "converged_val": int(np.sum(res.converged_val)), "num_val": len(va),
@@ -215,9 +216,16 @@ def main(argv=None):
     print(json.dumps({k: result[k] for k in ("lm", "powell")}, indent=1, default=float)[:3000])
     print(f"LM: val {res.val_rmse_mm:.2f} mm ({100 * res.val_rmse_mm / lm:.2f} %), "
           f"Powell (same time, {len(starts)} starts, {evals[0]} evaluations): val {powell_val:.2f} mm")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=1, default=float))
+    figures = [
+        C.figure("LM fit, validation RMSE", res.val_rmse_mm, "mm", baseline="SciPy Powell in the same time",
+                 ratio=result["ratio_powell_val_over_lm_val"]),
+        C.figure("LM fit, training RMSE", res.train_rmse_mm, "mm"),
+        C.figure("LM fit, seconds per iteration", per_iter, "s"),
+        C.figure("LM fit, first iteration (compilation included)", first, "s"),
+        C.figure("Powell, validation RMSE", powell_val, "mm"),
+    ]
+    C.write_results("bench_calibration", result, out=args.out, quick=quick, figures=figures,
+                    argv=sys.argv if argv is None else [sys.argv[0], *argv])
     return result
 
 

@@ -24,18 +24,11 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import importlib.metadata
-import json
-import platform
 import sys
 import time
-from pathlib import Path
 
+import _common as C
 import numpy as np
-
-HERE = Path(__file__).resolve().parent
-DEFAULT_OUT = HERE / "results" / "bench_dong2025.json"
-sys.path.insert(0, str(HERE))
 
 CASES = [
     # (shaft forces at the motors [N], payload [kg], pitch [rad])
@@ -61,7 +54,7 @@ def _timeit(fn, repeat):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--out", default=str(DEFAULT_OUT))
+    ap.add_argument("--out", default=None, help="JSON output path (default benchmarks/results/; quick: a temp dir)")
     args = ap.parse_args(argv)
 
     import jax
@@ -71,9 +64,10 @@ def main(argv=None):
     import jax.numpy as jnp
 
     import jaxcontinuum as jc
-    from dong2025_baseline import DongBaseline
-    from jaxcontinuum.presets._dong2025 import dong2025
     from jaxcontinuum.rod import ShaftLoads
+
+    DongBaseline = C.baseline_module("dong2025_baseline").DongBaseline
+    dong2025 = jc.presets.dong2025
 
     t_start = time.perf_counter()
     cases = CASES[:3] if args.quick else CASES
@@ -155,7 +149,8 @@ def main(argv=None):
         [(k, i) for k in ("static_friction", "friction_coefficient") for i in range(6)]
     from jaxcontinuum.presets import _dong2025 as d
     fd = []
-    base_arrays = {"static_friction": np.array(d.STATIC_FRICTION), "friction_coefficient": np.array(d.FRICTION_COEFFICIENT)}
+    base_arrays = {"static_friction": np.array(d.STATIC_FRICTION),
+                   "friction_coefficient": np.array(d.FRICTION_COEFFICIENT)}
     for k, i in fd_params:
         vals = []
         h = 1e-4
@@ -172,9 +167,7 @@ def main(argv=None):
 
     jax_single = single["median_ms"] / 1e3
     result = {
-        "machine": {"python": platform.python_version(), "platform": platform.platform(),
-                    "jax": importlib.metadata.version("jax"), "device": str(jax.devices()[0]),
-                    "note": "timings on a shared 2-core machine under load from other jobs"},
+        "machine": C.machine_info(),
         "config": {"quick": args.quick, "disk_gravity": "averaged", "steps_per_disk": 4,
                    "num_cases": len(cases)},
         "compile": {"single_s": first - steady0, "batched_s": compile_batched, "gradient_s": g_first - g_time},
@@ -195,10 +188,8 @@ def main(argv=None):
                    "gradient_speedup_vs_fd": fd_time_full / g_time},
         "total_wall_s": time.perf_counter() - t_start,
     }
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2))
-    print(f"device {result['machine']['device']}, jax {result['machine']['jax']} (shared, loaded machine)")
+    print(f"device {result['machine']['jax_device']}, jax {jax.__version__}, "
+          f"load average {result['machine']['load_average_at_start']}")
     print(f"compile: single {result['compile']['single_s']:.1f} s, batched {compile_batched:.1f} s, "
           f"gradient {result['compile']['gradient_s']:.1f} s")
     print(f"single solve: median {single['median_ms']:.1f} ms (JAX) vs {result['baseline']['median_ms']:.0f} ms "
@@ -209,7 +200,20 @@ def main(argv=None):
     print(f"gradient (14 params, IFT): {1e3 * g_time:.1f} ms = {result['gradient']['over_solve']:.1f} solves; "
           f"SciPy central differences ~{fd_time_full:.1f} s: x{result['ratios']['gradient_speedup_vs_fd']:.0f}")
     print(f"tip agreement JAX vs SciPy (converged cases): {result['agreement']['max_tip_distance_m']:.2e} m")
-    print(f"wrote {out}")
+    ratios = result["ratios"]
+    slowest = int(np.argmax(per_case))
+    figures = [
+        C.figure("single solve, median", single["median_ms"], "ms", baseline="SciPy RK45 + LM baseline",
+                 ratio=ratios["single_solve_speedup"], slowest=f"case {slowest}: {1e3 * per_case[slowest]:.1f} ms"),
+        C.figure(f"batched solve, batch {batched[-1]['batch']}", batched[-1]["per_solve_ms"], "ms/solve",
+                 baseline="SciPy baseline, one at a time", ratio=ratios["batched_speedup"]),
+        C.figure("gradient, 14 parameters", 1e3 * g_time, "ms", baseline="SciPy central differences (estimate)",
+                 ratio=ratios["gradient_speedup_vs_fd"]),
+        C.figure("compile, single solve", result["compile"]["single_s"], "s"),
+        C.figure("tips against the SciPy model, max", result["agreement"]["max_tip_distance_m"], "m"),
+    ]
+    C.write_results("bench_dong2025", result, out=args.out, quick=args.quick, figures=figures,
+                    argv=sys.argv if argv is None else [sys.argv[0], *argv])
     return result
 
 

@@ -1,7 +1,7 @@
 """Gradient benchmark of `jaxcontinuum` on the rao2021 tendon robot: one reverse pass
 against two.
 
-In one process (float64, default JAX device), on bench_rod's typical cases:
+In one process (float64, default JAX device), on the typical rao2021 cases of `_common`:
 
 1. single solves (`jc.solve`, Newton, from the default guess): the median they are
    compared with;
@@ -13,9 +13,8 @@ In one process (float64, default JAX device), on bench_rod's typical cases:
    two-pass path (`optx.ImplicitAdjoint` for the solve, a second reverse pass for the
    outputs), as the baseline; and the largest relative difference between the two
    gradients, case by case (the same derivative, in another order of operations);
-4. the one-pass gradient of the same robot with `interface_derivative="iterations"`
-   (every disk and segment interface differentiated through its Newton steps and the
-   Jacobians inside them, the path before this release) against the default
+4. the one-pass gradient with `interface_derivative="iterations"` (every disk and
+   segment interface differentiated through its Newton steps) against the default
    `"implicit"` (the implicit function theorem at each interface), and the largest
    relative difference of those gradients;
 5. the parts of the one-pass gradient, each compiled and timed on its own at the
@@ -24,61 +23,21 @@ In one process (float64, default JAX device), on bench_rod's typical cases:
 
 Usage::
 
-    python benchmarks/bench_gradient.py            # 40 cases, 3 repeats (~6 min idle)
+    python benchmarks/bench_gradient.py            # 40 cases, 3 repeats
     python benchmarks/bench_gradient.py --quick    # smoke run (2 cases, 1 repeat)
 
-Writes JSON to benchmarks/results/bench_gradient.json (or --out).
+Writes JSON to benchmarks/results/bench_gradient-<UTC>.json (or --out; quick: a temp dir).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
-import os
 import sys
 import time
-from pathlib import Path
 
+import _common as C
 import numpy as np
-
-HERE = Path(__file__).resolve().parent
-DEFAULT_OUT = HERE / "results" / "bench_gradient.json"
-sys.path.insert(0, str(HERE))
-
-
-def _relative_difference(a, b) -> float:
-    import equinox as eqx
-    import jax
-
-    la = jax.tree_util.tree_leaves(eqx.filter(a, eqx.is_inexact_array))
-    lb = jax.tree_util.tree_leaves(eqx.filter(b, eqx.is_inexact_array))
-    scale = max(float(np.max(np.abs(np.asarray(y)))) for y in lb if np.size(y))
-    return max(float(np.max(np.abs(np.asarray(x) - np.asarray(y)))) for x, y in zip(la, lb) if np.size(y)) / scale
-
-
-def part_functions() -> dict:
-    """The parts of a one-pass gradient, each a compiled function of `(robot, v, loads)`:
-    one joint evaluation of residual and outputs (one integration); the forward-mode
-    `dw/dv` and `dp/dv` (6 tangents); one reverse pass through the joint evaluation
-    w.r.t. every parameter (the adjoint's cotangent `lambda` set to ones)."""
-    import equinox as eqx
-    import jax
-    import jax.numpy as jnp
-
-    def joint(r, v, loads):
-        w, out = r.residual_and_outputs(v, loads)
-        return w, out.tip_position
-
-    def adjoint_objective(r, v, loads):
-        w, p = joint(r, v, loads)  # one integration
-        return jnp.sum(p) - jnp.sum(w)
-
-    return {
-        "joint_evaluation": eqx.filter_jit(joint),
-        "forward_mode_J_and_P": eqx.filter_jit(lambda r, v, loads: jax.jacfwd(lambda v: joint(r, v, loads))(v)),
-        "reverse_pass": eqx.filter_jit(eqx.filter_grad(adjoint_objective)),
-    }
 
 
 def gradient_parts(robot, cases, solutions, reps) -> dict:
@@ -88,15 +47,13 @@ def gradient_parts(robot, cases, solutions, reps) -> dict:
     integration); the forward-mode `dw/dv` and `dp/dv` (6 tangents), which the implicit
     function theorem needs at the solution; one reverse pass through the joint
     evaluation w.r.t. every parameter (the adjoint's cotangent `lambda` set to ones)."""
-    import bench_rod as br
-
-    parts = part_functions()
+    parts = C.part_functions()
     times = {name: [] for name in parts}
     for name, fn in parts.items():
-        br._timed(fn, robot, solutions[0], br._loads(cases[0]))  # compile
+        C.timed(fn, robot, solutions[0], C.rod_loads(cases[0]))  # compile
         for case, v in zip(cases, solutions):
-            loads = br._loads(case)
-            times[name].append(float(np.median([br._timed(fn, robot, v, loads)[1] for _ in range(max(reps, 3))])))
+            loads = C.rod_loads(case)
+            times[name].append(float(np.median([C.timed(fn, robot, v, loads)[1] for _ in range(max(reps, 3))])))
     return times
 
 
@@ -106,28 +63,27 @@ def main(argv=None) -> dict:
     p.add_argument("--cases", type=int, default=None, help="typical cases (40; quick 2)")
     p.add_argument("--reps", type=int, default=None, help="timed repeats per case (3; quick 1)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    p.add_argument("--out", default=None, help="JSON output path (default benchmarks/results/; quick: a temp dir)")
     args = p.parse_args(argv)
 
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    import bench_rod as br
     import jaxcontinuum as jc
 
     n = args.cases or (2 if args.quick else 40)
     reps = args.reps or (1 if args.quick else 3)
     log = lambda m: print(m, flush=True)  # noqa: E731
     t_start = time.perf_counter()
-    load_start = os.getloadavg()
+    load_start = C.load_average()
     robot = jc.presets.rao2021()
-    cases = br.make_cases(n, args.seed)
-    guesses = br.default_guesses(robot, cases)
+    cases = C.make_cases(n, args.seed)
+    guesses = C.default_guesses(robot, cases)
     log(f"rao2021, {n} typical cases, {reps} repeats; load {load_start[0]:.2f}")
-    single = br.bench_single(robot, cases, guesses, reps, log, "single solve (Newton)")
+    single = C.measure_single(robot, cases, guesses, reps, log, "single solve (Newton)")
     solve_ms = float(np.median([c["time_ms"] for c in single["per_case"]]))
     result = {
-        "machine": br.machine_info(),
+        "machine": C.machine_info(),
         "config": {"cases": n, "reps": reps, "seed": args.seed, "quick": args.quick},
         "solve_median_ms": solve_ms,
         "solve_compile_s": single["compile_s"],
@@ -137,18 +93,19 @@ def main(argv=None) -> dict:
     models = (("one_pass", robot), ("two_pass", jc.ForwardModeJacobian(robot)), ("iterated_interfaces", iterated))
     for name, model in models:
         log(f"gradient, {name.replace('_', ' ')}...")
-        info, g = br.bench_gradient(model, cases, reps, log)
+        info, g = C.measure_gradient(model, cases, reps, log)
         if not info.get("ok"):
             raise SystemExit(f"gradient ({name}) failed: {info.get('error', 'non-finite')}")
         info["ratio_to_single_solve"] = info["median_ms"] / solve_ms
         result[name] = info
         grads[name] = g
     log("the parts of a gradient, each on its own...")
-    solutions = [jc.solve(robot, br._loads(c), guess=g).value for c, g in zip(cases, guesses)]
-    for key, model, grad_name in (("parts_ms", robot, "one_pass"), ("parts_iterated_interfaces_ms", iterated, "iterated_interfaces")):
+    solutions = [jc.solve(robot, C.rod_loads(c), guess=g).value for c, g in zip(cases, guesses)]
+    for key, model, grad_name in (("parts_ms", robot, "one_pass"),
+                                  ("parts_iterated_interfaces_ms", iterated, "iterated_interfaces")):
         part_s = gradient_parts(model, cases, solutions, reps)
         result[key] = {}
-        for kind, idx in br.solve_kinds(single["per_case"]).items():
+        for kind, idx in C.solve_kinds(single["per_case"]).items():
             med = lambda xs: float(np.median([xs[i] for i in idx]))  # noqa: E731
             result[key][kind] = {
                 "num_cases": len(idx),
@@ -156,15 +113,15 @@ def main(argv=None) -> dict:
                 "gradient_one_pass": med(result[grad_name]["per_case_ms"]),
                 **{name: 1e3 * med(xs) for name, xs in part_s.items()},
             }
-    diffs = [_relative_difference(a, b) for a, b in zip(grads["one_pass"], grads["two_pass"])]
+    diffs = [C.relative_difference(a, b) for a, b in zip(grads["one_pass"], grads["two_pass"])]
     result["max_relative_difference"] = float(max(diffs))
-    diffs = [_relative_difference(a, b) for a, b in zip(grads["one_pass"], grads["iterated_interfaces"])]
+    diffs = [C.relative_difference(a, b) for a, b in zip(grads["one_pass"], grads["iterated_interfaces"])]
     result["max_relative_difference_iterated_interfaces"] = float(max(diffs))
     result["speedup_median"] = result["two_pass"]["median_ms"] / result["one_pass"]["median_ms"]
     result["speedup_median_iterated_interfaces"] = (
         result["iterated_interfaces"]["median_ms"] / result["one_pass"]["median_ms"]
     )
-    result["load_start"], result["load_end"] = load_start, os.getloadavg()
+    result["load_start"], result["load_end"] = load_start, C.load_average()
     result["total_s"] = time.perf_counter() - t_start
 
     one, two, it = result["one_pass"], result["two_pass"], result["iterated_interfaces"]
@@ -179,20 +136,32 @@ def main(argv=None) -> dict:
          f"= {it['ratio_to_single_solve']:.1f} x solve; compile {it['compile_s']:.0f} s; "
          f"the implicit interfaces {result['speedup_median_iterated_interfaces']:.2f} x"),
         *[(f"parts{label}, solves {kind.replace('_', ' ')} ({p['num_cases']} cases)",
-           f"solve {p['solve']:.2f}, gradient {p['gradient_one_pass']:.2f} = {p['gradient_one_pass'] / p['solve']:.1f} x; "
+           f"solve {p['solve']:.2f}, gradient {p['gradient_one_pass']:.2f} = "
+           f"{p['gradient_one_pass'] / p['solve']:.1f} x; "
            f"joint evaluation {p['joint_evaluation']:.2f}, forward-mode J and P {p['forward_mode_J_and_P']:.2f}, "
            f"reverse pass {p['reverse_pass']:.2f} ms")
           for key, label in (("parts_ms", ""), ("parts_iterated_interfaces_ms", " (iterated interfaces)"))
           for kind, p in result[key].items()],
         ("largest relative difference of the gradients", f"{result['max_relative_difference']:.1e}"),
-        ("the same, implicit against iterated interfaces", f"{result['max_relative_difference_iterated_interfaces']:.1e}"),
+        ("the same, implicit against iterated interfaces",
+         f"{result['max_relative_difference_iterated_interfaces']:.1e}"),
         ("load average start / end", f"{load_start[0]:.2f} / {result['load_end'][0]:.2f}"),
     ]
     width = max(len(r[0]) for r in rows)
     print("\n".join(f"{a:<{width}}  {b}" for a, b in rows))
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(br._jsonable(result), indent=1))
-    log(f"wrote {args.out}")
+    one_ms, two_ms = one["median_ms"], two["median_ms"]
+    figures = [
+        C.figure("single solve, median", solve_ms, "ms"),
+        C.figure("gradient, one reverse pass, median", one_ms, "ms", baseline="two passes (ForwardModeJacobian)",
+                 ratio=result["speedup_median"], slowest=f"{one['max_ms']:.2f} ms"),
+        C.figure("gradient, two passes, median", two_ms, "ms"),
+        C.figure("gradient, interfaces through their iterations, median", it["median_ms"], "ms"),
+        C.figure("speed-up of implicit over iterated interfaces", result["speedup_median_iterated_interfaces"], "x"),
+        C.figure("gradient / single solve", one["ratio_to_single_solve"], "x"),
+        C.figure("largest relative difference, one against two passes", result["max_relative_difference"], ""),
+    ]
+    C.write_results("bench_gradient", result, out=args.out, quick=args.quick, figures=figures,
+                    argv=sys.argv if argv is None else [sys.argv[0], *argv])
     return result
 
 

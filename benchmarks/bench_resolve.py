@@ -1,6 +1,6 @@
 """`jc.solve_batch` with and without its re-solves' choices (from the model's start
 actuation; one at a time on a CPU for a batch's tail, shared between its threads) and
-its direct pass's wide blocks.
+its direct pass's wide blocks; its tips against a committed reference.
 
 The direct pass of `solve_batch` leaves a few per cent of rao2021's mixed cases (the
 strongly bent ones with a tip force) unsolved. They are re-solved first from the rod's
@@ -8,22 +8,23 @@ strongly bent ones with a tip force) unsolved. They are re-solved first from the
 default guess gives exactly), then by load continuation from the unloaded robot; on a
 CPU, where the batch is at most one chunk per worker (its re-solves are then the call's
 tail), one at a time, unbatched and in the model's own form (the rod's matrix form),
-else vmapped 4 at a time. This script times `solve_batch` on `bench_rod.py`'s batch pool
-(the same cases as its `solve_batch` rows) as it is (`default`) and without each choice:
-`without_start` (`--without start`: the hook hidden from `solve_batch`, the path before
-it existed), `vmapped_resolves` (`one`: the re-solves vmapped 4 at a time in the batch
-form, as on accelerators; the same as the default for batches of more than a chunk per
-worker), `one_everywhere` (`tail`: the re-solves of every batch one at a time, as
-before that rule), `eighth_blocks` (`wide`: the direct pass iterating on blocks of
-an eighth of the chunk, as before release 15, instead of three eighths) and
-`unshared_resolves` (`share`: each chunk's one-at-a-time re-solves on its own thread,
-as before release 15, instead of a free thread taking another chunk's) and
-`previous_direct_pass` (`first`: the direct pass of revision `--rev`, default 7e15e31,
-release 15, loaded with `git show`: each block solved by `jc.solve`, which evaluates
-its residuals at the guesses again, and every element's outputs evaluated at the end,
-instead of the outputs of the elements solved at their guesses from the first
-evaluation; needs `git` and the repository's history), alternating calls in one
-process after a first call of each that compiles its programs, and writes JSON.
+else vmapped 4 at a time. This script times `solve_batch` on the batch pool of
+`_common.batch_pool` (seed 1: the cases of bench_rod's `solve_batch` rows) as it is
+(`default`) and without each choice, alternating calls in one process after a first call
+of each that compiles its programs:
+
+- `without_start` (`--without start`): the hook hidden from `solve_batch`;
+- `vmapped_resolves` (`one`): the re-solves vmapped 4 at a time in the batch form, as on
+  accelerators (the same as the default for batches of more than a chunk per worker);
+- `one_everywhere` (`tail`): the re-solves of every batch one at a time;
+- `eighth_blocks` (`wide`): direct-pass blocks of an eighth of the chunk instead of three
+  eighths;
+- `unshared_resolves` (`share`): each chunk's one-at-a-time re-solves on its own thread
+  instead of a free thread taking another chunk's.
+
+The default's tips of the first 256 cases are compared with
+`results/reference/bench_resolve.json` (the tips of a named earlier commit;
+`--write-reference` writes it from this code, untimed).
 
 `--weighted` gives the robot weight (NiTi backbone, 6450 kg/m^3, and 1 g disks, under
 gravity along -y; rao2021 itself is weightless), so that the guess at the start actuation
@@ -36,29 +37,24 @@ Usage::
     python benchmarks/bench_resolve.py --n 10000 --calls 5 --without one,tail
     python benchmarks/bench_resolve.py --n 256 --calls 7 --without wide
     python benchmarks/bench_resolve.py --n 256 --calls 9 --without share
-    python benchmarks/bench_resolve.py --n 256 --calls 9 --without first
     python benchmarks/bench_resolve.py --n 2560 --workers 1 --without start
     python benchmarks/bench_resolve.py --n 512 --weighted --calls 1
     python benchmarks/bench_resolve.py --quick         # smoke run: 256 cases, one call each,
-                                                       # also --without wide,share,first
+                                                       # also --without wide,share
+    python benchmarks/bench_resolve.py --write-reference
 """
 
 import argparse
 import functools
 import json
-import os
+import sys
 import time
-from pathlib import Path
 
+import _common as C
 import numpy as np
 
-import bench_rod
-
-def previous_direct_pass(rev: str):
-    """`_sweep._direct_pass` as revision `rev` wrote it."""
-    from jaxcontinuum import _sweep
-
-    return bench_rod.function_at(rev, "jaxcontinuum/_sweep.py", _sweep, "_direct_pass")
+REFERENCE = "bench_resolve"
+REFERENCE_CASES = 256
 
 
 def main(argv=None):
@@ -68,25 +64,24 @@ def main(argv=None):
     ap.add_argument("--calls", type=int, default=3, help="timed calls of each (default 3)")
     ap.add_argument("--weighted", action="store_true", help="backbone and disk weight under gravity")
     ap.add_argument("--quick", action="store_true", help="smoke run: 256 cases, one timed call each")
-    ap.add_argument("--seed", type=int, default=1, help="seed of bench_rod's batch pool (default 1, its own)")
+    ap.add_argument("--seed", type=int, default=1, help="seed of the batch pool (default 1, bench_rod's)")
     ap.add_argument("--without", default="start,one",
                     help="the choices to time without, comma-separated: start (the re-solve from "
                          "the model's start actuation), one (re-solves one at a time on a CPU), "
                          "tail (one at a time only for a batch's tail), wide (direct-pass blocks of "
                          "three eighths of the chunk, not an eighth), share (a free thread takes "
-                         "another chunk's one-at-a-time re-solves), first (the direct pass's outputs "
-                         "from its first evaluation, its blocks from the residuals known there; "
-                         "against --rev's); default start,one")
-    ap.add_argument("--rev", default="7e15e31",
-                    help="the revision whose direct pass --without first times (default 7e15e31)")
-    ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "bench_resolve.json"))
+                         "another chunk's one-at-a-time re-solves); default start,one")
+    ap.add_argument("--out", default=None, help="JSON output path (default benchmarks/results/; quick: a temp dir)")
+    ap.add_argument("--write-reference", action="store_true",
+                    help=f"write results/reference/{REFERENCE}.json (the default's tips of the first "
+                         f"{REFERENCE_CASES} cases, untimed) and stop")
     args = ap.parse_args(argv)
     args.without = {w.strip() for w in args.without.split(",") if w.strip()}
-    if not args.without <= {"start", "one", "tail", "wide", "share", "first"}:
-        ap.error(f"--without takes start, one, tail, wide, share and/or first, got {sorted(args.without)}")
+    if not args.without <= {"start", "one", "tail", "wide", "share"}:
+        ap.error(f"--without takes start, one, tail, wide and/or share, got {sorted(args.without)}")
     if args.quick:
         args.n, args.calls = 256, 1
-        args.without |= {"wide", "share", "first"}
+        args.without |= {"wide", "share"}
 
     import equinox as eqx
     import jax
@@ -103,13 +98,16 @@ def main(argv=None):
         )
         robot = eqx.tree_at(lambda r: (r.segments, r.gravity), robot,
                             (segments, np.array([0.0, -9.81, 0.0])))
+    if args.write_reference:
+        write_reference(robot, args)
+        return None
     # bench_rod.py's pool for its solve_batch rows (seed 0 + 1) by default.
-    loads = bench_rod._stack_loads(bench_rod.batch_pool(args.n, args.seed))
+    loads = C.stack_loads(C.batch_pool(args.n, args.seed))
     # What each variant swaps into `_sweep`. A variant with other direct-pass blocks has a
     # `filter_jit` of its own function, so that its chunks are traced with its block
     # width (`filter_jit` shares its cache between wrappers of one function object).
     names = ("has_continuation_start", "_cpu_only", "iter_solve", "_direct_block_size", "_solve_chunk_jit",
-             "_TailShare", "_direct_pass")
+             "_TailShare")
     saved = {k: getattr(_sweep, k) for k in names}
     variants = {"default": {}}
     if "start" in args.without:
@@ -125,14 +123,8 @@ def main(argv=None):
         }
     if "share" in args.without:
         variants["unshared_resolves"] = {"_TailShare": lambda num_chunks: None}
-    if "first" in args.without:
-        variants["previous_direct_pass"] = {
-            "_direct_pass": previous_direct_pass(args.rev),
-            "_solve_chunk_jit": eqx.filter_jit(lambda *a: _sweep._solve_chunk_impl(*a)),
-        }
-    result = {"machine": bench_rod.machine_info(), "n": args.n, "workers": args.workers,
-              "weighted": args.weighted, "quick": args.quick, "seed": args.seed,
-              "rev": args.rev if "first" in args.without else None, "calls": {}}
+    result = {"machine": C.machine_info(), "n": args.n, "workers": args.workers,
+              "weighted": args.weighted, "quick": args.quick, "seed": args.seed, "calls": {}}
 
     def use(name):
         for k in names:
@@ -178,13 +170,65 @@ def main(argv=None):
     result["median_solves_per_s"] = med
     # How much faster the default is than each variant without one of its choices.
     result["ratio"] = {k: med["default"] / v for k, v in med.items() if k != "default"}
-    result["machine"]["load_average_at_end"] = list(os.getloadavg())
+    result["reference"] = compare_reference(args, tips, converged)
     for k, r in result["ratio"].items():
         print(f"median {med['default']:.0f} (default) against {med[k]:.0f} solves/s ({k}): {r:.2f}x")
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=1))
-    print(f"wrote {args.out}")
+    ref = result["reference"]
+    if ref["commit"] is None:
+        print(f"no reference for these cases (results/reference/{REFERENCE}.json): not compared")
+    else:
+        print(f"the default's tips of {ref['num_cases']} cases within {ref['max_tip_difference_m']:.1e} m of "
+              f"the reference of {ref['commit'][:12]} ({ref['num_converged_differently']} converged differently)")
+    fastest = max(result["calls"]["default"], key=lambda row: row["solves_per_s"])
+    slowest = min(result["calls"]["default"], key=lambda row: row["solves_per_s"])
+    figures = [C.figure(f"solve_batch, {args.n} cases, {args.workers} workers, median", med["default"], "solves/s",
+                        slowest=f"{slowest['solves_per_s']:.0f} solves/s (fastest {fastest['solves_per_s']:.0f})")]
+    figures += [C.figure(f"default against {k}", r, "x", baseline=k, ratio=r) for k, r in result["ratio"].items()]
+    figures.append(C.figure("tips against the reference, max", ref["max_tip_difference_m"], "m"))
+    C.write_results("bench_resolve", result, out=args.out, quick=args.quick, figures=figures,
+                    argv=sys.argv if argv is None else [sys.argv[0], *argv])
     return result
+
+
+def write_reference(robot, args):
+    """The default's tips of the first `REFERENCE_CASES` cases by this code (no timings)."""
+    import jaxcontinuum as jc
+
+    if args.weighted:
+        raise SystemExit("--write-reference writes the unweighted robot's reference; drop --weighted")
+    sol = jc.solve_batch(robot, C.stack_loads(C.batch_pool(REFERENCE_CASES, args.seed)), workers=args.workers)
+    v = C.versions()
+    ref = {
+        "benchmark": "bench_resolve",
+        "what": f"tips of jc.solve_batch's default on batch_pool({REFERENCE_CASES}, seed); no timings",
+        "commit": v["git_commit"], "git_dirty": v["git_dirty"], "date": C.utc_now().isoformat(),
+        "seed": args.seed, "weighted": False, "num_cases": REFERENCE_CASES,
+        "converged": np.asarray(sol.converged).tolist(),
+        "tips": np.asarray(sol.outputs.tip_position).tolist(),
+    }
+    path = C.REFERENCE_DIR / f"{REFERENCE}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(C.jsonable(ref), indent=1) + "\n")
+    print(f"wrote {path}")
+
+
+def compare_reference(args, tips, converged) -> dict:
+    """The largest tip difference of the first cases (converged in both) from the
+    committed reference's; None where it is missing or drew other cases."""
+    ref = C.load_reference(REFERENCE)
+    if ref is None or ref["seed"] != args.seed or args.weighted:
+        return {"commit": None, "num_cases": 0, "max_tip_difference_m": None, "num_converged_differently": None}
+    n = min(args.n, ref["num_cases"])
+    ref_conv = np.asarray(ref["converged"][:n], bool)
+    both = ref_conv & np.asarray(converged[:n], bool)
+    diff = np.abs(np.asarray(tips[:n])[both] - np.asarray(ref["tips"][:n])[both])
+    return {
+        "commit": ref["commit"],
+        "date": ref["date"],
+        "num_cases": n,
+        "num_converged_differently": int(np.sum(ref_conv != np.asarray(converged[:n], bool))),
+        "max_tip_difference_m": float(diff.max()) if diff.size else None,
+    }
 
 
 if __name__ == "__main__":

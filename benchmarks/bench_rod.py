@@ -22,8 +22,8 @@ Measures, in one process and on the default JAX device (float64):
 
 Usage::
 
-    python benchmarks/bench_rod.py            # full run (several minutes on 2 CPU cores)
-    python benchmarks/bench_rod.py --quick    # smoke run
+    python benchmarks/bench_rod.py            # full run: benchmarks/results/bench_rod-<UTC>.json
+    python benchmarks/bench_rod.py --quick    # smoke run (JSON to a temporary directory)
     python benchmarks/bench_rod.py --out results.json
 
 Every timing blocks on the result (`jax.block_until_ready`). The single solve is always
@@ -34,23 +34,14 @@ call, unless warm started or zero), so cold and warm solves share one compiled f
 from __future__ import annotations
 
 import argparse
-import importlib.metadata
-import json
-import os
-import platform
 import sys
 import time
 from pathlib import Path
 
+import _common as C
 import numpy as np
+from _common import HARD_TENSIONS, MAX_TENSION, MAX_TIP_FORCE, NUM_TENDONS
 
-HERE = Path(__file__).resolve().parent
-DEFAULT_OUT = HERE / "results" / "bench_rod.json"
-
-NUM_TENDONS = 6
-MAX_TENSION = 5.0  # N
-MAX_TIP_FORCE = 0.3  # N
-HARD_TENSIONS = (4.0, 0.0, 0.0, 0.0, 2.0, 0.0)
 WARM_FACTOR = 0.98
 
 # SvenLilge/tdcr-modeling's C++ Cosserat-rod model on the issue's 40 cases (quoted from
@@ -74,240 +65,18 @@ FD_PARAMS = ("youngs_modulus", "poisson", "radius", "length_0", "length_1") + tu
 )
 FD_REL_STEP = 1e-3
 
-# Largest single vmapped call. With jax/jaxlib 0.10.2 on this 2-core CPU, one vmapped call
-# of 1000 rao2021 solves deadlocked (twice, at 0% CPU): both threads of XLA's intra-op
-# pool sat in jaxlib's `ParallelBatchMap` (batched LAPACK getrf / trsm), each waiting for
-# sub-tasks queued on that same, fully blocked pool. jaxlib runs a batched LAPACK call in
-# parallel once batch * n^3 >= 200000 flops (about 926 6x6 matrices), so calls of <= 512
-# stay serial. (`--xla_cpu_multi_thread_eigen=false`, set in os.environ after importing
-# jax, did not prevent it; whether XLA read it then is unverified.)
+# Largest single vmapped call: larger ones deadlocked on a 2-core CPU, in jaxlib's
+# parallel batched LAPACK (which runs in parallel from about 926 6x6 matrices).
 MAX_VMAP = 512
 
-
-# ---- cases ---------------------------------------------------------------------------
-
-
-def make_cases(n: int, seed: int) -> list[dict]:
-    """`n` typical rao2021 cases; reproducible for a given `seed`."""
-    rng = np.random.default_rng(seed)
-    tensions = rng.uniform(0.0, MAX_TENSION, size=(n, NUM_TENDONS))
-    slack = rng.random((n, NUM_TENDONS)) < 0.5
-    tensions = np.where(slack, 0.0, tensions)
-    forces = np.zeros((n, 3))
-    with_force = rng.permutation(n)[: int(round(n / 3))]
-    direction = rng.normal(size=(len(with_force), 3))
-    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
-    magnitude = rng.uniform(0.0, MAX_TIP_FORCE, size=len(with_force))
-    forces[with_force] = magnitude[:, None] * direction
-    return [
-        {"tensions": tensions[i], "tip_force": forces[i], "tip_moment": np.zeros(3)}
-        for i in range(n)
-    ]
-
-
-def batch_pool(n: int, seed: int, block: int = 100) -> list[dict]:
-    """Cases for the batched solves: blocks of `block` typical cases, block k drawn with
-    seed `[seed, k]`, so that the first B cases do not depend on `n`."""
-    pool = []
-    for k in range(-(-n // block)):
-        pool += make_cases(block, [seed, k])
-    return pool[:n]
-
-
-def hard_case() -> dict:
-    return {
-        "tensions": np.array(HARD_TENSIONS),
-        "tip_force": np.zeros(3),
-        "tip_moment": np.zeros(3),
-    }
-
-
-# ---- helpers -------------------------------------------------------------------------
-
-def function_at(rev: str, path: str, module, *names: str):
-    """A function of this repository's file `path` (e.g. "jaxcontinuum/_sweep.py") as
-    git revision `rev` wrote it, defined in a copy of `module`'s namespace (the module of
-    that file, so that its names resolve as they do there): `names` is a top-level
-    function's name, or a class's and then its method's. For benchmarks that time a
-    previous release's code in the same process; needs `git` and the repository's
-    history (a clone)."""
-    import ast
-    import subprocess
-    import textwrap
-
-    src = subprocess.run(
-        ["git", "-C", str(HERE.parent), "show", f"{rev}:{path}"], capture_output=True, text=True, check=True
-    ).stdout
-    body = ast.parse(src).body
-    for name in names:
-        node = next(n for n in body if isinstance(n, (ast.ClassDef, ast.FunctionDef)) and n.name == name)
-        body = node.body
-    namespace = dict(vars(module))
-    exec(textwrap.dedent(ast.get_source_segment(src, node)), namespace)  # noqa: S102 - our own history
-    return namespace[names[-1]]
-
-
-def _versions() -> dict:
-    out = {}
-    for name in ("jax", "jaxlib", "equinox", "diffrax", "optimistix", "lineax", "numpy", "scipy"):
-        try:
-            out[name] = importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            out[name] = None
-    return out
-
-
-def machine_info() -> dict:
-    import jax
-
-    try:
-        load = list(os.getloadavg())
-    except OSError:
-        load = None
-    dev = jax.devices()[0]
-    return {
-        "platform": platform.platform(),
-        "processor": platform.processor() or platform.machine(),
-        "python": sys.version.split()[0],
-        "cpu_count": os.cpu_count(),
-        "load_average_at_start": load,
-        "versions": _versions(),
-        "jax_backend": jax.default_backend(),
-        "jax_device": str(dev),
-        "jax_device_kind": getattr(dev, "device_kind", None),
-        "x64": bool(jax.config.jax_enable_x64),
-        "xla_flags": os.environ.get("XLA_FLAGS"),
-    }
-
-
-def _stats_ms(times_s) -> dict:
-    t = np.asarray(times_s, float) * 1e3
-    if t.size == 0:
-        return {"median_ms": None, "p90_ms": None, "min_ms": None, "max_ms": None}
-    return {
-        "median_ms": float(np.median(t)),
-        "p90_ms": float(np.percentile(t, 90)),
-        "min_ms": float(t.min()),
-        "max_ms": float(t.max()),
-    }
-
-
-def _timed(fn, *args):
-    import jax
-
-    t0 = time.perf_counter()
-    out = jax.block_until_ready(fn(*args))
-    return out, time.perf_counter() - t0
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        x = float(x)
-        return x if np.isfinite(x) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (np.bool_,)):
-        return bool(x)
-    return x
-
-
-def _log(msg, quiet=False):
-    if not quiet:
-        print(msg, flush=True)
 
 
 # ---- JAX measurements ----------------------------------------------------------------
 
 
-def _loads(case):
-    import jaxcontinuum as jc
-    import jax.numpy as jnp
-
-    return jc.RodLoads(
-        jnp.asarray(case["tensions"]), jnp.asarray(case["tip_force"]), jnp.asarray(case["tip_moment"])
-    )
-
-
-def _stack_loads(cases):
-    import jaxcontinuum as jc
-    import jax.numpy as jnp
-
-    return jc.RodLoads(
-        jnp.asarray(np.stack([c["tensions"] for c in cases])),
-        jnp.asarray(np.stack([c["tip_force"] for c in cases])),
-        jnp.asarray(np.stack([c["tip_moment"] for c in cases])),
-    )
-
-
-def default_guesses(robot, cases):
-    """The library's default start for each case, `robot.initial_guess(loads)` (what
-    `jc.solve` uses when no `guess` is given), computed outside the timed calls."""
-    import jax
-
-    return [jax.block_until_ready(robot.initial_guess(_loads(c))) for c in cases]
-
-
-def zero_guesses(robot, cases):
-    """The zero base wrench: the straight, unloaded rod's internal force and moment."""
-    import jax.numpy as jnp
-
-    return [jnp.zeros_like(robot.initial_guess(_loads(c))) for c in cases]
-
-
-def base_balance_error(case, base_force, tangents) -> float:
-    """|n(0) - (F_tip - sum_i tau_i t_i(0))| [N]: the force balance of the whole robot
-    (backbone + tendons), which every exact equilibrium satisfies: the tendons pull on the
-    robot with -tau_i t_i(0) in total and the tip carries F_tip."""
-    tau = np.asarray(case["tensions"])
-    expected = np.asarray(case["tip_force"]) - (tau[:, None] * tangents).sum(0)
-    return float(np.linalg.norm(base_force - expected))
-
-
-def bench_single(robot, cases, guesses, reps, log, label, solver=None):
-    """Single solves from the given guesses: compile time (first call minus steady state,
-    meaningful only for the first use of the compiled function), latency, convergence.
-    `solver`: `jc.solve`'s (None: its default Newton)."""
-    import jaxcontinuum as jc
-
-    solve = lambda loads, guess: jc.solve(robot, loads, guess=guess, solver=solver)  # noqa: E731
-    all_loads = [_loads(c) for c in cases]
-
-    _, first = _timed(solve, all_loads[0], guesses[0])
-    log(f"  {label}: first call: {first:.2f} s")
-    per_case = []
-    for case, loads, guess in zip(cases, all_loads, guesses):
-        times = []
-        for _ in range(reps):
-            sol, dt = _timed(solve, loads, guess)
-            times.append(dt)
-        out = sol.outputs
-        per_case.append(
-            {
-                "time_ms": float(np.median(times) * 1e3),
-                "converged": bool(sol.converged),
-                "num_steps": int(sol.num_steps),
-                "num_continuation_steps": int(sol.num_continuation_steps),
-                "residual": float(sol.residual),
-                "tip_position": np.asarray(out.tip_position),
-                "base_balance_N": base_balance_error(
-                    case, np.asarray(out.base_force), np.asarray(out.base_tendon_tangents)),
-            }
-        )
-    # Case 0's steady calls, for "first call minus steady-state call".
-    steady0 = [_timed(solve, all_loads[0], guesses[0])[1] for _ in range(max(reps, 3))]
-    compile_s = first - float(np.median(steady0))
-    return {"compile_s": compile_s, "first_call_s": first, "per_case": per_case}
-
-
 def summarize_solves(per_case) -> dict:
     times = [c["time_ms"] / 1e3 for c in per_case]
-    out = _stats_ms(times)
+    out = C.stats_ms(times)
     out.update(
         {
             "num_cases": len(per_case),
@@ -333,12 +102,12 @@ def bench_warm(robot, cases, reps):
     per_case = []
     for case in cases:
         near = dict(case, tensions=WARM_FACTOR * case["tensions"])
-        near_loads = _loads(near)
-        prev = jax_block(jc.solve(robot, near_loads, guess=robot.initial_guess(near_loads)))
-        loads = _loads(case)
+        near_loads = C.rod_loads(near)
+        prev = C.block(jc.solve(robot, near_loads, guess=robot.initial_guess(near_loads)))
+        loads = C.rod_loads(case)
         times = []
         for _ in range(reps):
-            sol, dt = _timed(lambda: jc.solve(robot, loads, guess=prev.value))
+            sol, dt = C.timed(lambda: jc.solve(robot, loads, guess=prev.value))
             times.append(dt)
         per_case.append(
             {
@@ -350,12 +119,6 @@ def bench_warm(robot, cases, reps):
             }
         )
     return per_case
-
-
-def jax_block(x):
-    import jax
-
-    return jax.block_until_ready(x)
 
 
 def _calls_for(first_exec_s: float, quick: bool) -> int:
@@ -398,8 +161,9 @@ def bench_batched(robot, pool, sizes, log, quick, max_call_s, max_vmap):
 
     Batches larger than `max_vmap` run as consecutive calls of the largest compiled size
     <= `max_vmap` (the last call padded by repeating its last case): a single vmapped call
-    of 1000 deadlocked on this machine (see `MAX_VMAP`)."""
+    larger than `MAX_VMAP` deadlocked (see there)."""
     import equinox as eqx
+
     import jaxcontinuum as jc
 
     batched = eqx.filter_jit(eqx.filter_vmap(lambda loads: jc.solve(robot, loads)))
@@ -419,14 +183,14 @@ def bench_batched(robot, pool, sizes, log, quick, max_call_s, max_vmap):
                 continue
         cases = pool[:size]
         if size <= max_vmap:
-            loads = _stack_loads(cases)
+            loads = C.stack_loads(cases)
             t0 = time.perf_counter()
             compiled = batched.lower(loads).compile()
             lower_compile = time.perf_counter() - t0
             compiled_by_size[size] = compiled
-            sol, first_exec = _timed(compiled, loads)
+            sol, first_exec = C.timed(compiled, loads)
             calls = _calls_for(first_exec, quick)
-            times = [first_exec] if calls == 0 else [_timed(compiled, loads)[1] for _ in range(calls)]
+            times = [first_exec] if calls == 0 else [C.timed(compiled, loads)[1] for _ in range(calls)]
             compile_s = lower_compile + first_exec - float(np.median(times))
             row = _batch_row(size, times, [sol], compile_s, lower_compile, size)
         else:
@@ -435,15 +199,15 @@ def bench_batched(robot, pool, sizes, log, quick, max_call_s, max_vmap):
             lower_compile = 0.0
             if chunk not in compiled_by_size:
                 t0 = time.perf_counter()
-                compiled_by_size[chunk] = batched.lower(_stack_loads(pool[:chunk])).compile()
+                compiled_by_size[chunk] = batched.lower(C.stack_loads(pool[:chunk])).compile()
                 lower_compile = time.perf_counter() - t0
             compiled = compiled_by_size[chunk]
             chunks = []
             for i in range(0, size, chunk):
                 part = cases[i:i + chunk]
-                chunks.append(_stack_loads(part + [part[-1]] * (chunk - len(part))))
+                chunks.append(C.stack_loads(part + [part[-1]] * (chunk - len(part))))
             t0 = time.perf_counter()
-            sols = [_timed(compiled, c)[0] for c in chunks]
+            sols = [C.timed(compiled, c)[0] for c in chunks]
             total = time.perf_counter() - t0
             row = _batch_row(size, [total], sols, lower_compile, lower_compile, chunk)
         log(
@@ -470,22 +234,22 @@ def bench_solve_batch(robot, pool, sizes, log, calls=5):
 
     rows = []
     first_size = max(sizes)
-    loads = _stack_loads(pool[:first_size])
+    loads = C.stack_loads(pool[:first_size])
     t0 = time.perf_counter()
-    jax_block(jc.solve_batch(robot, loads, workers=1))
+    C.block(jc.solve_batch(robot, loads, workers=1))
     first = time.perf_counter() - t0
     counts = sorted({1, jc.cpu_workers()})
     compiled = {jc.compiled_chunk_size(first_size, 256, 1)}
     for size in sizes:
-        loads = _stack_loads(pool[:size])
+        loads = C.stack_loads(pool[:size])
         for workers in counts:
             shape = jc.compiled_chunk_size(size, 256, workers)
             if shape not in compiled:
                 # A batch of at most `workers` chunks is split into smaller ones: another
                 # compiled shape, compiled here, outside the timed calls.
-                jax_block(jc.solve_batch(robot, loads, workers=workers))
+                C.block(jc.solve_batch(robot, loads, workers=workers))
                 compiled.add(shape)
-        # The median of a few calls, alternating the worker counts: this machine's
+        # The median of a few calls, alternating the worker counts: a shared machine's
         # speed moves by tens of per cent within minutes.
         times = {workers: [] for workers in counts}
         sols = {}
@@ -530,8 +294,8 @@ def _largest_batch_again(model, pool, rows):
     import jaxcontinuum as jc
 
     ref = max(rows, key=lambda row: (row["batch_size"], row["workers"]))
-    loads = _stack_loads(pool[: ref["batch_size"]])
-    jax_block(jc.solve_batch(model, loads, workers=ref["workers"]))
+    loads = C.stack_loads(pool[: ref["batch_size"]])
+    C.block(jc.solve_batch(model, loads, workers=ref["workers"]))
     t0 = time.perf_counter()
     sol = jc.solve_batch(model, loads, workers=ref["workers"])
     return ref, time.perf_counter() - t0, sol
@@ -593,77 +357,12 @@ def bench_without_start_resolve(robot, pool, rows, log):
     return row
 
 
-def _param_count(tree) -> int:
-    import equinox as eqx
-    import jax
-
-    return int(sum(x.size for x in jax.tree_util.tree_leaves(eqx.filter(tree, eqx.is_inexact_array))))
-
-
-def bench_gradient(robot, cases, reps, log):
-    """d sum(tip) / d(every inexact array of the robot), via `eqx.filter_grad`."""
-    import equinox as eqx
-    import jax
-    import jax.numpy as jnp
-    import jaxcontinuum as jc
-
-    @eqx.filter_jit
-    @eqx.filter_grad
-    def grad_fn(r, loads, guess):
-        return jnp.sum(jc.solve(r, loads, guess=guess).outputs.tip_position)
-
-    all_loads = [_loads(c) for c in cases]
-    guesses = default_guesses(robot, cases)
-    info = {"num_parameters": _param_count(robot)}
-    try:
-        _, first = _timed(grad_fn, robot, all_loads[0], guesses[0])
-    except Exception as e:  # noqa: BLE001 - reported, not hidden
-        msg = f"{type(e).__name__}: {str(e).strip().splitlines()[0] if str(e).strip() else ''}"
-        log(f"  gradient FAILED: {msg}")
-        info.update({"ok": False, "error": msg})
-        return info, None
-    log(f"  gradient, first call (trace + compile + run): {first:.1f} s")
-    times, grads, finite = [], [], True
-    for loads, guess in zip(all_loads, guesses):
-        ts = []
-        for _ in range(reps):
-            g, dt = _timed(grad_fn, robot, loads, guess)
-            ts.append(dt)
-        times.append(float(np.median(ts)))
-        leaves = [np.asarray(x) for x in jax.tree_util.tree_leaves(eqx.filter(g, eqx.is_inexact_array))]
-        finite = finite and all(np.all(np.isfinite(x)) for x in leaves)
-        grads.append(g)
-    steady0 = [_timed(grad_fn, robot, all_loads[0], guesses[0])[1] for _ in range(max(reps, 3))]
-    info.update(
-        {
-            "ok": bool(finite),
-            "all_finite": bool(finite),
-            "compile_s": first - float(np.median(steady0)),
-            "first_call_s": first,
-            "num_cases": len(cases),
-            **_stats_ms(times),
-            "per_case_ms": [1e3 * t for t in times],
-        }
-    )
-    return info, grads
-
-
-def solve_kinds(solves) -> dict:
-    """`{kind: case indices}` for the cases whose solve iterated ("iterated": a tip
-    force, Newton builds Jacobians) and those whose default guess already met the
-    tolerance ("exact_guess": the solve is one residual and the outputs); kinds without
-    a case are left out."""
-    kinds = {"iterated": [i for i, c in enumerate(solves) if c["num_steps"] > 0],
-             "exact_guess": [i for i, c in enumerate(solves) if c["num_steps"] == 0]}
-    return {kind: idx for kind, idx in kinds.items() if idx}
-
-
 def gradient_by_solve_kind(solves, gradient_ms) -> dict:
     """Median solve and gradient times, and their ratio, for each of `solve_kinds` (the
     gradient of an exact-guess solve still needs the Jacobian at the solution and a
     reverse pass)."""
     out = {}
-    for kind, idx in solve_kinds(solves).items():
+    for kind, idx in C.solve_kinds(solves).items():
         solve_ms = float(np.median([solves[i]["time_ms"] for i in idx]))
         grad_ms = float(np.median([gradient_ms[i] for i in idx]))
         out[kind] = {"num_cases": len(idx), "median_solve_ms": solve_ms, "median_gradient_ms": grad_ms,
@@ -689,17 +388,8 @@ def jax_grad_in_baseline_params(g, robot) -> np.ndarray:
 # ---- baseline ------------------------------------------------------------------------
 
 
-def _baseline_module():
-    sys.path.insert(0, str(HERE))
-    try:
-        import scipy_baseline
-    finally:
-        sys.path.pop(0)
-    return scipy_baseline
-
-
 def bench_baseline(cases, log):
-    sb = _baseline_module()
+    sb = C.baseline_module("scipy_baseline")
     spec = sb.rao2021_spec()
     sb.solve(spec, np.array(HARD_TENSIONS) * 0.5)  # warm-up (imports, caches)
     per_case = []
@@ -735,7 +425,7 @@ def bench_fd_gradient(cases):
     """Central differences of sum(tip) over `FD_PARAMS`, each perturbed solve warm-started
     from the unperturbed one; step `FD_REL_STEP` x the parameter (x the pitch radius for
     offsets)."""
-    sb = _baseline_module()
+    sb = C.baseline_module("scipy_baseline")
     spec = sb.rao2021_spec()
     theta0 = np.concatenate(
         [
@@ -771,7 +461,7 @@ def tip_agreement(cases, labels, jax_tips):
     """Baseline in reference mode (DOP853, tight tolerances) against the JAX tips, with the
     reference's own whole-robot force balance error (it omits, by design, the kink force of
     tendons passing a segment boundary; see scipy_baseline's docstring)."""
-    sb = _baseline_module()
+    sb = C.baseline_module("scipy_baseline")
     spec = sb.rao2021_spec()
     offsets = np.asarray(spec.offsets, float)
     rows = []
@@ -788,7 +478,7 @@ def tip_agreement(cases, labels, jax_tips):
             "has_tip_force": bool(np.any(np.asarray(case["tip_force"]) != 0)),
             "reference_success": bool(out["success"]),
             "distance_um": 1e6 * float(np.linalg.norm(out["tip_position"] - tip)),
-            "reference_base_balance_N": base_balance_error(case, np.asarray(out["base_force"]), t),
+            "reference_base_balance_N": C.base_balance_error(case, np.asarray(out["base_force"]), t),
         })
     return rows
 
@@ -805,6 +495,47 @@ def _fmt(x, spec=".2f"):
     return "n/a" if x is None else format(x, spec)
 
 
+def _slowest(per_case, key="time_ms"):
+    i = int(np.argmax([c[key] for c in per_case]))
+    return f"case {i}: {per_case[i][key]:.2f} ms"
+
+
+def figures(r) -> list[dict]:
+    """The headline figures of a run, for `RESULTS.md`."""
+    s, b, g = r["single"], r["baseline"], r["gradient"]
+    base_ms = b.get("median_ms")
+    out = [
+        C.figure("single solve, median", s["median_ms"], "ms", baseline="SciPy shooting baseline (median)",
+                 ratio=None if base_ms is None else base_ms / s["median_ms"], slowest=_slowest(s["per_case"])),
+        C.figure("single solve, converged", s["fraction_converged"], "fraction"),
+        C.figure("warm-started solve, median", r["warm"]["median_ms"], "ms", slowest=_slowest(r["warm"]["per_case"])),
+        C.figure("published C++ (tdcr-modeling, quoted), median", PUBLISHED["median_solve_ms"], "ms",
+                 baseline="this run's single solve", ratio=r["published_reference"]["jax_median_over_published"]),
+    ]
+    rows = [row for row in r["batched"] if not row["skipped"]]
+    rows += r["solve_batch"] if isinstance(r["solve_batch"], list) else []
+    if rows:
+        best = max(rows, key=lambda row: row["solves_per_s"])
+        how = f"batch {best['batch_size']}"
+        how += f", {best['workers']} workers (solve_batch)" if "workers" in best else ""
+        out.append(C.figure(f"batched throughput, best ({how})", best["solves_per_s"], "solves/s",
+                            baseline="SciPy shooting baseline, one at a time",
+                            ratio=None if base_ms is None else best["solves_per_s"] * base_ms / 1e3))
+    if g.get("ok"):
+        fd = b.get("fd_gradient")
+        out.append(C.figure(f"gradient ({g['num_parameters']} parameters), median", g["median_ms"], "ms",
+                            baseline="SciPy central differences" if fd else None,
+                            ratio=fd["ratio_to_jax_gradient"] if fd else None,
+                            slowest=f"{g['max_ms']:.2f} ms"))
+        out.append(C.figure("gradient / single solve", g["ratio_to_single_solve"], "x"))
+    out.append(C.figure("compile, single solve", r["compile"]["single_s"], "s"))
+    a = r["agreement"]
+    if a.get("reference_max_um_no_tip_force") is not None:
+        out.append(C.figure("tips against the SciPy reference mode, no tip force, max",
+                            a["reference_max_um_no_tip_force"], "um"))
+    return out
+
+
 def print_report(r):
     s, w, b, g = r["single"], r["warm"], r["baseline"], r["gradient"]
     h = r["hard_case"]
@@ -814,7 +545,7 @@ def print_report(r):
          f"{_fmt((r['machine'].get('load_average_at_end') or [None])[0])} at end"),
         ("cases", f"{s['num_cases']} typical (seed {r['config']['seed']}) + hard {HARD_TENSIONS}"),
         ("compile: single solve", f"{_fmt(r['compile']['single_s'], '.1f')} s"),
-        ("compile: batched solve (batch %s)" % r["compile"]["batched_reference_size"],
+        (f"compile: batched solve (batch {r['compile']['batched_reference_size']})",
          f"{_fmt(r['compile']['batched_s'], '.1f')} s"),
         ("compile: gradient", f"{_fmt(r['compile']['gradient_s'], '.1f')} s"),
         ("single solve median / p90", f"{_fmt(s['median_ms'])} / {_fmt(s['p90_ms'])} ms"),
@@ -866,7 +597,7 @@ def print_report(r):
                      f"{ns['solves_per_s']:.1f} solves/s ({ns['cases_needing_continuation']} continued): "
                      f"the re-solve from the start is {ns['speedup_of_resolve_from_start']:.2f}x faster"))
     if g.get("ok"):
-        rows.append(("gradient median (%d params)" % g["num_parameters"],
+        rows.append((f"gradient median ({g['num_parameters']} params)",
                      f"{_fmt(g['median_ms'])} ms = {g['ratio_to_single_solve']:.2f} x solve"))
         for kind, row in g.get("by_solve_kind", {}).items():
             rows.append((f"  gradient, solves {kind.replace('_', ' ')} ({row['num_cases']})",
@@ -882,20 +613,20 @@ def print_report(r):
     ]
     fd = b.get("fd_gradient")
     if fd:
-        rows.append(("baseline FD gradient (%d params)" % len(FD_PARAMS),
+        rows.append((f"baseline FD gradient ({len(FD_PARAMS)} params)",
                      f"{fd['median_ms']:.0f} ms = {_fmt(fd['ratio_to_jax_gradient'], '.1f')} x jax gradient, "
                      f"rel. diff {_fmt(fd['max_relative_difference_to_jax'], '.1e')}, "
                      f"{fd['num_success']}/{fd['num_solves']} solves success"))
         rows.append(("  FD parameters", "E, nu, backbone radius, 2 segment lengths, 12 xy tendon offsets"))
     a = r["agreement"]
     rows += [
-        ("tip agreement vs reference (%d cases)" % a["num_reference_cases"],
+        (f"tip agreement vs reference ({a['num_reference_cases']} cases)",
          f"max {_fmt(a['reference_max_um_no_tip_force'], '.3f')} um without tip force, "
          f"{_fmt(a['reference_max_um_tip_force'], '.1f')} um with ({a.get('num_reference_cases_tip_force', 0)} cases)"),
         ("  whole-robot force balance error",
          f"jax max {_fmt(a.get('jax_max_base_balance_N'), '.1e')} N, reference max "
          f"{_fmt(a.get('reference_max_base_balance_N'), '.1e')} N (omits boundary kink forces)"),
-        ("tip agreement vs baseline (%d cases)" % a["num_baseline_cases"],
+        (f"tip agreement vs baseline ({a['num_baseline_cases']} cases)",
          f"max {_fmt(a.get('baseline_max_um_no_tip_force'), '.3f')} um without tip force, "
          f"{_fmt(a['baseline_max_um'], '.1f')} um overall"),
         ("published C++ (tdcr-modeling)",
@@ -918,7 +649,8 @@ def print_report(r):
 def parse_args(argv):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="smoke run: fewer cases, reps, sizes")
-    p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="JSON output path")
+    p.add_argument("--out", type=Path, default=None,
+                   help="JSON output path (default benchmarks/results/bench_rod-<UTC>.json; quick: a temp dir)")
     p.add_argument("--seed", type=int, default=0, help="seed of the typical cases")
     p.add_argument("--cases", type=int, default=None, help="number of typical cases (40; quick 8)")
     p.add_argument("--reps", type=int, default=None, help="timed repeats per single case (3; quick 1)")
@@ -943,22 +675,22 @@ def main(argv=None) -> dict:
     quick = args.quick
     n_cases = args.cases or (8 if quick else 40)
     reps = args.reps or (1 if quick else 3)
-    # Quick: one batch size, so one vmapped compilation (each size is its own program, ~40 s
-    # each on 2 cores); the full run keeps every size.
+    # Quick: one batch size, so one vmapped compilation (each size is its own program);
+    # the full run keeps every size.
     sizes = args.batch_sizes or ([10] if quick else [1, 10, 100, 1000, 10000])
     n_grad = 2 if quick else n_cases
     n_fd = 0 if quick else 3
     n_ref = 2 if quick else None  # None: every converged case
-    log = lambda m: _log(m, args.quiet)  # noqa: E731
+    log = lambda m: C.log(m, args.quiet)  # noqa: E731
     wall0 = time.perf_counter()
 
     # The issue's cases are the first 40 of seed 0; quick mode uses the first few of them.
-    cases = make_cases(40 if n_cases <= 40 else n_cases, args.seed)[:n_cases]
-    hard = hard_case()
+    cases = C.make_cases(40 if n_cases <= 40 else n_cases, args.seed)[:n_cases]
+    hard = C.hard_case()
     robot = jc.presets.rao2021()
     result = {
         "benchmark": "bench_rod",
-        "machine": machine_info(),
+        "machine": C.machine_info(),
         "config": {
             "quick": quick,
             "robot": "jaxcontinuum.presets.rao2021()",
@@ -987,11 +719,11 @@ def main(argv=None) -> dict:
     # 2-3. Single solves.
     log("single solves (cold: the library's default guess, then the zero wrench)...")
     all_cases = cases + [hard]
-    single = bench_single(robot, all_cases, default_guesses(robot, all_cases), reps, log,
+    single = C.measure_single(robot, all_cases, C.default_guesses(robot, all_cases), reps, log,
                           "default guess (trace + compile + run)")
     per_case, hard_jax = single["per_case"][:-1], single["per_case"][-1]
     result["single"] = {**summarize_solves(per_case), "per_case": per_case}
-    zero = bench_single(robot, all_cases, zero_guesses(robot, all_cases), reps, log, "zero guess")
+    zero = C.measure_single(robot, all_cases, C.zero_guesses(robot, all_cases), reps, log, "zero guess")
     result["single_zero_guess"] = {
         **summarize_solves(zero["per_case"][:-1]),
         "hard_case": zero["per_case"][-1],
@@ -1005,7 +737,7 @@ def main(argv=None) -> dict:
         from jaxcontinuum._equilibrium import batch_solver
 
         log("single solves by Broyden's method (default guess)...")
-        broyden = bench_single(robot, all_cases, default_guesses(robot, all_cases), reps, log,
+        broyden = C.measure_single(robot, all_cases, C.default_guesses(robot, all_cases), reps, log,
                                "Broyden (trace + compile + run)", solver=batch_solver("broyden"))
         result["single_broyden"] = {
             **summarize_solves(broyden["per_case"][:-1]),
@@ -1029,7 +761,7 @@ def main(argv=None) -> dict:
 
     # 5. Batched.
     log("batched solves...")
-    pool = batch_pool(max(sizes), args.seed + 1)
+    pool = C.batch_pool(max(sizes), args.seed + 1)
     max_call_s = args.max_call_s or (60.0 if quick else 400.0)
     result["config"]["max_call_s"] = max_call_s
     result["config"]["max_vmap"] = args.max_vmap
@@ -1047,7 +779,7 @@ def main(argv=None) -> dict:
 
     # 6. Gradient.
     log("gradient w.r.t. all robot parameters...")
-    grad_info, grads = bench_gradient(robot, cases[:n_grad], reps, log)
+    grad_info, grads = C.measure_gradient(robot, cases[:n_grad], reps, log)
     if grad_info.get("ok"):
         grad_info["ratio_to_single_solve"] = grad_info["median_ms"] / float(
             np.median([c["time_ms"] for c in per_case[:n_grad]])
@@ -1071,7 +803,7 @@ def main(argv=None) -> dict:
             "num_cases": len(bl_cases),
             "num_success": int(sum(c["success"] for c in bl_cases)),
             "fraction_success": float(np.mean([c["success"] for c in bl_cases])),
-            **_stats_ms([c["time_ms"] / 1e3 for c in bl_cases]),
+            **C.stats_ms([c["time_ms"] / 1e3 for c in bl_cases]),
             "mean_nfev": float(np.mean([c["nfev"] for c in bl_cases])),
             "per_case": bl_cases,
         }
@@ -1185,10 +917,6 @@ def main(argv=None) -> dict:
         },
     }
     result["total_wall_s"] = time.perf_counter() - wall0
-    try:
-        result["machine"]["load_average_at_end"] = list(os.getloadavg())
-    except OSError:
-        result["machine"]["load_average_at_end"] = None
 
     # Drop the bulky solution vectors from the JSON, keep the tips.
     for c in result["baseline"].get("per_case", []):
@@ -1197,10 +925,9 @@ def main(argv=None) -> dict:
         hard_base.pop("base_strains", None)
 
     print_report(result)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(_jsonable(result), indent=1))
-    print(f"wrote {out} ({result['total_wall_s']:.0f} s)")
+    C.write_results("bench_rod", result, out=args.out, quick=quick, figures=figures(result),
+                    argv=sys.argv if argv is None else [sys.argv[0], *argv])
+    print(f"({result['total_wall_s']:.0f} s)")
     return result
 
 

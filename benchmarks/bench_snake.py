@@ -17,24 +17,19 @@ Measures, in one process (float64, default JAX device):
 
 Usage::
 
-    python benchmarks/bench_snake.py           # full (several minutes on 2 CPU cores)
+    python benchmarks/bench_snake.py           # full run
     python benchmarks/bench_snake.py --quick   # smoke run
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib.metadata
-import json
-import platform
 import sys
 import time
-from pathlib import Path
 
+import _common as C
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-DEFAULT_OUT = HERE / "results" / "bench_snake.json"
 SEED_HOURS = {"2 positions (N 1)": 30.0, "241 positions (N 2)": 50.0,
               "241 positions, buoyancy (N 3)": 90.0}
 
@@ -42,27 +37,23 @@ SEED_HOURS = {"2 positions (N 1)": 30.0, "241 positions (N 2)": 50.0,
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="smoke run (small DE budget)")
-    ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    ap.add_argument("--out", default=None, help="JSON output path (default benchmarks/results/; quick: a temp dir)")
     args = ap.parse_args(argv)
 
     import jax
 
     jax.config.update("jax_enable_x64", True)
     import jaxcontinuum as jc
-    from jaxcontinuum._trajectory import optimise_trajectory
     from jaxcontinuum.presets._snake import PAIRS
     from jaxcontinuum.vertebra import head_trajectory_3d, lateral_undulation, tip_xy, VertebraLoads
 
-    sys.path.insert(0, str(HERE))
-    import snake_scipy_baseline as sb
+    sb = C.baseline_module("snake_scipy_baseline")
 
     def optimise(robot, goals, tol=1e-6):
-        return optimise_trajectory(robot, goals, VertebraLoads, tip_xy, num_actuators=4,
+        return jc.optimise_trajectory(robot, goals, VertebraLoads, tip_xy, num_actuators=4,
                                    upper=2.5, pairs=PAIRS, tol=tol)
 
-    out = {"device": str(jax.devices()[0]), "platform": platform.platform(),
-           "versions": {k: importlib.metadata.version(k) for k in ("jax", "equinox", "scipy")},
-           "note": "timings taken on a shared 2-core CPU under load from other jobs"}
+    out = {"machine": C.machine_info()}
     two = lateral_undulation(0.05)
     air = jc.presets.snake("air")
     t0 = time.perf_counter()
@@ -124,9 +115,18 @@ def main(argv=None):
           f"{err_de * 1e3:.2f} mm; ours to that error: {t_eq:.3f} s "
           f"(ratio {t_de / t_eq:.0f}x); ours to 1 um: {t_fine:.3f} s")
     out["seed_hours"] = SEED_HOURS
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(out, indent=2))
-    print(f"wrote {args.out}")
+    figures = [C.figure("2 positions (N 1)", second, "s", baseline="seed's genetic algorithm (30 h)",
+                        ratio=3600 * SEED_HOURS["2 positions (N 1)"] / second)]
+    for (name, row), seed_key in zip(rows.items(), ("241 positions (N 2)", "241 positions, buoyancy (N 3)")):
+        figures.append(C.figure(f"241 positions, {name}", row["time_s"], "s",
+                                baseline=f"seed's genetic algorithm ({SEED_HOURS[seed_key]:.0f} h)",
+                                ratio=3600 * SEED_HOURS[seed_key] / row["time_s"],
+                                slowest=f"max error {row['max_error_m']} m"))
+    figures.append(C.figure("2 positions to differential evolution's error", t_eq, "s",
+                            baseline="SciPy differential_evolution", ratio=t_de / t_eq))
+    figures.append(C.figure("compile, trajectory optimiser", out["compile_s"], "s"))
+    C.write_results("bench_snake", out, out=args.out, quick=args.quick, figures=figures,
+                    argv=sys.argv if argv is None else [sys.argv[0], *argv])
     return out
 
 

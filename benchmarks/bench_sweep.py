@@ -19,8 +19,7 @@ probability 1/2, else uniform in [0, 5] N), no tip load. Without a tip load the 
 initial guess (the base wrench balancing the tendon pulls, exact by global equilibrium)
 already solves the equations: `solve` checks the guess and returns it without iterating
 (0 Newton steps), so the figure measures one residual evaluation and the outputs per
-sample. (Before that check, each solve ran one Newton iteration with its 6-tangent
-Jacobian.)
+sample.
 
 Usage::
 
@@ -31,19 +30,14 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
 import resource
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+import _common as C
 import numpy as np
-
-HERE = Path(__file__).resolve().parent
-DEFAULT_OUT = HERE / "results" / "bench_sweep.json"
 
 
 def _rss_mb() -> float:
@@ -61,7 +55,7 @@ def main(argv=None) -> dict:
     p.add_argument("--reference-n", type=int, default=10_240,
                    help="samples swept again with workers=1, for the ratio (0: skip)")
     p.add_argument("--quick", action="store_true", help="512 solves, 2 baseline cases")
-    p.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    p.add_argument("--out", default=None, help="JSON output path (default benchmarks/results/; quick: a temp dir)")
     args = p.parse_args(argv)
     if args.quick:
         args.n, args.baseline_cases, args.reference_n = 512, 2, 512
@@ -81,7 +75,8 @@ def main(argv=None) -> dict:
     chunk = args.chunk_size or jc.auto_chunk_size(robot, jax.tree_util.tree_map(lambda x: x[0], loads), len(devices))
     keep = lambda o: o.tip_position  # noqa: E731
 
-    load_start = os.getloadavg()
+    machine = C.machine_info()
+    load_start = machine["load_average_at_start"]
     rss_start = _rss_mb()
     first = jax.tree_util.tree_map(lambda x: x[:chunk], loads)
     t0 = time.perf_counter()
@@ -111,8 +106,7 @@ def main(argv=None) -> dict:
                      "same_tips": bool(np.array_equal(one["outputs"], res["outputs"]["outputs"][:m]))}
 
     # The SciPy baseline on the first few samples.
-    sys.path.insert(0, str(HERE))
-    import scipy_baseline as sb
+    sb = C.baseline_module("scipy_baseline")
 
     spec = sb.rao2021_spec()
     t0 = time.perf_counter()
@@ -121,10 +115,8 @@ def main(argv=None) -> dict:
     baseline_per_solve = (time.perf_counter() - t0) / args.baseline_cases
 
     report = {
-        "benchmark": "bench_sweep",
-        "machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
-                    "devices": [str(d) for d in devices], "jax": jax.__version__,
-                    "load_average_start": load_start, "load_average_end": os.getloadavg()},
+        "machine": machine,
+        "devices": [str(d) for d in devices],
         "n": n,
         "chunk_size": chunk,
         "workers": workers,
@@ -145,14 +137,23 @@ def main(argv=None) -> dict:
         f"{report['mean_iterations']:.2f} iterations/solve; compile {report['compile_s']:.1f} s; "
         f"peak RSS {rss_compiled:.0f} MB after compile, {rss_end:.0f} MB after the sweep; "
         f"SciPy baseline {1.0 / baseline_per_solve:.2f} solves/s -> ratio {report['ratio_vs_baseline']:.0f}x; "
-        f"load average {load_start[0]:.1f} at the start, {os.getloadavg()[0]:.1f} at the end"
+        f"load average {load_start[0]:.1f} at the start, {C.load_average()[0]:.1f} at the end"
     )
     if reference is not None:
         print(f"  the first {m} samples with workers=1: {reference['solves_per_s']:.0f} solves/s "
               f"(the sweep's rate is {n / wall / reference['solves_per_s']:.2f}x that); "
               f"same tips: {reference['same_tips']}")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report, indent=1) + "\n")
+    figures = [
+        C.figure(f"sweep, {n} solves, {workers} workers", n / wall, "solves/s", baseline="SciPy shooting baseline",
+                 ratio=report["ratio_vs_baseline"]),
+        C.figure("compile (first chunk)", report["compile_s"], "s"),
+        C.figure("peak RSS after the sweep", rss_end, "MB"),
+        C.figure("converged", report["converged_fraction"], "fraction"),
+    ]
+    if reference is not None:
+        figures.append(C.figure(f"the first {m} samples, one worker", reference["solves_per_s"], "solves/s"))
+    C.write_results("bench_sweep", report, out=args.out, quick=args.quick, figures=figures,
+                    argv=sys.argv if argv is None else [sys.argv[0], *argv])
     return report
 
 

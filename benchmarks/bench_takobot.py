@@ -18,11 +18,10 @@ distal / proximal as n - n // 2 / n // 2; n = 7 is the seed's 4 + 3):
    ratio baseline / jaxcontinuum, and the tip agreement of the two implementations;
 7. memory: the dense Jacobian's size (n^2 growth) and the compiled solve's temporaries.
 
-The dense LU of every Newton step runs in LAPACK through SciPy's OpenBLAS. With its
-default thread pool (one thread per core) on a machine whose cores are busy, one
-299 x 299 factorisation took 170 ms instead of 1.3 ms (measured at load average 8 on 2
-cores): set `OPENBLAS_NUM_THREADS=1` before Python starts on a shared or loaded
-machine. The setting, and the load average, are recorded with the results.
+The dense LU of every Newton step runs in LAPACK through SciPy's OpenBLAS, whose default
+thread pool (one thread per core) waits for busy cores: set `OPENBLAS_NUM_THREADS=1`
+before Python starts on a shared or loaded machine. The setting, and the load average,
+are recorded with the results.
 
 Usage::
 
@@ -34,17 +33,13 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import sys
 import time
-from pathlib import Path
 
+import _common as C
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-DEFAULT_OUT = HERE / "results" / "bench_takobot.json"
 REV = 2 * np.pi
 TARGETS_MS = {10: 2.0, 100: 50.0}  # issue 3: per solve
 IK_TASK_TARGET_S = 0.5  # issue 3: a 50-step IK task
@@ -57,7 +52,7 @@ def _median_ms(ts):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    ap.add_argument("--out", default=None, help="JSON output path (default benchmarks/results/; quick: a temp dir)")
     ap.add_argument("--sizes", type=int, nargs="+", default=None,
                     help="numbers of units to run (default: 7 10 20 50 100; --quick: 7 10)")
     args = ap.parse_args(argv)
@@ -69,11 +64,10 @@ def main(argv=None):
     import jax.numpy as jnp
 
     import jaxcontinuum as jc
-    from jaxcontinuum._ik import line_targets, resolved_rate_step, track_path
+    from jaxcontinuum import line_targets, resolved_rate_step, track_path
     from jaxcontinuum.presets import takobot
 
-    sys.path.insert(0, str(HERE))
-    import takobot_baseline as tb
+    tb = C.baseline_module("takobot_baseline")
 
     sizes = args.sizes or ([7, 10] if args.quick else [7, 10, 20, 50, 100])
     num_cases = 3 if args.quick else 10
@@ -115,15 +109,12 @@ def main(argv=None):
         return resolved_rate_step(model, sol, phi, dp, tip)
 
     blas_threads = os.environ.get("OPENBLAS_NUM_THREADS", "default (one per core)")
-    results = {"machine": {"platform": platform.platform(), "device": str(jax.devices()[0]),
-                           "jax": jax.__version__, "numpy": np.__version__,
-                           "cpu_count": os.cpu_count(), "openblas_threads": blas_threads,
-                           "load_average_start": os.getloadavg()},
+    results = {"machine": C.machine_info() | {"openblas_threads": blas_threads},
                "config": {"quick": args.quick, "sizes": sizes, "cases": num_cases,
                           "batch": batch, "case_range_rev": 2.0},
                "sizes": []}
     print(f"device {jax.devices()[0]}, jax {jax.__version__}, float64, OPENBLAS_NUM_THREADS "
-          f"{blas_threads}, load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+          f"{blas_threads}, load average {C.load_average()[0]:.1f} on {os.cpu_count()} cores")
     print(f"{'n':>4} {'unk':>4} {'compile s':>9} {'solve ms':>9} {'iters':>5} {'cont':>4} "
           f"{'fwd-mode ms':>11} {'batch ms/item':>13} "
           f"{'IK step ms':>10} {'baseline ms':>11} {'ratio':>7} {'tip diff m':>10}")
@@ -143,7 +134,7 @@ def main(argv=None):
         fwd_first = time.perf_counter() - t0
         times, cpu_times, sols, fwd_times, fwd_diff = [], [], [], [], 0.0
         for phi in phis:
-            for r in range(3):
+            for _ in range(3):
                 t0, c0 = time.perf_counter(), time.process_time()
                 s = jax.block_until_ready(solve(model, jnp.asarray(phi), guess))
                 times.append(time.perf_counter() - t0)
@@ -239,13 +230,25 @@ def main(argv=None):
             print(f"      50-step IK task: {row['ik_task_50_steps_s']:.3f} s (target {IK_TASK_TARGET_S} s), "
                   f"max error {row['ik_task_max_error_m'] * 1e6:.2f} um")
         if n in TARGETS_MS:
-            print(f"      target {TARGETS_MS[n]} ms per solve: wall {'met' if row['solve_median_ms'] <= TARGETS_MS[n] else 'NOT met'}, "
-                  f"CPU time {'met' if row['solve_median_cpu_ms'] <= TARGETS_MS[n] else 'NOT met'}")
+            wall_met = "met" if row["solve_median_ms"] <= TARGETS_MS[n] else "NOT met"
+            cpu_met = "met" if row["solve_median_cpu_ms"] <= TARGETS_MS[n] else "NOT met"
+            print(f"      target {TARGETS_MS[n]} ms per solve: wall {wall_met}, CPU time {cpu_met}")
     results["targets"] = {"solve_ms": TARGETS_MS, "ik_task_s": IK_TASK_TARGET_S}
-    results["machine"]["load_average_end"] = os.getloadavg()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=2))
-    print(f"wrote {args.out}")
+    figures = []
+    for row in results["sizes"]:
+        n = row["n"]
+        figures.append(C.figure(f"solve, n = {n}", row["solve_median_ms"], "ms",
+                                baseline="NumPy Newton with FD Jacobian" if "ratio_baseline_over_jax" in row else None,
+                                ratio=row.get("ratio_baseline_over_jax")))
+        figures.append(C.figure(f"solve against the forward-mode default path, n = {n}",
+                                row["forward_mode_solve_median_ms"], "ms",
+                                baseline="this run's solve (ratio: its speed-up)",
+                                ratio=row["speedup_over_forward_mode"]))
+        if "ik_task_50_steps_s" in row:
+            figures.append(C.figure(f"50-step IK task, n = {n}", row["ik_task_50_steps_s"], "s",
+                                    slowest=f"max error {row['ik_task_max_error_m']:.1e} m"))
+    C.write_results("bench_takobot", results, out=args.out, quick=args.quick, figures=figures,
+                    argv=sys.argv if argv is None else [sys.argv[0], *argv])
     return results
 
 

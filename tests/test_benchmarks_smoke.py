@@ -1,5 +1,6 @@
 """Smoke runs of every benchmark's `--quick` path (`benchmarks/bench_*.py`), each in its
-own process, checking the JSON it writes.
+own process, checking the JSON it writes (to a temporary directory: `--out`) and the
+record's common keys (`benchmarks/_common.py`).
 
 Slow: each compiles its model's solves (single, batched, gradient, IK or calibration
 programs), minutes on two CPU cores. The runs start together when the first test of this
@@ -78,7 +79,15 @@ class _Results:
         assert proc.returncode == 0, (
             f"bench_{name} failed after {seconds:.0f} s:\n{proc.stdout[-3000:]}\n{proc.stderr[-6000:]}"
         )
-        return json.loads(out.read_text()), proc.stdout
+        data = json.loads(out.read_text())
+        # The record's schema, the same for every benchmark (benchmarks/_common.py).
+        assert data["benchmark"] == f"bench_{name}" and data["quick"] is True
+        assert {"date", "command", "machine", "versions", "figures"} <= set(data)
+        assert {"cpu_model", "cpu_count", "memory_bytes"} <= set(data["machine"])
+        assert {"python", "jaxcontinuum", "git_commit"} <= set(data["versions"])
+        for figure in data["figures"]:
+            assert {"name", "value", "unit", "baseline", "ratio", "slowest"} == set(figure)
+        return data, proc.stdout
 
 
 EXPECTED_KEYS = {
@@ -106,10 +115,10 @@ def test_bench_rod_quick(bench_runs):
 
     assert EXPECTED_KEYS <= set(data)
     machine = data["machine"]
-    for key in ("platform", "cpu_count", "versions", "jax_device", "x64"):
+    for key in ("platform", "cpu_count", "jax_device", "x64"):
         assert key in machine
     for pkg in ("jax", "jaxlib", "equinox", "diffrax", "optimistix", "numpy", "scipy"):
-        assert pkg in machine["versions"]
+        assert pkg in data["versions"]
     assert machine["x64"] is True
 
     # Every quick-run case converged: single (cold and warm), hard case, batched.
@@ -256,34 +265,35 @@ def test_bench_sweep_quick(bench_runs):
 
 @pytest.mark.slow
 def test_bench_integration_quick(bench_runs):
-    """This release's integration loop against the last release's (loaded from git):
-    the same tips and gradients, every part timed. Needs the repository's history."""
-    rev = "571b37b"  # bench_integration.py's default
-    known = subprocess.run(["git", "-C", str(BENCHMARKS.parent), "cat-file", "-e", f"{rev}^{{commit}}"], capture_output=True)
-    if known.returncode != 0:
-        pytest.skip(f"revision {rev} is not in this clone (shallow?): nothing to compare with")
+    """The implicit interface derivative against the iterated one, every part timed, and
+    the tips and gradients against the committed reference of an earlier commit
+    (benchmarks/results/reference/bench_integration.json): the same."""
     r, stdout = bench_runs.json("integration")
     assert r["config"]["quick"] is True
+    assert r["reference"]["commit"] is not None
     assert r["max_tip_difference_m"] < 1e-12
     assert r["max_relative_difference_gradients"] < 1e-10
+    # The two interface derivatives: the same tips, the same gradients to rounding.
+    assert r["max_tip_difference_iterations_m"] < 1e-12
+    assert r["max_relative_difference_gradients_iterations"] < 1e-8
     for key in ("solve", "gradient", "forward_mode_J_and_P", "reverse_pass"):
         for kind in ("exact_guess", "iterated"):
             entry = r["ms"][f"{key}/{kind}"]
-            assert entry["this_median"] > 0 and entry["previous_median"] > 0
-    assert "previous" in stdout and "largest relative difference" in stdout
+            assert entry["this_median"] > 0 and entry["iterations_median"] > 0
+    assert "iterations" in stdout and "largest relative difference" in stdout
 
 
 @pytest.mark.slow
 def test_bench_resolve_quick(bench_runs):
     """solve_batch on 256 mixed rao2021 cases as it is, without the re-solve from the
     tendon-only shape, with its re-solves vmapped 4 at a time instead of one at a time,
-    with direct-pass blocks of an eighth of the chunk, with each chunk's re-solves on
-    its own thread, and with release 15's direct pass (loaded from git): all converge
-    every case, to the same tips."""
+    with direct-pass blocks of an eighth of the chunk and with each chunk's re-solves on
+    its own thread: all converge every case, to the same tips, which are those of the
+    committed reference of an earlier commit (benchmarks/results/reference/bench_resolve.json)."""
     r, stdout = bench_runs.json("resolve")
     assert r["n"] == 256 and r["quick"] is True
     assert set(r["calls"]) == {"default", "without_start", "vmapped_resolves", "eighth_blocks",
-                               "unshared_resolves", "previous_direct_pass"}
+                               "unshared_resolves"}
     for calls in r["calls"].values():
         assert calls[0]["fraction_converged"] == 1.0
     # Broyden's and Newton's stopping points differ within the 1e-9 residual tolerance
@@ -298,9 +308,10 @@ def test_bench_resolve_quick(bench_runs):
     assert r["calls"]["eighth_blocks"][0]["max_tip_difference_m"] < 1e-9
     # Shared or not, each failure's re-solves are the same solves.
     assert r["calls"]["unshared_resolves"][0]["max_tip_difference_m"] == 0.0
-    # The same Broyden steps from residuals that the joint and the plain evaluation give
-    # equal to rounding (tips 1.8e-11 m apart on 1000 cases, 0.0 on 256).
-    assert r["calls"]["previous_direct_pass"][0]["max_tip_difference_m"] < 1e-9
+    # The default against the earlier commit's tips of the same 256 cases.
+    ref = r["reference"]
+    assert ref["commit"] is not None and ref["num_cases"] == 256
+    assert ref["num_converged_differently"] == 0 and ref["max_tip_difference_m"] < 1e-9
     assert all(x > 0 for x in r["ratio"].values()) and "solves/s" in stdout
 
 
