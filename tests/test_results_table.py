@@ -57,3 +57,17 @@ def test_no_runs(tmp_path):
     out = tmp_path / "RESULTS.md"
     results_table.main(["--results", str(tmp_path), "--out", str(out)])
     assert "No runs are recorded yet." in out.read_text()
+
+
+def test_where_runs_write(tmp_path):
+    """A full run writes into the record, a quick one elsewhere unless `--out` says so."""
+    import datetime
+
+    import _common
+
+    now = datetime.datetime(2026, 5, 1, 12, 30, 5, tzinfo=datetime.timezone.utc)
+    full = _common.output_path("bench_rod", None, quick=False, now=now)
+    assert full == _common.RESULTS_DIR / "bench_rod-20260501T123005Z.json"
+    quick = _common.output_path("bench_rod", None, quick=True, now=now)
+    assert _common.RESULTS_DIR not in quick.parents and quick.name == full.name
+    assert _common.output_path("bench_rod", tmp_path / "x.json", quick=True) == tmp_path / "x.json"
