@@ -88,7 +88,7 @@ def main(argv=None):
 
     jax.config.update("jax_enable_x64", True)
     import jaxcontinuum as jc
-    from jaxcontinuum import _sweep
+    from jaxcontinuum import _batch, _scheduling
 
     robot = jc.presets.rao2021()
     if args.weighted:
@@ -103,23 +103,25 @@ def main(argv=None):
         return None
     # bench_rod.py's pool for its solve_batch rows (seed 0 + 1) by default.
     loads = C.stack_loads(C.batch_pool(args.n, args.seed))
-    # What each variant swaps into `_sweep`. A variant with other direct-pass blocks has a
+    # What each variant swaps into `_batch` (and `_scheduling`). A variant with other direct-pass blocks has a
     # `filter_jit` of its own function, so that its chunks are traced with its block
     # width (`filter_jit` shares its cache between wrappers of one function object).
-    names = ("has_continuation_start", "_cpu_only", "iter_solve", "_direct_block_size", "_solve_chunk_jit",
-             "_TailShare")
-    saved = {k: getattr(_sweep, k) for k in names}
+    names = ("supplies", "_cpu_only", "iter_solve", "_direct_block_size", "_solve_chunk_jit", "_TailShare")
+    home = {k: _scheduling if k == "_TailShare" else _batch for k in names}
+    saved = {k: getattr(home[k], k) for k in names}
     variants = {"default": {}}
     if "start" in args.without:
-        variants["without_start"] = {"has_continuation_start": lambda model: False}
+        variants["without_start"] = {
+            "supplies": lambda model, hook: hook != "continuation_start" and saved["supplies"](model, hook)
+        }
     if "one" in args.without:
         variants["vmapped_resolves"] = {"_cpu_only": lambda place: False}
     if "tail" in args.without:
-        variants["one_everywhere"] = {"iter_solve": functools.partial(saved["iter_solve"], _tail=True)}
+        variants["one_everywhere"] = {"iter_solve": functools.partial(saved["iter_solve"], tail=True)}
     if "wide" in args.without:
         variants["eighth_blocks"] = {
             "_direct_block_size": lambda size: max(8, min(size, size // 8)),
-            "_solve_chunk_jit": eqx.filter_jit(lambda *a: _sweep._solve_chunk_impl(*a)),
+            "_solve_chunk_jit": eqx.filter_jit(lambda *a: _batch._solve_chunk_impl(*a)),
         }
     if "share" in args.without:
         variants["unshared_resolves"] = {"_TailShare": lambda num_chunks: None}
@@ -128,13 +130,13 @@ def main(argv=None):
 
     def use(name):
         for k in names:
-            setattr(_sweep, k, variants[name].get(k, saved[k]))
+            setattr(home[k], k, variants[name].get(k, saved[k]))
 
     try:
         for name in variants:
             use(name)
             # Its first call compiles its own programs (not waiting on another's).
-            _sweep._COMPILED.clear()
+            _scheduling._COMPILED.clear()
             t0 = time.perf_counter()
             jc.solve_batch(robot, loads, workers=args.workers)
             result[f"first_call_s_{name}"] = time.perf_counter() - t0
@@ -165,7 +167,7 @@ def main(argv=None):
                          if "max_tip_difference_m" in row else ""), flush=True)
     finally:
         for k in names:
-            setattr(_sweep, k, saved[k])
+            setattr(home[k], k, saved[k])
     med = {k: float(np.median([r["solves_per_s"] for r in v])) for k, v in result["calls"].items()}
     result["median_solves_per_s"] = med
     # How much faster the default is than each variant without one of its choices.

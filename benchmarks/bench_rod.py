@@ -331,14 +331,14 @@ def bench_without_start_resolve(robot, pool, rows, log):
     shape, hidden from `solve_batch`), so that the direct pass's failures go straight to
     the load continuation from the unloaded robot, as before that re-solve existed: the
     ratio of the two."""
-    from jaxcontinuum import _sweep
+    from jaxcontinuum import _batch
 
-    hook = _sweep.has_continuation_start
-    _sweep.has_continuation_start = lambda model: False
+    supplies = _batch.supplies
+    _batch.supplies = lambda model, hook: hook != "continuation_start" and supplies(model, hook)
     try:
         ref, dt, sol = _largest_batch_again(robot, pool, rows)
     finally:
-        _sweep.has_continuation_start = hook
+        _batch.supplies = supplies
     size, workers = ref["batch_size"], ref["workers"]
     row = {
         "batch_size": size,
@@ -734,7 +734,7 @@ def main(argv=None) -> dict:
     if quick:
         result["single_broyden"] = {"skipped": "quick mode (one more compilation)"}
     else:
-        from jaxcontinuum._equilibrium import batch_solver
+        from jaxcontinuum._solve import batch_solver
 
         log("single solves by Broyden's method (default guess)...")
         broyden = C.measure_single(robot, all_cases, C.default_guesses(robot, all_cases), reps, log,

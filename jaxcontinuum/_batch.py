@@ -38,10 +38,11 @@ from jaxtyping import PyTree
 
 from . import _scheduling
 from ._model import AbstractEquilibriumModel, supplies
+from ._scheduling import _check_workers, _compile_once, _extend, _program_key, in_order
 from ._solution import _inf_norm, default_tol, RESULTS, Solution
 from ._solve import batch_solver, solve
 from ._solver.newton import _attempt, default_solver
-from ._scheduling import _check_workers, _compile_once, _extend, _program_key, in_order
+
 
 def _solve_one_impl(model, phi, warm, max_steps, max_continuation_steps, kind="auto",
                     from_start=False):

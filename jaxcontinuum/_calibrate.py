@@ -58,10 +58,10 @@ import jax.tree_util as jtu
 import numpy as np
 from jaxtyping import Array, Float
 
+from ._jacobian import equilibrium_jacobian
 from ._lie import cosc_sq, hat, sinc_sq
 from ._model import AbstractEquilibriumModel
 from ._solve import batch_solver, solve
-from ._jacobian import equilibrium_jacobian
 from ._solver.levenberg_marquardt import (
     lm_accept,
     lm_damping,
@@ -414,7 +414,7 @@ def predict_chunked(system, plist, keep, z, phi, chunk, steps, retries: int = 2,
         preds, oks, vals = [], [], []
         for a in range(0, index.size, chunk):
             idx = index[np.arange(a, a + chunk) % index.size]
-            part = jtu.tree_map(lambda x: jnp.asarray(x)[idx], phi)
+            part = jtu.tree_map(lambda x, idx=idx: jnp.asarray(x)[idx], phi)
             _, pred, val, ok = _residuals(
                 system, plist, keep, jnp.asarray(z), part, jnp.asarray(guess_all[idx]),
                 np.zeros((chunk, 3)), np.ones(chunk), steps,

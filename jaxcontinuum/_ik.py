@@ -26,10 +26,10 @@ import jax.lax as lax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, PyTree
 
+from ._jacobian import actuation_jacobian
 from ._model import AbstractEquilibriumModel
 from ._solution import Solution
 from ._solve import solve
-from ._jacobian import actuation_jacobian
 
 
 def _pinv(J, damping):

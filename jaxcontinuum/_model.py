@@ -17,7 +17,6 @@ import jax
 import jax.tree_util as jtu
 from jaxtyping import Array, Float, PyTree
 
-
 # The optional hooks, in the order of the class docstring.
 HOOKS = (
     "homotopy",

@@ -22,7 +22,6 @@ import jax
 import jax.tree_util as jtu
 import numpy as np
 
-
 # ---- the runner ------------------------------------------------------------------------
 
 

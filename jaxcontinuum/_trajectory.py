@@ -34,9 +34,9 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int, PyTree
 
 from . import _scheduling
+from ._jacobian import equilibrium_jacobian
 from ._model import AbstractEquilibriumModel
 from ._solve import solve
-from ._jacobian import equilibrium_jacobian
 from ._solver.levenberg_marquardt import levenberg_marquardt, marquardt_shifted
 
 

@@ -31,12 +31,12 @@ import inspect
 import json
 import math
 import re
-import tomllib
 from pathlib import Path
 
 import equinox as eqx
 import jax
 import numpy as np
+import tomllib
 
 FORMAT = "jaxcontinuum-robot"
 VERSION = 1

@@ -4,12 +4,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import central_difference
 
 from jaxcontinuum import arc
 from jaxcontinuum._lie import cosc_sq, sinc3_sq, sinc_sq
 from jaxcontinuum.arc._cc import arc_components, tip_position_components
-
-from helpers import central_difference
 
 L = 0.05
 

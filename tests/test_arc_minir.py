@@ -6,13 +6,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import central_difference
 
 import jaxcontinuum as jc
 from jaxcontinuum import arc
 from jaxcontinuum.cli._adapters._arc import MINIR2
 from jaxcontinuum.presets._minir2 import max_displacement, minir2
-
-from helpers import central_difference
 
 MODEL = minir2()
 ARC_MODEL = minir2(kinematics="arc")

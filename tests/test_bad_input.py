@@ -4,10 +4,10 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import loads, rao, STEEL
 
 import jaxcontinuum as jc
 from jaxcontinuum.rod import FlexibleSegment, RigidSegment, straight, TendonRobot
-from helpers import loads, rao, STEEL
 
 
 def test_negative_tension_raises():

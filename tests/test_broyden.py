@@ -11,12 +11,11 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 import pytest
+from helpers import Springs
+from test_equilibrium_hook import _jacobian, _residual, HARDENING, HOOKED, LARGE, N, PLAIN, SMALL, STIFFNESS
 
 import jaxcontinuum as jc
 from jaxcontinuum._solve import batch_solver
-
-from helpers import Springs
-from test_equilibrium_hook import _jacobian, _residual, HARDENING, HOOKED, LARGE, N, PLAIN, SMALL, STIFFNESS
 
 TOL = 1e-9
 NEWTON = optx.Newton(rtol=0.1 * TOL, atol=0.1 * TOL)

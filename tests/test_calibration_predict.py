@@ -11,11 +11,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import springs_root
 
 import jaxcontinuum as jc
 from jaxcontinuum._calibrate import _make_params, predict_chunked
-
-from helpers import springs_root
 
 
 class GuessedSprings(jc.AbstractEquilibriumModel):

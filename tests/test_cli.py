@@ -11,7 +11,6 @@ from pathlib import Path
 
 import jax
 
-
 # Before jaxcontinuum makes any array (tests/conftest.py does too; twice is harmless,
 # and the module stays correct on its own).
 jax.config.update("jax_enable_x64", True)
@@ -20,10 +19,8 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 import jaxcontinuum as jc  # noqa: E402
-from jaxcontinuum import _sweep  # noqa: E402
 from jaxcontinuum.cli import main  # noqa: E402
 from jaxcontinuum.cli._adapters import ADAPTERS  # noqa: E402
-
 
 ROBOT = "rao2021"
 
@@ -204,7 +201,7 @@ def test_workspace(tmp_path, robot, capsys):
         assert data["tip_positions"].shape == (8, 3)
         assert data["actuations"].shape == (8, robot.num_tendons)
         assert data["converged"].shape == (8,) and data["converged"].dtype == bool
-        np.testing.assert_array_equal(data["actuations"], _sweep.sample_tensions(robot, 8, 3))
+        np.testing.assert_array_equal(data["actuations"], jc.sample_tensions(robot, 8, 3))
         assert data["converged"].all()
         tips = data["tip_positions"]
     # Inextensible-ish robot of 0.4 m: every tip within its length of the base.
@@ -215,10 +212,10 @@ def test_workspace(tmp_path, robot, capsys):
 
 
 def test_sample_tensions(robot):
-    a = _sweep.sample_tensions(robot, 4000, seed=1)
+    a = jc.sample_tensions(robot, 4000, seed=1)
     assert a.shape == (4000, robot.num_tendons)
-    np.testing.assert_array_equal(a, _sweep.sample_tensions(robot, 4000, seed=1))
-    assert not np.array_equal(a, _sweep.sample_tensions(robot, 4000, seed=2))
+    np.testing.assert_array_equal(a, jc.sample_tensions(robot, 4000, seed=1))
+    assert not np.array_equal(a, jc.sample_tensions(robot, 4000, seed=2))
     assert np.all(a >= 0) and np.all(a <= np.asarray(robot.max_tension))
     slack = np.mean(a == 0, axis=0)
     assert np.all((slack > 0.45) & (slack < 0.55))
@@ -230,7 +227,7 @@ def test_solve_batch_chunks_pad_and_keep_order(robot):
     cases = [GOOD_CASES[k] for k in order]
     loads = jax.tree_util.tree_map(lambda *x: np.stack(x), *(_loads(c) for c in cases))
     calls = []
-    sol = _sweep.solve_batch(robot, loads, chunk_size=8, workers=2, progress=lambda d, t: calls.append((d, t)))
+    sol = jc.solve_batch(robot, loads, chunk_size=8, workers=2, progress=lambda d, t: calls.append((d, t)))
     assert calls == [(8, 11), (11, 11)]
     tips = sol.outputs.tip_position
     assert tips.shape == (11, 3) and np.asarray(sol.converged).all()
@@ -238,25 +235,25 @@ def test_solve_batch_chunks_pad_and_keep_order(robot):
         np.testing.assert_array_equal(tips[i], tips[order.index(k)])
     # The two chunks ran at once in two threads; one at a time (the default) they give
     # the same solutions, bit for bit.
-    one = _sweep.solve_batch(robot, loads, chunk_size=8)
+    one = jc.solve_batch(robot, loads, chunk_size=8)
     np.testing.assert_array_equal(one.outputs.tip_position, tips)
     np.testing.assert_array_equal(one.num_steps, sol.num_steps)
 
 
 def test_compiled_chunk_size():
-    assert _sweep.compiled_chunk_size(3, 1024) == 8
-    assert _sweep.compiled_chunk_size(8, 1024) == 8
-    assert _sweep.compiled_chunk_size(9, 1024) == 16
-    assert _sweep.compiled_chunk_size(1000, 1024) == 1024
-    assert _sweep.compiled_chunk_size(5000, 128) == 128
-    assert _sweep.compiled_chunk_size(3, 2) == 2
+    assert jc.compiled_chunk_size(3, 1024) == 8
+    assert jc.compiled_chunk_size(8, 1024) == 8
+    assert jc.compiled_chunk_size(9, 1024) == 16
+    assert jc.compiled_chunk_size(1000, 1024) == 1024
+    assert jc.compiled_chunk_size(5000, 128) == 128
+    assert jc.compiled_chunk_size(3, 2) == 2
     # With workers, a batch of at most `workers` chunks is split over them.
-    assert _sweep.compiled_chunk_size(256, 256, 2) == 128
-    assert _sweep.compiled_chunk_size(200, 256, 2) == 128
-    assert _sweep.compiled_chunk_size(257, 256, 2) == 256
-    assert _sweep.compiled_chunk_size(1000, 256, 2) == 256
-    assert _sweep.compiled_chunk_size(11, 8, 2) == 8
-    assert _sweep.compiled_chunk_size(12, 1024, 3) == 8  # never below 8
+    assert jc.compiled_chunk_size(256, 256, 2) == 128
+    assert jc.compiled_chunk_size(200, 256, 2) == 128
+    assert jc.compiled_chunk_size(257, 256, 2) == 256
+    assert jc.compiled_chunk_size(1000, 256, 2) == 256
+    assert jc.compiled_chunk_size(11, 8, 2) == 8
+    assert jc.compiled_chunk_size(12, 1024, 3) == 8  # never below 8
 
 
 # ---- presets, help, console script ---------------------------------------------------

@@ -3,7 +3,6 @@ trajectory optimiser through the equilibrium)."""
 
 import json
 
-import jax
 import numpy as np
 import pytest
 

@@ -5,6 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import central_difference
 from scipy.integrate import solve_ivp
 
 from jaxcontinuum.presets._dong2025 import (
@@ -14,8 +15,6 @@ from jaxcontinuum.presets._dong2025 import (
     STATIC_FRICTION,
 )
 from jaxcontinuum.rod import GuideTubes
-
-from helpers import central_difference
 
 TUBES = dong2025_tubes()
 PHI = np.deg2rad(BEND_ANGLES_DEG)

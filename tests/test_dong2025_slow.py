@@ -9,16 +9,14 @@ solves of the module share one compilation."""
 import sys
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import BENCHMARKS, central_difference
 
 import jaxcontinuum as jc
 from jaxcontinuum.presets._dong2025 import dong2025
 from jaxcontinuum.rod import ShaftLoads
-
-from helpers import BENCHMARKS, central_difference
 
 CASES = [
     ((0.0,) * 6, 0.0, 0.0),

@@ -6,10 +6,9 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 import pytest
+from helpers import central_difference
 
 from jaxcontinuum.presets._dong2025 import dong2025_wrist
-
-from helpers import central_difference
 
 W = dong2025_wrist()
 A0, A1, A2 = 13.63e-3, 14.7e-3, 7.36e-3

@@ -20,12 +20,11 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 import pytest
+from helpers import central_difference
 from jaxtyping import Array, Float
 
 import jaxcontinuum as jc
 from jaxcontinuum import residual_jacobians, supplies
-
-from helpers import central_difference
 
 N = 5
 STIFFNESS = jnp.array([3.0, 2.0, 1.5, 1.0, 0.5])

@@ -9,11 +9,10 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import Springs, springs_root
 
 import jaxcontinuum as jc
 from jaxcontinuum.cli import _cache as _export_cache
-
-from helpers import Springs, springs_root
 
 MODEL = Springs(jnp.asarray(2.0))
 FORCES = np.linspace(-5.0, 40.0, 12 * 2).reshape(12, 2)

@@ -4,9 +4,9 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from helpers import central_difference, loads, rao, single_rod
 
 import jaxcontinuum as jc
-from helpers import central_difference, loads, rao, single_rod
 
 T0 = np.array([2.0, 0.1, 0.5, 0.2, 1.0, 0.3])  # all > 0: central differences stay feasible
 F0 = np.array([0.02, -0.01, 0.0])

@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import Springs, central_difference
+from helpers import central_difference, Springs
 
 import jaxcontinuum as jc
 from jaxcontinuum._jacobian import equilibrium_jacobian

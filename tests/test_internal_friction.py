@@ -27,7 +27,7 @@ from jaxcontinuum.rod import (
     straight,
     TendonRobot,
 )
-from jaxcontinuum.rod._integrate import _WRAP_SMOOTHING, _bend_angle
+from jaxcontinuum.rod._integrate import _bend_angle, _WRAP_SMOOTHING
 
 E, RADIUS, R_T = 60e9, 0.5e-3, 5e-3
 ANGLES = [np.pi / 2, np.pi / 2 + 0.3, -np.pi / 2]  # tendon 2 opposes tendon 0

@@ -14,11 +14,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import loads, single_rod, springs_root
 
 import jaxcontinuum as jc
 from jaxcontinuum import supplies
-
-from helpers import loads, single_rod, springs_root
 
 CALLS = {"joint": 0}
 

@@ -7,12 +7,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import Springs
 
 import jaxcontinuum as jc
 from jaxcontinuum._model import HOOKS
-
-from helpers import Springs
-
 
 MODEL = Springs(k=jnp.asarray(2.0))
 V = jnp.array([0.3, -0.7])

@@ -6,9 +6,9 @@ import sys
 
 import numpy as np
 import pytest
+from helpers import loads, rao
 
 import jaxcontinuum as jc
-from helpers import loads, rao
 
 CASES = [[4.0, 0, 0, 0, 2, 0], [0.0, 3.0, 0.0, 0.0, 1.0, 4.0], [5.0, 5.0, 0.0, 5.0, 0.0, 0.0]]
 

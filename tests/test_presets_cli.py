@@ -7,7 +7,6 @@ import json
 import numpy as np
 import pytest
 
-import jaxcontinuum as jc
 from jaxcontinuum.cli import main
 from jaxcontinuum.cli._adapters import ADAPTERS
 

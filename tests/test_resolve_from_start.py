@@ -12,9 +12,9 @@ re-solve that ends with no continuation step was the one from the hook's start.
 
 import jax
 import numpy as np
+from helpers import global_imbalance
 
 import jaxcontinuum as jc
-from helpers import global_imbalance
 
 TENSIONS = np.array([
     [0.0, 1.0846735794587263, 4.472019137005291, 0.0, 0.0, 0.0],

@@ -16,10 +16,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from test_equilibrium_hook import LARGE, PLAIN, SMALL
 
 import jaxcontinuum as jc
 from jaxcontinuum import _batch, _scheduling
-from test_equilibrium_hook import LARGE, PLAIN, SMALL
 
 
 class MarkedChain(type(PLAIN)):

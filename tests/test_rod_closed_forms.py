@@ -3,15 +3,15 @@
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
-import jaxcontinuum as jc
 from _closed_forms import (
     elastica_tip_force,
     euler_bernoulli_tip_force,
     tendon_arc,
     tip_moment_arc,
 )
-from helpers import loads, single_rod, STEEL, disk_rod
+from helpers import disk_rod, loads, single_rod, STEEL
+
+import jaxcontinuum as jc
 
 L, E, G, R = STEEL["length"], STEEL["youngs_modulus"], STEEL["shear_modulus"], STEEL["outer_radius"]
 EI = E * np.pi * R**4 / 4

@@ -10,10 +10,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _closed_forms import tendon_arc
+from helpers import hybrid_robot, loads, single_rod, STEEL
 
 import jaxcontinuum as jc
-from _closed_forms import tendon_arc
-from helpers import STEEL, hybrid_robot, loads, single_rod
 
 TAU = 2.0  # N: a bend of 0.2 rad over the segment
 

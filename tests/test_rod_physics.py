@@ -4,10 +4,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import global_imbalance, hybrid_robot, loads, rao, rao_rw_convention, scipy_baseline
 
 import jaxcontinuum as jc
 from jaxcontinuum.rod import FlexibleSegment
-from helpers import global_imbalance, hybrid_robot, loads, rao, rao_rw_convention, scipy_baseline
 
 
 def _hybrid_point_loads(robot, sol):

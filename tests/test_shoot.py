@@ -2,10 +2,9 @@
 
 import jax.numpy as jnp
 import numpy as np
+from helpers import hybrid_robot, loads, single_rod
 
 import jaxcontinuum as jc
-
-from helpers import hybrid_robot, loads, single_rod
 
 
 def test_shoot_is_the_models_residual_and_outputs():

@@ -9,11 +9,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.optimize
+from helpers import central_difference
 
 import jaxcontinuum as jc
 from jaxcontinuum.vertebra import arc_jacobians, arc_transform, VertebraLoads, VertebraRobot
-
-from helpers import central_difference
 
 
 @functools.cache

@@ -6,11 +6,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
-import jaxcontinuum as jc
-
 from helpers import Springs, springs_root
 
+import jaxcontinuum as jc
 
 MODEL = Springs(jnp.asarray(2.0))
 
@@ -68,8 +66,8 @@ def test_direct_pass_of_a_batch_iterates_only_where_the_guess_fails(model):
     unchanged. With the `residual_and_outputs` hook the outputs of the solved ones come
     from the first evaluation and the others' from their solutions (or, failed, the
     unloaded state `solve` returns), which the outputs at the values check."""
-    from jaxcontinuum._solve import batch_solver
     from jaxcontinuum._batch import _direct_block_size, _solve_chunk_jit, DIRECT_STEPS
+    from jaxcontinuum._solve import batch_solver
 
     rng = np.random.default_rng(0)
     f = rng.uniform(-20.0, 20.0, (16, 2))

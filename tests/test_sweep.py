@@ -12,11 +12,9 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
-import jaxcontinuum as jc
-
 from helpers import Springs, springs_root
 
+import jaxcontinuum as jc
 
 MODEL = Springs(jnp.asarray(2.0))
 FORCES = np.linspace(-5.0, 40.0, 50 * 2).reshape(50, 2)

@@ -4,11 +4,11 @@ and the shared resolved-rate inverse kinematics (`jaxcontinuum._ik`) on it."""
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _takobot import k_nz_squared, REV, SLIDING, solve, tip_pose, tip_position, wire_tension_spread
+from helpers import central_difference
 
 import jaxcontinuum as jc
 from jaxcontinuum._ik import line_targets, resolved_rate_step, track_path
-from helpers import central_difference
-from _takobot import k_nz_squared, REV, SLIDING, solve, tip_pose, tip_position, wire_tension_spread
 
 # A bent pose, away from the straight robot (where d tip_z / d phi = 0).
 PHI = jnp.array([2.0 * REV, 1.0 * REV, 0.5 * REV, -0.5 * REV])

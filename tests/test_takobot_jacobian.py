@@ -9,10 +9,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _takobot import BOUNDARY, FIXED, REV, SLIDING, TWIST
 
 import jaxcontinuum as jc
 from jaxcontinuum.presets import takobot
-from _takobot import BOUNDARY, FIXED, REV, SLIDING, TWIST
 
 # Each structure compiles forward mode and the hook anew (~5 s idle, ~15 s loaded):
 # two structures in the fast stage cover every term; the other three are slow.

@@ -8,18 +8,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _takobot import BOUNDARY, FIXED, REV, SLIDING, solve, TWIST
 
 import jaxcontinuum as jc
 from jaxcontinuum.lumped import (
     stability,
-    status_message,
     STATUS_DISC_PAST_ROD_END,
+    status_message,
     STATUS_SPRING_SOLID,
     STATUS_WIRE_SLACK,
-    TakoBot,
 )
 from jaxcontinuum.presets import takobot
-from _takobot import BOUNDARY, FIXED, REV, SLIDING, solve, TWIST
 
 MODELS = {"sliding": SLIDING, "fixed": FIXED, "twist": TWIST, "boundary": BOUNDARY}
 

@@ -4,11 +4,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _takobot import REV, SLIDING, solve
 
-import jaxcontinuum as jc
 from jaxcontinuum.cli._adapters import ADAPTERS as PRESETS
 from jaxcontinuum.presets import takobot
-from _takobot import REV, SLIDING, solve
 
 
 def test_seed_numbers_in_si():

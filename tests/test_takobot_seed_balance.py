@@ -12,12 +12,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _takobot import REV, solve, tip_position
 
 import jaxcontinuum as jc
 from jaxcontinuum.lumped import stability, TakoBot
 from jaxcontinuum.lumped._takobot import WIRE_ANGLES
 from jaxcontinuum.presets import takobot
-from _takobot import REV, solve, tip_position
 
 G = 9.80665
 

@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import loads, Springs, STEEL
 
 import jaxcontinuum as jc
 from jaxcontinuum.rod import CustomRouting, FlexibleSegment, HelicalRouting, straight, TendonRobot
@@ -19,8 +20,6 @@ from jaxcontinuum.rod._vector_field import (
     rod_derivatives,
     rod_derivatives_components,
 )
-
-from helpers import loads, Springs, STEEL
 
 
 def _wavy(s, p):

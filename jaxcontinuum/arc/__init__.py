@@ -15,9 +15,9 @@ from ._inverse import (
     cc_tendon_displacements as cc_tendon_displacements,
     CCKinematics as CCKinematics,
     default_starts as default_starts,
-    MinirKinematics as MinirKinematics,
     IKSolution as IKSolution,
     minir_inverse_kinematics as minir_inverse_kinematics,
+    MinirKinematics as MinirKinematics,
     solve_ik as solve_ik,
 )
 from ._minir import (

@@ -5,8 +5,7 @@ import numpy as np
 from .._batch import solve_batch
 from ._args import fill, ROBOT_HELP, UNITS
 from ._errors import UsageError
-from ._io import actuation, AtomicFile, read_cases
-from ._io import robot as robot_of
+from ._io import actuation, AtomicFile, read_cases, robot as robot_of
 
 
 def run(args) -> int:

@@ -11,8 +11,7 @@ from .._trajectory import optimise_trajectory
 from ._adapters import ADAPTERS, CaseActuation, TipOutput
 from ._args import fill, ROBOT_HELP, UNITS
 from ._errors import PROG, UsageError
-from ._io import AtomicFile, json_array, json_float
-from ._io import robot as robot_of
+from ._io import AtomicFile, json_array, json_float, robot as robot_of
 
 
 def _read_targets_json(path):

@@ -4,8 +4,7 @@ from pathlib import Path
 
 from ._args import fill, ROBOT_HELP
 from ._errors import UsageError
-from ._io import AtomicFile
-from ._io import robot as robot_of
+from ._io import AtomicFile, robot as robot_of
 
 
 def run(args) -> int:

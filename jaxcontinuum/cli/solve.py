@@ -17,8 +17,7 @@ from .._scheduling import _check_workers
 from ._adapters import ADAPTERS, CaseActuation
 from ._args import fill, positive_int, ROBOT_HELP, UNITS, WORKERS_HELP
 from ._errors import MAX_ERRORS, PROG, UsageError
-from ._io import actuation, AtomicFile, format_seconds, json_array, json_float, read_cases
-from ._io import robot as robot_of
+from ._io import actuation, AtomicFile, format_seconds, json_array, json_float, read_cases, robot as robot_of
 
 
 def _jacobians(robot, preset, cases, sol, chunk_size):
@@ -35,7 +34,7 @@ def _jacobians(robot, preset, cases, sol, chunk_size):
         hi = min(lo + size, count)
         idx = np.minimum(np.arange(lo, lo + size), hi - 1)  # pad with the last case
         chunk = {k: v[idx] for k, v in cases.items()}
-        part = jtu.tree_map(lambda x: np.asarray(x)[idx], sol)
+        part = jtu.tree_map(lambda x, idx=idx: np.asarray(x)[idx], sol)
         jac = np.asarray(_jacobian_chunk(model, preset.name, key, chunk, part))
         out.append(jac[: hi - lo])
     return np.concatenate(out)

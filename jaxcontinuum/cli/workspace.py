@@ -13,8 +13,7 @@ from .._sweep import _Sharded
 from ._adapters import ADAPTERS
 from ._args import fill, positive_int, ROBOT_HELP, seed, UNITS, WORKERS_HELP
 from ._errors import UsageError
-from ._io import actuation, AtomicFile, format_seconds, Progress
-from ._io import robot as robot_of
+from ._io import actuation, AtomicFile, format_seconds, Progress, robot as robot_of
 
 
 def run(args) -> int:

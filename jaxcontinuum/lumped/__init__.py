@@ -2,8 +2,8 @@
 
 from ._takobot import (
     stability as stability,
-    status_message as status_message,
     STATUS_DISC_PAST_ROD_END as STATUS_DISC_PAST_ROD_END,
+    status_message as status_message,
     STATUS_SPRING_SOLID as STATUS_SPRING_SOLID,
     STATUS_WIRE_SLACK as STATUS_WIRE_SLACK,
     TakoBot as TakoBot,

@@ -131,8 +131,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from .._model import AbstractEquilibriumModel
 from .._lie import rot_x, rot_y, rot_z
+from .._model import AbstractEquilibriumModel
 from ._takobot_jacobian import residual_jacobian as _structured_jacobian
 from ._wires import WIRE_ANGLES, WIRE_MOTOR, WIRE_SIGN
 
@@ -361,7 +361,6 @@ class TakoBot(AbstractEquilibriumModel):
         return tx, ty, twists, slides
 
     def _state(self, v) -> _State:
-        n = self.num_units
         tx, ty, twists, slides = self._unpack(v)
         ry = rot_y(ty)
         local = ry @ rot_x(tx)  # eq. 1-3: R_y(theta_y) R_x(theta_x)

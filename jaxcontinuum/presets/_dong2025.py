@@ -57,8 +57,7 @@ Assumptions for what the seed omits (each a keyword of `dong2025`):
 import jax.numpy as jnp
 import numpy as np
 
-from ..rod import FlexibleSegment, GuideTubes, RigidSegment, RigidWrist, ShaftDrivenRobot
-from ..rod import straight, TendonRobot
+from ..rod import FlexibleSegment, GuideTubes, RigidSegment, RigidWrist, ShaftDrivenRobot, straight, TendonRobot
 
 GRAVITY = 9.81  # [m/s^2], eq. 23
 MM = 1e-3

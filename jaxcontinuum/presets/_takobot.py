@@ -7,7 +7,6 @@ each with its reason.
 import jax.numpy as jnp
 import numpy as np
 
-
 G = 9.80665  # Table 2, "gz"; the OCR's unit "mm/s^2" is m/s^2 (standard gravity).
 
 

@@ -1,3 +1,9 @@
+from ._capstan import GuideTubes as GuideTubes
+from ._displacement import (
+    DisplacementControlledRobot as DisplacementControlledRobot,
+    DisplacementLoads as DisplacementLoads,
+    DisplacementOutputs as DisplacementOutputs,
+)
 from ._integrate import RK4 as RK4
 from ._loads import RodLoads as RodLoads, RodOutputs as RodOutputs
 from ._robot import TendonRobot as TendonRobot
@@ -9,15 +15,9 @@ from ._routing import (
     StraightRouting as StraightRouting,
 )
 from ._segment import FlexibleSegment as FlexibleSegment, RigidSegment as RigidSegment
-from ._capstan import GuideTubes as GuideTubes
 from ._shaft_robot import (
     ShaftDrivenRobot as ShaftDrivenRobot,
     ShaftLoads as ShaftLoads,
     ShaftRobotOutputs as ShaftRobotOutputs,
 )
 from ._wrist import RigidWrist as RigidWrist
-from ._displacement import (
-    DisplacementControlledRobot as DisplacementControlledRobot,
-    DisplacementLoads as DisplacementLoads,
-    DisplacementOutputs as DisplacementOutputs,
-)

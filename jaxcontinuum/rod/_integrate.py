@@ -24,11 +24,11 @@ shear/extension strain minus its reference, curvature [1/m], and the deformed an
 reference path lengths of the tendons [m].
 """
 
+import diffrax as dfx
 import equinox as eqx
 import jax
 import jax.lax as lax
 import jax.numpy as jnp
-import diffrax as dfx
 import numpy as np
 
 from .._lie import identity_quat, quat_to_rot, solve_blocks, transform

@@ -133,7 +133,7 @@ def _broadcast(x, shape, name):
     try:
         return jnp.broadcast_to(x, shape)
     except ValueError:
-        raise ValueError(f"{name}: expected shape {shape} (or broadcastable), got {x.shape}.")
+        raise ValueError(f"{name}: expected shape {shape} (or broadcastable), got {x.shape}.") from None
 
 
 class VertebraRobot(AbstractEquilibriumModel):

@@ -95,7 +95,7 @@ def load_trajectory_csv(path, columns=("x", "y"), scale: float = 1.0):
         try:
             rows.append([float(cells[i]) for i in idx])
         except (ValueError, IndexError):
-            raise ValueError(f"{path}, line {n}: expected numbers in columns {columns}, got {ln!r}.")
+            raise ValueError(f"{path}, line {n}: expected numbers in columns {columns}, got {ln!r}.") from None
     out = np.asarray(rows, dtype=float) * scale
     if not np.all(np.isfinite(out)):
         raise ValueError(f"{path}: the trajectory contains NaN or inf.")

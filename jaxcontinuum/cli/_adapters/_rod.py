@@ -6,13 +6,17 @@ import warnings
 import jax.numpy as jnp
 import numpy as np
 
-from ...presets import (
-    dong2025, ftdcr_v4, ftdcr_v4_calibration, rao2021, rao2021_small,
-)
 from ..._checks import is_concrete
+from ..._sweep import sample_tensions
+from ...presets import (
+    dong2025,
+    ftdcr_v4,
+    ftdcr_v4_calibration,
+    rao2021,
+    rao2021_small,
+)
 from ...presets._ftdcr_v4 import ftdcr_v4_loads, ftdcr_v4_mappings, LENGTH, permute_loads
 from ...rod import DisplacementLoads, FlexibleSegment, RodLoads, ShaftLoads
-from ..._sweep import sample_tensions
 from ._base import Adapter, Calibration, CaseKey
 
 # ---- TendonRobot -------------------------------------------------------------------------
