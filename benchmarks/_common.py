@@ -77,9 +77,7 @@ def rod_loads(case):
 
     import jaxcontinuum as jc
 
-    return jc.RodLoads(
-        jnp.asarray(case["tensions"]), jnp.asarray(case["tip_force"]), jnp.asarray(case["tip_moment"])
-    )
+    return jc.RodLoads(jnp.asarray(case["tensions"]), jnp.asarray(case["tip_force"]), jnp.asarray(case["tip_moment"]))
 
 
 def stack_loads(cases):
@@ -351,8 +349,12 @@ def versions() -> dict:
             [*git, "rev-parse", "HEAD"], capture_output=True, text=True, check=True
         ).stdout.strip()
         out["git_dirty"] = bool(
-            subprocess.run([*git, "status", "--porcelain", "--untracked-files=no", "--", "jaxcontinuum"],
-                           capture_output=True, text=True, check=True).stdout.strip()
+            subprocess.run(
+                [*git, "status", "--porcelain", "--untracked-files=no", "--", "jaxcontinuum"],
+                capture_output=True,
+                text=True,
+                check=True,
+            ).stdout.strip()
         )
     except (OSError, subprocess.CalledProcessError):
         pass

@@ -111,8 +111,15 @@ def scipy_lsq(target, starts):
     scale = LENGTHS.sum()
     best, best_err = None, np.inf
     for x0 in starts:
-        res = least_squares(lambda x: np.concatenate([(np_tip(x) - target) / scale, _excess(x)]),
-                            x0, method="trf", xtol=1e-14, ftol=1e-14, gtol=1e-14, max_nfev=400)
+        res = least_squares(
+            lambda x: np.concatenate([(np_tip(x) - target) / scale, _excess(x)]),
+            x0,
+            method="trf",
+            xtol=1e-14,
+            ftol=1e-14,
+            gtol=1e-14,
+            max_nfev=400,
+        )
         err = np.linalg.norm(np_tip(res.x) - target)
         if err < best_err and not np.any(_excess(res.x) > 1e-7):
             best, best_err = res.x, err
@@ -222,31 +229,56 @@ def main(argv=None):
     }
     print(f"device {result['machine']['jax_device']}, load {result['machine']['load_average_at_start']}")
     print(f"targets: {n} ({result['target_set']['sampling']})")
-    print(f"jaxcontinuum: {jax_row['solves_per_s']:.0f} solves/s batched, "
-          f"success {100 * jax_row['success_rate']:.2f} %, "
-          f"max error {jax_row['max_error_m']:.1e} m, compile ~{jax_row['compile_s_estimate']:.1f} s, "
-          f"single-target call {jax_row['single_target_call_ms']:.1f} ms")
+    print(
+        f"jaxcontinuum: {jax_row['solves_per_s']:.0f} solves/s batched, "
+        f"success {100 * jax_row['success_rate']:.2f} %, "
+        f"max error {jax_row['max_error_m']:.1e} m, compile ~{jax_row['compile_s_estimate']:.1f} s, "
+        f"single-target call {jax_row['single_target_call_ms']:.1f} ms"
+    )
     for name, row in (("Newton + FD Jacobian (NumPy)", newton), ("scipy least_squares", lsq)):
-        print(f"{name}: {row['mean_ms']:.2f} ms/solve, success {100 * row['success_rate']:.1f} % "
-              f"on {row['num_targets']} targets; jax throughput ratio "
-              f"{jax_row['solves_per_s'] / row['solves_per_s']:.0f}x")
-    print(f"CRVisToolkit (quoted): {PUBLISHED['mean_solve_ms']} ms/solve, "
-          f"{100 * PUBLISHED['success_rate']:.0f} % success")
+        print(
+            f"{name}: {row['mean_ms']:.2f} ms/solve, success {100 * row['success_rate']:.1f} % "
+            f"on {row['num_targets']} targets; jax throughput ratio "
+            f"{jax_row['solves_per_s'] / row['solves_per_s']:.0f}x"
+        )
+    print(
+        f"CRVisToolkit (quoted): {PUBLISHED['mean_solve_ms']} ms/solve, {100 * PUBLISHED['success_rate']:.0f} % success"
+    )
     ratios = result["ratios"]
     figures = [
-        C.figure(f"batched IK, {n} targets", jax_row["solves_per_s"], "solves/s",
-                 baseline="NumPy Newton with FD Jacobian", ratio=ratios["jax_throughput_over_newton_fd"],
-                 slowest=f"max error {jax_row['max_error_m']:.1e} m"),
-        C.figure("batched IK against scipy least_squares", jax_row["solves_per_s"], "solves/s",
-                 baseline="scipy.optimize.least_squares", ratio=ratios["jax_throughput_over_scipy"]),
+        C.figure(
+            f"batched IK, {n} targets",
+            jax_row["solves_per_s"],
+            "solves/s",
+            baseline="NumPy Newton with FD Jacobian",
+            ratio=ratios["jax_throughput_over_newton_fd"],
+            slowest=f"max error {jax_row['max_error_m']:.1e} m",
+        ),
+        C.figure(
+            "batched IK against scipy least_squares",
+            jax_row["solves_per_s"],
+            "solves/s",
+            baseline="scipy.optimize.least_squares",
+            ratio=ratios["jax_throughput_over_scipy"],
+        ),
         C.figure("success rate", jax_row["success_rate"], "fraction"),
-        C.figure("single-target call", jax_row["single_target_call_ms"], "ms",
-                 baseline="CRVisToolkit (quoted), mean",
-                 ratio=PUBLISHED["mean_solve_ms"] / jax_row["single_target_call_ms"]),
+        C.figure(
+            "single-target call",
+            jax_row["single_target_call_ms"],
+            "ms",
+            baseline="CRVisToolkit (quoted), mean",
+            ratio=PUBLISHED["mean_solve_ms"] / jax_row["single_target_call_ms"],
+        ),
         C.figure("compile (estimate)", jax_row["compile_s_estimate"], "s"),
     ]
-    C.write_results("bench_arc", result, out=args.out, quick=args.quick, figures=figures,
-                    argv=sys.argv if argv is None else [sys.argv[0], *argv])
+    C.write_results(
+        "bench_arc",
+        result,
+        out=args.out,
+        quick=args.quick,
+        figures=figures,
+        argv=sys.argv if argv is None else [sys.argv[0], *argv],
+    )
     return result
 
 

@@ -48,23 +48,44 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--samples", type=int, default=None)
     ap.add_argument("--iterations", type=int, default=None)
-    ap.add_argument("--select", choices=("even", "spread"), default="even",
-                    help="which training rows: evenly spaced, or half evenly spaced and half "
-                         "spread over the measured workspace (jaxcontinuum.select_samples)")
+    ap.add_argument(
+        "--select",
+        choices=("even", "spread"),
+        default="even",
+        help="which training rows: evenly spaced, or half evenly spaced and half "
+        "spread over the measured workspace (jaxcontinuum.select_samples)",
+    )
     ap.add_argument("--time-limit", type=float, default=None, help="seconds for the LM fit")
     ap.add_argument("--no-friction", action="store_true")
-    ap.add_argument("--friction-memory", action="store_true",
-                    help="friction direction with memory (motion_direction(memory=True)): "
-                         "an actuator that holds still keeps its friction state")
-    ap.add_argument("--internal-friction", action="store_true",
-                    help="also fit friction at the disks inside the robot (per radian of bend)")
-    ap.add_argument("--gravity", action="store_true",
-                    help="backbone weight (the source's effective density) and a fitted gravity vector")
-    ap.add_argument("--powell-time", type=float, default=None,
-                    help="seconds for Powell (default: the LM fit's time after its first "
-                         "iteration, i.e. without compilation; 10 s with --quick)")
-    ap.add_argument("--powell-starts", type=int, default=3,
-                    help="number of Powell starts sharing the budget (the prior, then perturbed)")
+    ap.add_argument(
+        "--friction-memory",
+        action="store_true",
+        help="friction direction with memory (motion_direction(memory=True)): "
+        "an actuator that holds still keeps its friction state",
+    )
+    ap.add_argument(
+        "--internal-friction",
+        action="store_true",
+        help="also fit friction at the disks inside the robot (per radian of bend)",
+    )
+    ap.add_argument(
+        "--gravity",
+        action="store_true",
+        help="backbone weight (the source's effective density) and a fitted gravity vector",
+    )
+    ap.add_argument(
+        "--powell-time",
+        type=float,
+        default=None,
+        help="seconds for Powell (default: the LM fit's time after its first "
+        "iteration, i.e. without compilation; 10 s with --quick)",
+    )
+    ap.add_argument(
+        "--powell-starts",
+        type=int,
+        default=3,
+        help="number of Powell starts sharing the budget (the prior, then perturbed)",
+    )
     ap.add_argument("--out", default=None, help="JSON output path (default benchmarks/results/; quick: a temp dir)")
     args = ap.parse_args(argv)
 
@@ -99,14 +120,25 @@ def main(argv=None):
         iva = np.linspace(0, len(va) - 1, n).astype(int)
         va = va.subset(iva)
         phi_va = take(phi_va, iva)
-    system, params, bounds, scales = jc.presets.ftdcr_v4_calibration(friction=friction, gravity=args.gravity,
-                                                     internal_friction=args.internal_friction)
+    system, params, bounds, scales = jc.presets.ftdcr_v4_calibration(
+        friction=friction, gravity=args.gravity, internal_friction=args.internal_friction
+    )
 
     t0 = time.perf_counter()
-    res = jc.calibrate(system, phi_tr, meas_tr, params, bounds=bounds, scales=scales,
-                    val=(phi_va, va.points), patterns=[pattern_family(p) for p in tr.patterns[idx]],
-                    val_patterns=[pattern_family(p) for p in va.patterns],
-                    max_iterations=iters, time_limit=limit, verbose=True)
+    res = jc.calibrate(
+        system,
+        phi_tr,
+        meas_tr,
+        params,
+        bounds=bounds,
+        scales=scales,
+        val=(phi_va, va.points),
+        patterns=[pattern_family(p) for p in tr.patterns[idx]],
+        val_patterns=[pattern_family(p) for p in va.patterns],
+        max_iterations=iters,
+        time_limit=limit,
+        verbose=True,
+    )
     lm_seconds = time.perf_counter() - t0
     hist = res.history
     per_iter = (hist[-1][3] - hist[0][3]) / max(len(hist) - 1, 1) if len(hist) > 1 else None
@@ -119,8 +151,7 @@ def main(argv=None):
     z0 = np.concatenate([p.z0() for p in plist])
     guess = jax.vmap(system.model.initial_guess)(phi_tr)
     # The samples LM fits (those whose solve converges at the prior, as in calibrate).
-    _, pred0, guess, ok0 = _residuals(system, plist, keep, jnp.asarray(z0), phi_tr, guess, meas_tr,
-                                      np.ones(n), steps)
+    _, pred0, guess, ok0 = _residuals(system, plist, keep, jnp.asarray(z0), phi_tr, guess, meas_tr, np.ones(n), steps)
     w = np.asarray(ok0, float)
     prior_train = 1e3 * jc.aligned_rmse(np.asarray(pred0)[w > 0], meas_tr[w > 0])
     evals = [0]
@@ -170,17 +201,27 @@ def main(argv=None):
         clock["budget"] = (t_k - clock["start"]) + share
         best_before, e0 = best[0], evals[0]
         try:
-            out = scipy.optimize.minimize(loss, zs, method="Powell",
-                                          options={"maxfev": 100000, "xtol": 1e-4, "ftol": 1e-8})
+            out = scipy.optimize.minimize(
+                loss, zs, method="Powell", options={"maxfev": 100000, "xtol": 1e-4, "ftol": 1e-8}
+            )
             status = "converged" if out.success else str(out.message)
             f_end = float(out.fun)
         except _OutOfTime:
             status, f_end = "out of time", None
-        starts.append({"start": k, "status": status, "evaluations": evals[0] - e0,
-                       "seconds": time.perf_counter() - t_k, "final_ssr_m2": f_end,
-                       "improved_best": bool(best[0] < best_before)})
-        print(f"Powell start {k}: {status}, {evals[0] - e0} evaluations, "
-              f"{time.perf_counter() - t_k:.1f} s, best SSR so far {best[0]:.4e} m^2")
+        starts.append(
+            {
+                "start": k,
+                "status": status,
+                "evaluations": evals[0] - e0,
+                "seconds": time.perf_counter() - t_k,
+                "final_ssr_m2": f_end,
+                "improved_best": bool(best[0] < best_before),
+            }
+        )
+        print(
+            f"Powell start {k}: {status}, {evals[0] - e0} evaluations, "
+            f"{time.perf_counter() - t_k:.1f} s, best SSR so far {best[0]:.4e} m^2"
+        )
     powell_seconds = time.perf_counter() - clock["start"]
     z_best = best[1]
     _, pred_p, _, _ = _residuals(system, plist, keep, jnp.asarray(z_best), phi_tr, guess, meas_tr, w, steps)
@@ -190,42 +231,79 @@ def main(argv=None):
     powell_val = 1e3 * jc.aligned_rmse(pred_pv[ok_pv], va.points[ok_pv])
     result = {
         "machine": machine,
-        "config": {"quick": quick, "samples": n, "select": args.select, "iterations": iters, "time_limit_s": limit,
-                   "friction": friction, "internal_friction": args.internal_friction,
-                   "friction_memory": args.friction_memory, "gravity": args.gravity,
-                   "device": str(jax.devices()[0]), "python": sys.version.split()[0],
-                   "jax": jax.__version__, "machine": platform.machine(),
-                   "load_average_start": load_start, "load_average_end": C.load_average(),
-                   "note": "2 CPU cores shared with other sessions (see the load averages)"},
+        "config": {
+            "quick": quick,
+            "samples": n,
+            "select": args.select,
+            "iterations": iters,
+            "time_limit_s": limit,
+            "friction": friction,
+            "internal_friction": args.internal_friction,
+            "friction_memory": args.friction_memory,
+            "gravity": args.gravity,
+            "device": str(jax.devices()[0]),
+            "python": sys.version.split()[0],
+            "jax": jax.__version__,
+            "machine": platform.machine(),
+            "load_average_start": load_start,
+            "load_average_end": C.load_average(),
+            "note": "2 CPU cores shared with other sessions (see the load averages)",
+        },
         "prior": {"train_rmse_mm": prior_train},
-        "lm": {"seconds_total": lm_seconds, "first_iteration_s_incl_compile": first,
-               "seconds_per_iteration": per_iter, "seconds_fit": hist[-1][3] if hist else None,
-               "iterations": res.num_iterations,
-               "train_rmse_mm": res.train_rmse_mm, "val_rmse_mm": res.val_rmse_mm,
-               "val_rmse_percent_length": 100 * res.val_rmse_mm / lm,
-               "converged_val": int(np.sum(res.converged_val)), "num_val": len(va),
-               "unidentifiable": res.unidentifiable, "per_pattern_mm": res.per_pattern_mm,
-               "values": {k: np.asarray(v).tolist() for k, v in res.values.items()},
-               "std_errors": {k: np.asarray(v).tolist() for k, v in res.std_errors.items()}},
-        "powell": {"seconds": powell_seconds, "budget_s": budget, "starts": starts,
-                   "evaluations": evals[0], "converged_val": int(np.sum(ok_pv)),
-                   "train_rmse_mm": powell_train, "val_rmse_mm": powell_val,
-                   "val_rmse_percent_length": 100 * powell_val / lm},
+        "lm": {
+            "seconds_total": lm_seconds,
+            "first_iteration_s_incl_compile": first,
+            "seconds_per_iteration": per_iter,
+            "seconds_fit": hist[-1][3] if hist else None,
+            "iterations": res.num_iterations,
+            "train_rmse_mm": res.train_rmse_mm,
+            "val_rmse_mm": res.val_rmse_mm,
+            "val_rmse_percent_length": 100 * res.val_rmse_mm / lm,
+            "converged_val": int(np.sum(res.converged_val)),
+            "num_val": len(va),
+            "unidentifiable": res.unidentifiable,
+            "per_pattern_mm": res.per_pattern_mm,
+            "values": {k: np.asarray(v).tolist() for k, v in res.values.items()},
+            "std_errors": {k: np.asarray(v).tolist() for k, v in res.std_errors.items()},
+        },
+        "powell": {
+            "seconds": powell_seconds,
+            "budget_s": budget,
+            "starts": starts,
+            "evaluations": evals[0],
+            "converged_val": int(np.sum(ok_pv)),
+            "train_rmse_mm": powell_train,
+            "val_rmse_mm": powell_val,
+            "val_rmse_percent_length": 100 * powell_val / lm,
+        },
     }
     result["ratio_powell_val_over_lm_val"] = powell_val / res.val_rmse_mm
     print(json.dumps({k: result[k] for k in ("lm", "powell")}, indent=1, default=float)[:3000])
-    print(f"LM: val {res.val_rmse_mm:.2f} mm ({100 * res.val_rmse_mm / lm:.2f} %), "
-          f"Powell (same time, {len(starts)} starts, {evals[0]} evaluations): val {powell_val:.2f} mm")
+    print(
+        f"LM: val {res.val_rmse_mm:.2f} mm ({100 * res.val_rmse_mm / lm:.2f} %), "
+        f"Powell (same time, {len(starts)} starts, {evals[0]} evaluations): val {powell_val:.2f} mm"
+    )
     figures = [
-        C.figure("LM fit, validation RMSE", res.val_rmse_mm, "mm", baseline="SciPy Powell in the same time",
-                 ratio=result["ratio_powell_val_over_lm_val"]),
+        C.figure(
+            "LM fit, validation RMSE",
+            res.val_rmse_mm,
+            "mm",
+            baseline="SciPy Powell in the same time",
+            ratio=result["ratio_powell_val_over_lm_val"],
+        ),
         C.figure("LM fit, training RMSE", res.train_rmse_mm, "mm"),
         C.figure("LM fit, seconds per iteration", per_iter, "s"),
         C.figure("LM fit, first iteration (compilation included)", first, "s"),
         C.figure("Powell, validation RMSE", powell_val, "mm"),
     ]
-    C.write_results("bench_calibration", result, out=args.out, quick=quick, figures=figures,
-                    argv=sys.argv if argv is None else [sys.argv[0], *argv])
+    C.write_results(
+        "bench_calibration",
+        result,
+        out=args.out,
+        quick=quick,
+        figures=figures,
+        argv=sys.argv if argv is None else [sys.argv[0], *argv],
+    )
     return result
 
 

@@ -94,8 +94,11 @@ def main(argv=None):
         tips.append(np.asarray(sol.outputs.rod.tip_position))
         conv.append(bool(sol.converged))
     steady0 = per_case[0]
-    single = {"median_ms": 1e3 * float(np.median(per_case)), "per_case_ms": [1e3 * t for t in per_case],
-              "converged": conv}
+    single = {
+        "median_ms": 1e3 * float(np.median(per_case)),
+        "per_case_ms": [1e3 * t for t in per_case],
+        "converged": conv,
+    }
 
     # ---- batched ----
     batch_sizes = [8] if args.quick else [8, 64]
@@ -113,9 +116,14 @@ def main(argv=None):
         ts = _timeit(lambda: jax.block_until_ready(vsolve(phis, gs)), 2)
         if compile_batched is None:
             compile_batched = t_first - float(np.median(ts))
-        batched.append({"batch": n, "per_solve_ms": 1e3 * float(np.median(ts)) / n,
-                        "solves_per_s": n / float(np.median(ts)),
-                        "converged": int(np.sum(np.asarray(out.converged)))})
+        batched.append(
+            {
+                "batch": n,
+                "per_solve_ms": 1e3 * float(np.median(ts)) / n,
+                "solves_per_s": n / float(np.median(ts)),
+                "converged": int(np.sum(np.asarray(out.converged))),
+            }
+        )
 
     # ---- gradient wrt friction and stiffness ----
     grad_case = cases[1]
@@ -130,8 +138,13 @@ def main(argv=None):
     g = jax.block_until_ready(grad_fn(robot))
     g_first = time.perf_counter() - t0
     g_time = float(np.median(_timeit(lambda: jax.block_until_ready(grad_fn(robot)), 3)))
-    grad_vec = np.concatenate([np.asarray(g.tubes.static_friction), np.asarray(g.tubes.friction_coefficient),
-                               [float(g.rod.segments[0].youngs_modulus), float(g.rod.segments[2].youngs_modulus)]])
+    grad_vec = np.concatenate(
+        [
+            np.asarray(g.tubes.static_friction),
+            np.asarray(g.tubes.friction_coefficient),
+            [float(g.rod.segments[0].youngs_modulus), float(g.rod.segments[2].youngs_modulus)],
+        ]
+    )
 
     # ---- SciPy baseline ----
     b_times, b_tips, b_ok, b_nfev = [], [], [], []
@@ -145,12 +158,18 @@ def main(argv=None):
     agreement = [float(np.linalg.norm(a - b)) for a, b, ok in zip(tips, b_tips, b_ok) if ok]
 
     # Central-difference gradient of the baseline, w.r.t. the friction parameters (quick: 2).
-    fd_params = [("friction_coefficient", 4), ("static_friction", 4)] if args.quick else \
-        [(k, i) for k in ("static_friction", "friction_coefficient") for i in range(6)]
+    fd_params = (
+        [("friction_coefficient", 4), ("static_friction", 4)]
+        if args.quick
+        else [(k, i) for k in ("static_friction", "friction_coefficient") for i in range(6)]
+    )
     from jaxcontinuum.presets import _dong2025 as d
+
     fd = []
-    base_arrays = {"static_friction": np.array(d.STATIC_FRICTION),
-                   "friction_coefficient": np.array(d.FRICTION_COEFFICIENT)}
+    base_arrays = {
+        "static_friction": np.array(d.STATIC_FRICTION),
+        "friction_coefficient": np.array(d.FRICTION_COEFFICIENT),
+    }
     for k, i in fd_params:
         vals = []
         h = 1e-4
@@ -168,52 +187,93 @@ def main(argv=None):
     jax_single = single["median_ms"] / 1e3
     result = {
         "machine": C.machine_info(),
-        "config": {"quick": args.quick, "disk_gravity": "averaged", "steps_per_disk": 4,
-                   "num_cases": len(cases)},
+        "config": {"quick": args.quick, "disk_gravity": "averaged", "steps_per_disk": 4, "num_cases": len(cases)},
         "compile": {"single_s": first - steady0, "batched_s": compile_batched, "gradient_s": g_first - g_time},
         "single": single,
         "batched": batched,
-        "gradient": {"ms": 1e3 * g_time, "over_solve": g_time / per_case[1],
-                     "d_height_d_static_friction": grad_vec[:6].tolist(),
-                     "d_height_d_friction_coefficient": grad_vec[6:12].tolist(),
-                     "d_height_d_youngs": grad_vec[12:].tolist()},
-        "baseline": {"median_ms": 1e3 * float(np.median(b_times)), "converged": b_ok, "nfev": b_nfev,
-                     "fd_gradient_s_for_14_params_est (28 median solves)": fd_time_full,
-                     "fd_gradient_flexible_tip_height": dict(zip([f"{k}[{i}]" for k, i in fd_params], fd)),
-                     "ift_gradient_same_params": [float(grad_vec[(0 if k == "static_friction" else 6) + i])
-                                                  for k, i in fd_params]},
+        "gradient": {
+            "ms": 1e3 * g_time,
+            "over_solve": g_time / per_case[1],
+            "d_height_d_static_friction": grad_vec[:6].tolist(),
+            "d_height_d_friction_coefficient": grad_vec[6:12].tolist(),
+            "d_height_d_youngs": grad_vec[12:].tolist(),
+        },
+        "baseline": {
+            "median_ms": 1e3 * float(np.median(b_times)),
+            "converged": b_ok,
+            "nfev": b_nfev,
+            "fd_gradient_s_for_14_params_est (28 median solves)": fd_time_full,
+            "fd_gradient_flexible_tip_height": dict(zip([f"{k}[{i}]" for k, i in fd_params], fd)),
+            "ift_gradient_same_params": [
+                float(grad_vec[(0 if k == "static_friction" else 6) + i]) for k, i in fd_params
+            ],
+        },
         "agreement": {"max_tip_distance_m": max(agreement) if agreement else None},
-        "ratios": {"single_solve_speedup": float(np.median(b_times)) / jax_single,
-                   "batched_speedup": float(np.median(b_times)) / (batched[-1]["per_solve_ms"] / 1e3),
-                   "gradient_speedup_vs_fd": fd_time_full / g_time},
+        "ratios": {
+            "single_solve_speedup": float(np.median(b_times)) / jax_single,
+            "batched_speedup": float(np.median(b_times)) / (batched[-1]["per_solve_ms"] / 1e3),
+            "gradient_speedup_vs_fd": fd_time_full / g_time,
+        },
         "total_wall_s": time.perf_counter() - t_start,
     }
-    print(f"device {result['machine']['jax_device']}, jax {jax.__version__}, "
-          f"load average {result['machine']['load_average_at_start']}")
-    print(f"compile: single {result['compile']['single_s']:.1f} s, batched {compile_batched:.1f} s, "
-          f"gradient {result['compile']['gradient_s']:.1f} s")
-    print(f"single solve: median {single['median_ms']:.1f} ms (JAX) vs {result['baseline']['median_ms']:.0f} ms "
-          f"(SciPy): x{result['ratios']['single_solve_speedup']:.1f}")
+    print(
+        f"device {result['machine']['jax_device']}, jax {jax.__version__}, "
+        f"load average {result['machine']['load_average_at_start']}"
+    )
+    print(
+        f"compile: single {result['compile']['single_s']:.1f} s, batched {compile_batched:.1f} s, "
+        f"gradient {result['compile']['gradient_s']:.1f} s"
+    )
+    print(
+        f"single solve: median {single['median_ms']:.1f} ms (JAX) vs {result['baseline']['median_ms']:.0f} ms "
+        f"(SciPy): x{result['ratios']['single_solve_speedup']:.1f}"
+    )
     for b in batched:
-        print(f"batch {b['batch']}: {b['per_solve_ms']:.2f} ms/solve, {b['solves_per_s']:.0f}/s, "
-              f"{b['converged']}/{b['batch']} converged")
-    print(f"gradient (14 params, IFT): {1e3 * g_time:.1f} ms = {result['gradient']['over_solve']:.1f} solves; "
-          f"SciPy central differences ~{fd_time_full:.1f} s: x{result['ratios']['gradient_speedup_vs_fd']:.0f}")
+        print(
+            f"batch {b['batch']}: {b['per_solve_ms']:.2f} ms/solve, {b['solves_per_s']:.0f}/s, "
+            f"{b['converged']}/{b['batch']} converged"
+        )
+    print(
+        f"gradient (14 params, IFT): {1e3 * g_time:.1f} ms = {result['gradient']['over_solve']:.1f} solves; "
+        f"SciPy central differences ~{fd_time_full:.1f} s: x{result['ratios']['gradient_speedup_vs_fd']:.0f}"
+    )
     print(f"tip agreement JAX vs SciPy (converged cases): {result['agreement']['max_tip_distance_m']:.2e} m")
     ratios = result["ratios"]
     slowest = int(np.argmax(per_case))
     figures = [
-        C.figure("single solve, median", single["median_ms"], "ms", baseline="SciPy RK45 + LM baseline",
-                 ratio=ratios["single_solve_speedup"], slowest=f"case {slowest}: {1e3 * per_case[slowest]:.1f} ms"),
-        C.figure(f"batched solve, batch {batched[-1]['batch']}", batched[-1]["per_solve_ms"], "ms/solve",
-                 baseline="SciPy baseline, one at a time", ratio=ratios["batched_speedup"]),
-        C.figure("gradient, 14 parameters", 1e3 * g_time, "ms", baseline="SciPy central differences (estimate)",
-                 ratio=ratios["gradient_speedup_vs_fd"]),
+        C.figure(
+            "single solve, median",
+            single["median_ms"],
+            "ms",
+            baseline="SciPy RK45 + LM baseline",
+            ratio=ratios["single_solve_speedup"],
+            slowest=f"case {slowest}: {1e3 * per_case[slowest]:.1f} ms",
+        ),
+        C.figure(
+            f"batched solve, batch {batched[-1]['batch']}",
+            batched[-1]["per_solve_ms"],
+            "ms/solve",
+            baseline="SciPy baseline, one at a time",
+            ratio=ratios["batched_speedup"],
+        ),
+        C.figure(
+            "gradient, 14 parameters",
+            1e3 * g_time,
+            "ms",
+            baseline="SciPy central differences (estimate)",
+            ratio=ratios["gradient_speedup_vs_fd"],
+        ),
         C.figure("compile, single solve", result["compile"]["single_s"], "s"),
         C.figure("tips against the SciPy model, max", result["agreement"]["max_tip_distance_m"], "m"),
     ]
-    C.write_results("bench_dong2025", result, out=args.out, quick=args.quick, figures=figures,
-                    argv=sys.argv if argv is None else [sys.argv[0], *argv])
+    C.write_results(
+        "bench_dong2025",
+        result,
+        out=args.out,
+        quick=args.quick,
+        figures=figures,
+        argv=sys.argv if argv is None else [sys.argv[0], *argv],
+    )
     return result
 
 

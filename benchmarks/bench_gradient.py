@@ -101,8 +101,10 @@ def main(argv=None) -> dict:
         grads[name] = g
     log("the parts of a gradient, each on its own...")
     solutions = [jc.solve(robot, C.rod_loads(c), guess=g).value for c, g in zip(cases, guesses)]
-    for key, model, grad_name in (("parts_ms", robot, "one_pass"),
-                                  ("parts_iterated_interfaces_ms", iterated, "iterated_interfaces")):
+    for key, model, grad_name in (
+        ("parts_ms", robot, "one_pass"),
+        ("parts_iterated_interfaces_ms", iterated, "iterated_interfaces"),
+    ):
         part_s = gradient_parts(model, cases, solutions, reps)
         result[key] = {}
         for kind, idx in C.solve_kinds(single["per_case"]).items():
@@ -127,24 +129,39 @@ def main(argv=None) -> dict:
     one, two, it = result["one_pass"], result["two_pass"], result["iterated_interfaces"]
     rows = [
         ("single solve median", f"{solve_ms:.2f} ms"),
-        ("gradient, one reverse pass: median / p90", f"{one['median_ms']:.2f} / {one['p90_ms']:.2f} ms "
-         f"= {one['ratio_to_single_solve']:.1f} x solve; compile {one['compile_s']:.0f} s"),
-        ("gradient, two passes (baseline): median / p90", f"{two['median_ms']:.2f} / {two['p90_ms']:.2f} ms "
-         f"= {two['ratio_to_single_solve']:.1f} x solve; compile {two['compile_s']:.0f} s"),
+        (
+            "gradient, one reverse pass: median / p90",
+            f"{one['median_ms']:.2f} / {one['p90_ms']:.2f} ms "
+            f"= {one['ratio_to_single_solve']:.1f} x solve; compile {one['compile_s']:.0f} s",
+        ),
+        (
+            "gradient, two passes (baseline): median / p90",
+            f"{two['median_ms']:.2f} / {two['p90_ms']:.2f} ms "
+            f"= {two['ratio_to_single_solve']:.1f} x solve; compile {two['compile_s']:.0f} s",
+        ),
         ("speed-up of the median", f"{result['speedup_median']:.2f} x"),
-        ("gradient, interfaces through their iterations", f"{it['median_ms']:.2f} / {it['p90_ms']:.2f} ms "
-         f"= {it['ratio_to_single_solve']:.1f} x solve; compile {it['compile_s']:.0f} s; "
-         f"the implicit interfaces {result['speedup_median_iterated_interfaces']:.2f} x"),
-        *[(f"parts{label}, solves {kind.replace('_', ' ')} ({p['num_cases']} cases)",
-           f"solve {p['solve']:.2f}, gradient {p['gradient_one_pass']:.2f} = "
-           f"{p['gradient_one_pass'] / p['solve']:.1f} x; "
-           f"joint evaluation {p['joint_evaluation']:.2f}, forward-mode J and P {p['forward_mode_J_and_P']:.2f}, "
-           f"reverse pass {p['reverse_pass']:.2f} ms")
-          for key, label in (("parts_ms", ""), ("parts_iterated_interfaces_ms", " (iterated interfaces)"))
-          for kind, p in result[key].items()],
+        (
+            "gradient, interfaces through their iterations",
+            f"{it['median_ms']:.2f} / {it['p90_ms']:.2f} ms "
+            f"= {it['ratio_to_single_solve']:.1f} x solve; compile {it['compile_s']:.0f} s; "
+            f"the implicit interfaces {result['speedup_median_iterated_interfaces']:.2f} x",
+        ),
+        *[
+            (
+                f"parts{label}, solves {kind.replace('_', ' ')} ({p['num_cases']} cases)",
+                f"solve {p['solve']:.2f}, gradient {p['gradient_one_pass']:.2f} = "
+                f"{p['gradient_one_pass'] / p['solve']:.1f} x; "
+                f"joint evaluation {p['joint_evaluation']:.2f}, forward-mode J and P {p['forward_mode_J_and_P']:.2f}, "
+                f"reverse pass {p['reverse_pass']:.2f} ms",
+            )
+            for key, label in (("parts_ms", ""), ("parts_iterated_interfaces_ms", " (iterated interfaces)"))
+            for kind, p in result[key].items()
+        ],
         ("largest relative difference of the gradients", f"{result['max_relative_difference']:.1e}"),
-        ("the same, implicit against iterated interfaces",
-         f"{result['max_relative_difference_iterated_interfaces']:.1e}"),
+        (
+            "the same, implicit against iterated interfaces",
+            f"{result['max_relative_difference_iterated_interfaces']:.1e}",
+        ),
         ("load average start / end", f"{load_start[0]:.2f} / {result['load_end'][0]:.2f}"),
     ]
     width = max(len(r[0]) for r in rows)
@@ -152,16 +169,28 @@ def main(argv=None) -> dict:
     one_ms, two_ms = one["median_ms"], two["median_ms"]
     figures = [
         C.figure("single solve, median", solve_ms, "ms"),
-        C.figure("gradient, one reverse pass, median", one_ms, "ms", baseline="two passes (ForwardModeJacobian)",
-                 ratio=result["speedup_median"], slowest=f"{one['max_ms']:.2f} ms"),
+        C.figure(
+            "gradient, one reverse pass, median",
+            one_ms,
+            "ms",
+            baseline="two passes (ForwardModeJacobian)",
+            ratio=result["speedup_median"],
+            slowest=f"{one['max_ms']:.2f} ms",
+        ),
         C.figure("gradient, two passes, median", two_ms, "ms"),
         C.figure("gradient, interfaces through their iterations, median", it["median_ms"], "ms"),
         C.figure("speed-up of implicit over iterated interfaces", result["speedup_median_iterated_interfaces"], "x"),
         C.figure("gradient / single solve", one["ratio_to_single_solve"], "x"),
         C.figure("largest relative difference, one against two passes", result["max_relative_difference"], ""),
     ]
-    C.write_results("bench_gradient", result, out=args.out, quick=args.quick, figures=figures,
-                    argv=sys.argv if argv is None else [sys.argv[0], *argv])
+    C.write_results(
+        "bench_gradient",
+        result,
+        out=args.out,
+        quick=args.quick,
+        figures=figures,
+        argv=sys.argv if argv is None else [sys.argv[0], *argv],
+    )
     return result
 
 

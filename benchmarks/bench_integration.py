@@ -41,8 +41,11 @@ def write_reference(cases, seed, robot, fns, guesses, loads):
     ref = {
         "benchmark": "bench_integration",
         "what": "tips and gradients of sum(tip) of make_cases(num_cases, seed) by the default rod; no timings",
-        "commit": v["git_commit"], "git_dirty": v["git_dirty"], "date": C.utc_now().isoformat(),
-        "seed": seed, "num_cases": len(cases),
+        "commit": v["git_commit"],
+        "git_dirty": v["git_dirty"],
+        "date": C.utc_now().isoformat(),
+        "seed": seed,
+        "num_cases": len(cases),
         "tips": [np.asarray(fns["solve"](robot, g, ld).outputs.tip_position).tolist() for g, ld in zip(guesses, loads)],
         "gradients": [C.gradient_leaves(fns["gradient"](robot, g, ld)) for g, ld in zip(guesses, loads)],
     }
@@ -60,8 +63,11 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="smoke run: 1 case per kind, 1 round")
     ap.add_argument("--out", default=None, help="JSON output path (default benchmarks/results/; quick: a temp dir)")
-    ap.add_argument("--write-reference", action="store_true",
-                    help=f"write results/reference/{REFERENCE}.json (tips and gradients, untimed) and stop")
+    ap.add_argument(
+        "--write-reference",
+        action="store_true",
+        help=f"write results/reference/{REFERENCE}.json (tips and gradients, untimed) and stop",
+    )
     args = ap.parse_args(argv)
     if args.quick:
         args.per_kind, args.rounds = 1, 1
@@ -135,8 +141,10 @@ def main(argv=None):
             this = 1e3 * np.asarray(times[("this", key, kind)])
             other = 1e3 * np.asarray(times[("iterations", key, kind)])
             entry = {
-                "this_median": float(np.median(this)), "this_min": float(this.min()),
-                "iterations_median": float(np.median(other)), "iterations_min": float(other.min()),
+                "this_median": float(np.median(this)),
+                "this_min": float(this.min()),
+                "iterations_median": float(np.median(other)),
+                "iterations_min": float(other.min()),
             }
             entry["speedup_median"] = entry["iterations_median"] / entry["this_median"]
             result["ms"][f"{key}/{kind}"] = entry
@@ -147,7 +155,8 @@ def main(argv=None):
             )
     result["gradient_over_solve"] = {
         kind: result["ms"][f"gradient/{kind}"]["this_median"] / result["ms"][f"solve/{kind}"]["this_median"]
-        if f"gradient/{kind}" in result["ms"] else None
+        if f"gradient/{kind}" in result["ms"]
+        else None
         for kind in kinds
     }
     timed_cases = [i for idx in kinds.values() for i in idx]
@@ -167,30 +176,49 @@ def main(argv=None):
     result["load_start"], result["load_end"] = load_start, C.load_average()
     result["total_s"] = time.perf_counter() - t_start
     print("\n".join(rows))
-    print("gradient / solve, default rod (medians): " + ", ".join(
-        f"{k} {v:.1f} x" for k, v in result["gradient_over_solve"].items() if v is not None))
+    print(
+        "gradient / solve, default rod (medians): "
+        + ", ".join(f"{k} {v:.1f} x" for k, v in result["gradient_over_solve"].items() if v is not None)
+    )
     ref = result["reference"]
-    print(f"the two interface derivatives: largest relative difference of the gradients {worst_grad:.1e}; "
-          f"of the tips {worst_tip:.1e} m")
+    print(
+        f"the two interface derivatives: largest relative difference of the gradients {worst_grad:.1e}; "
+        f"of the tips {worst_tip:.1e} m"
+    )
     if ref["commit"] is None:
         print("no reference for these cases (results/reference/bench_integration.json): not compared")
     else:
-        print(f"against the reference of {ref['commit'][:12]}: largest relative difference of the gradients "
-              f"{ref['max_relative_difference_gradients']:.1e}; of the tips {ref['max_tip_difference_m']:.1e} m")
+        print(
+            f"against the reference of {ref['commit'][:12]}: largest relative difference of the gradients "
+            f"{ref['max_relative_difference_gradients']:.1e}; of the tips {ref['max_tip_difference_m']:.1e} m"
+        )
     print(f"load average start / end {load_start[0]:.2f} / {result['load_end'][0]:.2f}; {result['total_s']:.0f} s")
     figures = []
     for key in ("solve", "gradient"):
         for kind in kinds:
             entry = result["ms"].get(f"{key}/{kind}")
             if entry:
-                figures.append(C.figure(f"{key}, {kind.replace('_', ' ')}, median", entry["this_median"], "ms",
-                                        baseline='interface_derivative="iterations"',
-                                        ratio=entry["speedup_median"]))
+                figures.append(
+                    C.figure(
+                        f"{key}, {kind.replace('_', ' ')}, median",
+                        entry["this_median"],
+                        "ms",
+                        baseline='interface_derivative="iterations"',
+                        ratio=entry["speedup_median"],
+                    )
+                )
     figures.append(C.figure("tips against the reference, max", ref["max_tip_difference_m"], "m"))
-    figures.append(C.figure("gradients against the reference, max relative",
-                            ref["max_relative_difference_gradients"], ""))
-    C.write_results("bench_integration", result, out=args.out, quick=args.quick, figures=figures,
-                    argv=sys.argv if argv is None else [sys.argv[0], *argv])
+    figures.append(
+        C.figure("gradients against the reference, max relative", ref["max_relative_difference_gradients"], "")
+    )
+    C.write_results(
+        "bench_integration",
+        result,
+        out=args.out,
+        quick=args.quick,
+        figures=figures,
+        argv=sys.argv if argv is None else [sys.argv[0], *argv],
+    )
     return result
 
 
@@ -205,10 +233,12 @@ def compare_reference(args, robot, fns, guesses, loads, timed_cases, grads) -> d
         "commit": ref["commit"],
         "date": ref["date"],
         "cases": timed_cases,
-        "max_tip_difference_m": max(float(np.max(np.abs(t - np.asarray(ref["tips"][i]))))
-                                    for t, i in zip(tips, timed_cases)),
+        "max_tip_difference_m": max(
+            float(np.max(np.abs(t - np.asarray(ref["tips"][i])))) for t, i in zip(tips, timed_cases)
+        ),
         "max_relative_difference_gradients": max(
-            C.leaves_relative_difference(C.gradient_leaves(grads[i]), ref["gradients"][i]) for i in timed_cases),
+            C.leaves_relative_difference(C.gradient_leaves(grads[i]), ref["gradients"][i]) for i in timed_cases
+        ),
     }
 
 

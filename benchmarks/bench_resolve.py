@@ -65,16 +65,22 @@ def main(argv=None):
     ap.add_argument("--weighted", action="store_true", help="backbone and disk weight under gravity")
     ap.add_argument("--quick", action="store_true", help="smoke run: 256 cases, one timed call each")
     ap.add_argument("--seed", type=int, default=1, help="seed of the batch pool (default 1, bench_rod's)")
-    ap.add_argument("--without", default="start,one",
-                    help="the choices to time without, comma-separated: start (the re-solve from "
-                         "the model's start actuation), one (re-solves one at a time on a CPU), "
-                         "tail (one at a time only for a batch's tail), wide (direct-pass blocks of "
-                         "three eighths of the chunk, not an eighth), share (a free thread takes "
-                         "another chunk's one-at-a-time re-solves); default start,one")
+    ap.add_argument(
+        "--without",
+        default="start,one",
+        help="the choices to time without, comma-separated: start (the re-solve from "
+        "the model's start actuation), one (re-solves one at a time on a CPU), "
+        "tail (one at a time only for a batch's tail), wide (direct-pass blocks of "
+        "three eighths of the chunk, not an eighth), share (a free thread takes "
+        "another chunk's one-at-a-time re-solves); default start,one",
+    )
     ap.add_argument("--out", default=None, help="JSON output path (default benchmarks/results/; quick: a temp dir)")
-    ap.add_argument("--write-reference", action="store_true",
-                    help=f"write results/reference/{REFERENCE}.json (the default's tips of the first "
-                         f"{REFERENCE_CASES} cases, untimed) and stop")
+    ap.add_argument(
+        "--write-reference",
+        action="store_true",
+        help=f"write results/reference/{REFERENCE}.json (the default's tips of the first "
+        f"{REFERENCE_CASES} cases, untimed) and stop",
+    )
     args = ap.parse_args(argv)
     args.without = {w.strip() for w in args.without.split(",") if w.strip()}
     if not args.without <= {"start", "one", "tail", "wide", "share"}:
@@ -96,8 +102,7 @@ def main(argv=None):
             eqx.tree_at(lambda q: (q.density, q.disk_mass), seg, (np.asarray(6450.0), np.asarray(1e-3)))
             for seg in robot.segments
         )
-        robot = eqx.tree_at(lambda r: (r.segments, r.gravity), robot,
-                            (segments, np.array([0.0, -9.81, 0.0])))
+        robot = eqx.tree_at(lambda r: (r.segments, r.gravity), robot, (segments, np.array([0.0, -9.81, 0.0])))
     if args.write_reference:
         write_reference(robot, args)
         return None
@@ -125,8 +130,15 @@ def main(argv=None):
         }
     if "share" in args.without:
         variants["unshared_resolves"] = {"_TailShare": lambda num_chunks: None}
-    result = {"machine": C.machine_info(), "n": args.n, "workers": args.workers,
-              "weighted": args.weighted, "quick": args.quick, "seed": args.seed, "calls": {}}
+    result = {
+        "machine": C.machine_info(),
+        "n": args.n,
+        "workers": args.workers,
+        "weighted": args.weighted,
+        "quick": args.quick,
+        "seed": args.seed,
+        "calls": {},
+    }
 
     def use(name):
         for k in names:
@@ -160,11 +172,17 @@ def main(argv=None):
                     both = converged & np.asarray(sol.converged)
                     row["max_tip_difference_m"] = float(np.max(np.abs(tips[both] - sol.outputs.tip_position[both])))
                 result["calls"][name].append(row)
-                print(f"{name:>16}: {row['solves_per_s']:7.0f} solves/s "
-                      f"({dt:.2f} s), converged {row['fraction_converged']:.4f}, "
-                      f"{row['cases_with_continuation']} with continuation"
-                      + (f", tips within {row['max_tip_difference_m']:.1e} m of the default's"
-                         if "max_tip_difference_m" in row else ""), flush=True)
+                print(
+                    f"{name:>16}: {row['solves_per_s']:7.0f} solves/s "
+                    f"({dt:.2f} s), converged {row['fraction_converged']:.4f}, "
+                    f"{row['cases_with_continuation']} with continuation"
+                    + (
+                        f", tips within {row['max_tip_difference_m']:.1e} m of the default's"
+                        if "max_tip_difference_m" in row
+                        else ""
+                    ),
+                    flush=True,
+                )
     finally:
         for k in names:
             setattr(home[k], k, saved[k])
@@ -179,16 +197,30 @@ def main(argv=None):
     if ref["commit"] is None:
         print(f"no reference for these cases (results/reference/{REFERENCE}.json): not compared")
     else:
-        print(f"the default's tips of {ref['num_cases']} cases within {ref['max_tip_difference_m']:.1e} m of "
-              f"the reference of {ref['commit'][:12]} ({ref['num_converged_differently']} converged differently)")
+        print(
+            f"the default's tips of {ref['num_cases']} cases within {ref['max_tip_difference_m']:.1e} m of "
+            f"the reference of {ref['commit'][:12]} ({ref['num_converged_differently']} converged differently)"
+        )
     fastest = max(result["calls"]["default"], key=lambda row: row["solves_per_s"])
     slowest = min(result["calls"]["default"], key=lambda row: row["solves_per_s"])
-    figures = [C.figure(f"solve_batch, {args.n} cases, {args.workers} workers, median", med["default"], "solves/s",
-                        slowest=f"{slowest['solves_per_s']:.0f} solves/s (fastest {fastest['solves_per_s']:.0f})")]
+    figures = [
+        C.figure(
+            f"solve_batch, {args.n} cases, {args.workers} workers, median",
+            med["default"],
+            "solves/s",
+            slowest=f"{slowest['solves_per_s']:.0f} solves/s (fastest {fastest['solves_per_s']:.0f})",
+        )
+    ]
     figures += [C.figure(f"default against {k}", r, "x", baseline=k, ratio=r) for k, r in result["ratio"].items()]
     figures.append(C.figure("tips against the reference, max", ref["max_tip_difference_m"], "m"))
-    C.write_results("bench_resolve", result, out=args.out, quick=args.quick, figures=figures,
-                    argv=sys.argv if argv is None else [sys.argv[0], *argv])
+    C.write_results(
+        "bench_resolve",
+        result,
+        out=args.out,
+        quick=args.quick,
+        figures=figures,
+        argv=sys.argv if argv is None else [sys.argv[0], *argv],
+    )
     return result
 
 
@@ -203,8 +235,12 @@ def write_reference(robot, args):
     ref = {
         "benchmark": "bench_resolve",
         "what": f"tips of jc.solve_batch's default on batch_pool({REFERENCE_CASES}, seed); no timings",
-        "commit": v["git_commit"], "git_dirty": v["git_dirty"], "date": C.utc_now().isoformat(),
-        "seed": args.seed, "weighted": False, "num_cases": REFERENCE_CASES,
+        "commit": v["git_commit"],
+        "git_dirty": v["git_dirty"],
+        "date": C.utc_now().isoformat(),
+        "seed": args.seed,
+        "weighted": False,
+        "num_cases": REFERENCE_CASES,
         "converged": np.asarray(sol.converged).tolist(),
         "tips": np.asarray(sol.outputs.tip_position).tolist(),
     }

@@ -70,7 +70,6 @@ FD_REL_STEP = 1e-3
 MAX_VMAP = 512
 
 
-
 # ---- JAX measurements ----------------------------------------------------------------
 
 
@@ -83,13 +82,9 @@ def summarize_solves(per_case) -> dict:
             "num_converged": int(sum(c["converged"] for c in per_case)),
             "fraction_converged": float(np.mean([c["converged"] for c in per_case])),
             "mean_newton_iterations": float(np.mean([c["num_steps"] for c in per_case])),
-            "mean_continuation_steps": float(
-                np.mean([c["num_continuation_steps"] for c in per_case])
-            ),
+            "mean_continuation_steps": float(np.mean([c["num_continuation_steps"] for c in per_case])),
             "max_newton_iterations": int(max(c["num_steps"] for c in per_case)),
-            "cases_needing_continuation": int(
-                sum(c["num_continuation_steps"] > 0 for c in per_case)
-            ),
+            "cases_needing_continuation": int(sum(c["num_continuation_steps"] > 0 for c in per_case)),
         }
     )
     return out
@@ -176,10 +171,11 @@ def bench_batched(robot, pool, sizes, log, quick, max_call_s, max_vmap):
             # per solve only grows with the batch.
             projected = size * max(r["time_per_solve_ms"] for r in done) / 1e3
             if projected > max_call_s:
-                log(f"  batch {size:>6}: skipped, projected >= {projected:.0f} s per batch "
-                    f"(--max-call-s {max_call_s:.0f})")
-                rows.append({"batch_size": size, "skipped": True,
-                             "projected_call_s_lower_bound": projected})
+                log(
+                    f"  batch {size:>6}: skipped, projected >= {projected:.0f} s per batch "
+                    f"(--max-call-s {max_call_s:.0f})"
+                )
+                rows.append({"batch_size": size, "skipped": True, "projected_call_s_lower_bound": projected})
                 continue
         cases = pool[:size]
         if size <= max_vmap:
@@ -204,7 +200,7 @@ def bench_batched(robot, pool, sizes, log, quick, max_call_s, max_vmap):
             compiled = compiled_by_size[chunk]
             chunks = []
             for i in range(0, size, chunk):
-                part = cases[i:i + chunk]
+                part = cases[i : i + chunk]
                 chunks.append(C.stack_loads(part + [part[-1]] * (chunk - len(part))))
             t0 = time.perf_counter()
             sols = [C.timed(compiled, c)[0] for c in chunks]
@@ -279,10 +275,12 @@ def bench_solve_batch(robot, pool, sizes, log, calls=5):
             if size == first_size and workers == 1:
                 row["first_call_s"] = first
                 row["compile_s"] = first - dt
-            log(f"  solve_batch {size:>6}, workers {workers}: {row['solves_per_s']:8.1f} solves/s "
+            log(
+                f"  solve_batch {size:>6}, workers {workers}: {row['solves_per_s']:8.1f} solves/s "
                 f"({dt:.2f} s), converged {row['fraction_converged']:.4f}, iterations mean "
                 f"{row['mean_iterations']:.2f} / max {row['max_iterations']}, "
-                f"{row['cases_needing_continuation']} continued")
+                f"{row['cases_needing_continuation']} continued"
+            )
             rows.append(row)
     return rows
 
@@ -320,8 +318,10 @@ def bench_matrix_form(robot, pool, rows, log):
         "component_form_solves_per_s": ref["solves_per_s"],
         "speedup_of_component_form": ref["solves_per_s"] / (size / dt),
     }
-    log(f"  solve_batch {size:>6}, workers {workers}, matrix form: {row['solves_per_s']:8.1f} solves/s "
-        f"({dt:.2f} s); the component form {row['speedup_of_component_form']:.2f}x that")
+    log(
+        f"  solve_batch {size:>6}, workers {workers}, matrix form: {row['solves_per_s']:8.1f} solves/s "
+        f"({dt:.2f} s); the component form {row['speedup_of_component_form']:.2f}x that"
+    )
     return row
 
 
@@ -351,9 +351,11 @@ def bench_without_start_resolve(robot, pool, rows, log):
         "with_resolve_solves_per_s": ref["solves_per_s"],
         "speedup_of_resolve_from_start": ref["solves_per_s"] / (size / dt),
     }
-    log(f"  solve_batch {size:>6}, workers {workers}, no re-solve from the start: "
+    log(
+        f"  solve_batch {size:>6}, workers {workers}, no re-solve from the start: "
         f"{row['solves_per_s']:8.1f} solves/s ({dt:.2f} s, {row['cases_needing_continuation']} "
-        f"continued); with it {row['speedup_of_resolve_from_start']:.2f}x that")
+        f"continued); with it {row['speedup_of_resolve_from_start']:.2f}x that"
+    )
     return row
 
 
@@ -365,8 +367,12 @@ def gradient_by_solve_kind(solves, gradient_ms) -> dict:
     for kind, idx in C.solve_kinds(solves).items():
         solve_ms = float(np.median([solves[i]["time_ms"] for i in idx]))
         grad_ms = float(np.median([gradient_ms[i] for i in idx]))
-        out[kind] = {"num_cases": len(idx), "median_solve_ms": solve_ms, "median_gradient_ms": grad_ms,
-                     "ratio": grad_ms / solve_ms}
+        out[kind] = {
+            "num_cases": len(idx),
+            "median_solve_ms": solve_ms,
+            "median_gradient_ms": grad_ms,
+            "ratio": grad_ms / solve_ms,
+        }
     return out
 
 
@@ -452,8 +458,14 @@ def bench_fd_gradient(cases):
                 ok.append(out["success"])
                 vals.append(float(np.sum(out["tip_position"])))
             grad[k] = (vals[0] - vals[1]) / (2.0 * steps[k])
-        rows.append({"time_ms": 1e3 * (time.perf_counter() - t0), "gradient": grad,
-                     "num_solves": len(ok), "num_success": int(sum(ok))})
+        rows.append(
+            {
+                "time_ms": 1e3 * (time.perf_counter() - t0),
+                "gradient": grad,
+                "num_solves": len(ok),
+                "num_success": int(sum(ok)),
+            }
+        )
     return rows
 
 
@@ -467,19 +479,24 @@ def tip_agreement(cases, labels, jax_tips):
     rows = []
     for case, label, tip in zip(cases, labels, jax_tips):
         out = sb.solve(
-            spec, case["tensions"], tip_force=case["tip_force"], tip_moment=case["tip_moment"],
+            spec,
+            case["tensions"],
+            tip_force=case["tip_force"],
+            tip_moment=case["tip_moment"],
             reference=True,
         )
         x = out["base_strains"]
         t = x[:3] + np.cross(x[3:], offsets)
         t /= np.linalg.norm(t, axis=1, keepdims=True)
-        rows.append({
-            "case": label,
-            "has_tip_force": bool(np.any(np.asarray(case["tip_force"]) != 0)),
-            "reference_success": bool(out["success"]),
-            "distance_um": 1e6 * float(np.linalg.norm(out["tip_position"] - tip)),
-            "reference_base_balance_N": C.base_balance_error(case, np.asarray(out["base_force"]), t),
-        })
+        rows.append(
+            {
+                "case": label,
+                "has_tip_force": bool(np.any(np.asarray(case["tip_force"]) != 0)),
+                "reference_success": bool(out["success"]),
+                "distance_um": 1e6 * float(np.linalg.norm(out["tip_position"] - tip)),
+                "reference_base_balance_N": C.base_balance_error(case, np.asarray(out["base_force"]), t),
+            }
+        )
     return rows
 
 
@@ -505,12 +522,23 @@ def figures(r) -> list[dict]:
     s, b, g = r["single"], r["baseline"], r["gradient"]
     base_ms = b.get("median_ms")
     out = [
-        C.figure("single solve, median", s["median_ms"], "ms", baseline="SciPy shooting baseline (median)",
-                 ratio=None if base_ms is None else base_ms / s["median_ms"], slowest=_slowest(s["per_case"])),
+        C.figure(
+            "single solve, median",
+            s["median_ms"],
+            "ms",
+            baseline="SciPy shooting baseline (median)",
+            ratio=None if base_ms is None else base_ms / s["median_ms"],
+            slowest=_slowest(s["per_case"]),
+        ),
         C.figure("single solve, converged", s["fraction_converged"], "fraction"),
         C.figure("warm-started solve, median", r["warm"]["median_ms"], "ms", slowest=_slowest(r["warm"]["per_case"])),
-        C.figure("published C++ (tdcr-modeling, quoted), median", PUBLISHED["median_solve_ms"], "ms",
-                 baseline="this run's single solve", ratio=r["published_reference"]["jax_median_over_published"]),
+        C.figure(
+            "published C++ (tdcr-modeling, quoted), median",
+            PUBLISHED["median_solve_ms"],
+            "ms",
+            baseline="this run's single solve",
+            ratio=r["published_reference"]["jax_median_over_published"],
+        ),
     ]
     rows = [row for row in r["batched"] if not row["skipped"]]
     rows += r["solve_batch"] if isinstance(r["solve_batch"], list) else []
@@ -518,21 +546,36 @@ def figures(r) -> list[dict]:
         best = max(rows, key=lambda row: row["solves_per_s"])
         how = f"batch {best['batch_size']}"
         how += f", {best['workers']} workers (solve_batch)" if "workers" in best else ""
-        out.append(C.figure(f"batched throughput, best ({how})", best["solves_per_s"], "solves/s",
-                            baseline="SciPy shooting baseline, one at a time",
-                            ratio=None if base_ms is None else best["solves_per_s"] * base_ms / 1e3))
+        out.append(
+            C.figure(
+                f"batched throughput, best ({how})",
+                best["solves_per_s"],
+                "solves/s",
+                baseline="SciPy shooting baseline, one at a time",
+                ratio=None if base_ms is None else best["solves_per_s"] * base_ms / 1e3,
+            )
+        )
     if g.get("ok"):
         fd = b.get("fd_gradient")
-        out.append(C.figure(f"gradient ({g['num_parameters']} parameters), median", g["median_ms"], "ms",
-                            baseline="SciPy central differences" if fd else None,
-                            ratio=fd["ratio_to_jax_gradient"] if fd else None,
-                            slowest=f"{g['max_ms']:.2f} ms"))
+        out.append(
+            C.figure(
+                f"gradient ({g['num_parameters']} parameters), median",
+                g["median_ms"],
+                "ms",
+                baseline="SciPy central differences" if fd else None,
+                ratio=fd["ratio_to_jax_gradient"] if fd else None,
+                slowest=f"{g['max_ms']:.2f} ms",
+            )
+        )
         out.append(C.figure("gradient / single solve", g["ratio_to_single_solve"], "x"))
     out.append(C.figure("compile, single solve", r["compile"]["single_s"], "s"))
     a = r["agreement"]
     if a.get("reference_max_um_no_tip_force") is not None:
-        out.append(C.figure("tips against the SciPy reference mode, no tip force, max",
-                            a["reference_max_um_no_tip_force"], "um"))
+        out.append(
+            C.figure(
+                "tips against the SciPy reference mode, no tip force, max", a["reference_max_um_no_tip_force"], "um"
+            )
+        )
     return out
 
 
@@ -540,98 +583,153 @@ def print_report(r):
     s, w, b, g = r["single"], r["warm"], r["baseline"], r["gradient"]
     h = r["hard_case"]
     rows = [
-        ("device", r["machine"]["jax_device"] + f" ({r['machine']['cpu_count']} CPUs), load avg "
-         f"{_fmt((r['machine']['load_average_at_start'] or [None])[0])} at start, "
-         f"{_fmt((r['machine'].get('load_average_at_end') or [None])[0])} at end"),
+        (
+            "device",
+            r["machine"]["jax_device"] + f" ({r['machine']['cpu_count']} CPUs), load avg "
+            f"{_fmt((r['machine']['load_average_at_start'] or [None])[0])} at start, "
+            f"{_fmt((r['machine'].get('load_average_at_end') or [None])[0])} at end",
+        ),
         ("cases", f"{s['num_cases']} typical (seed {r['config']['seed']}) + hard {HARD_TENSIONS}"),
         ("compile: single solve", f"{_fmt(r['compile']['single_s'], '.1f')} s"),
-        (f"compile: batched solve (batch {r['compile']['batched_reference_size']})",
-         f"{_fmt(r['compile']['batched_s'], '.1f')} s"),
+        (
+            f"compile: batched solve (batch {r['compile']['batched_reference_size']})",
+            f"{_fmt(r['compile']['batched_s'], '.1f')} s",
+        ),
         ("compile: gradient", f"{_fmt(r['compile']['gradient_s'], '.1f')} s"),
         ("single solve median / p90", f"{_fmt(s['median_ms'])} / {_fmt(s['p90_ms'])} ms"),
         ("single solve converged", f"{s['num_converged']}/{s['num_cases']}"),
-        ("mean Newton its / continuation steps",
-         f"{s['mean_newton_iterations']:.2f} / {s['mean_continuation_steps']:.2f}"),
-        ("zero-guess solve median, converged, its",
-         f"{_fmt(r['single_zero_guess']['median_ms'])} ms, {r['single_zero_guess']['num_converged']}/"
-         f"{r['single_zero_guess']['num_cases']}, {r['single_zero_guess']['mean_newton_iterations']:.2f}"),
+        (
+            "mean Newton its / continuation steps",
+            f"{s['mean_newton_iterations']:.2f} / {s['mean_continuation_steps']:.2f}",
+        ),
+        (
+            "zero-guess solve median, converged, its",
+            f"{_fmt(r['single_zero_guess']['median_ms'])} ms, {r['single_zero_guess']['num_converged']}/"
+            f"{r['single_zero_guess']['num_cases']}, {r['single_zero_guess']['mean_newton_iterations']:.2f}",
+        ),
         ("warm start median / p90", f"{_fmt(w['median_ms'])} / {_fmt(w['p90_ms'])} ms"),
-        ("warm start converged, mean Newton its",
-         f"{w['num_converged']}/{w['num_cases']}, {w['mean_newton_iterations']:.2f}"),
-        ("hard case: time, converged, its, cont.",
-         f"{h['jax']['time_ms']:.2f} ms, {h['jax']['converged']}, {h['jax']['num_steps']}, "
-         f"{h['jax']['num_continuation_steps']}"),
+        (
+            "warm start converged, mean Newton its",
+            f"{w['num_converged']}/{w['num_cases']}, {w['mean_newton_iterations']:.2f}",
+        ),
+        (
+            "hard case: time, converged, its, cont.",
+            f"{h['jax']['time_ms']:.2f} ms, {h['jax']['converged']}, {h['jax']['num_steps']}, "
+            f"{h['jax']['num_continuation_steps']}",
+        ),
     ]
     for row in r["batched"]:
         if row["skipped"]:
-            rows.append((f"batched {row['batch_size']:>5}",
-                         f"skipped (projected >= {row['projected_call_s_lower_bound']:.0f} s per batch)"))
+            rows.append(
+                (
+                    f"batched {row['batch_size']:>5}",
+                    f"skipped (projected >= {row['projected_call_s_lower_bound']:.0f} s per batch)",
+                )
+            )
             continue
-        how = "" if row["num_calls_per_batch"] == 1 else (
-            f" ({row['num_calls_per_batch']} calls of {row['vmap_size']})")
+        how = (
+            "" if row["num_calls_per_batch"] == 1 else (f" ({row['num_calls_per_batch']} calls of {row['vmap_size']})")
+        )
         rows.append(
-            (f"batched {row['batch_size']:>5}{how}",
-             f"{row['solves_per_s']:.1f} solves/s, {row['time_per_solve_ms']:.2f} ms/solve, "
-             f"conv {row['fraction_converged']:.3f}, Newton its mean {row['mean_newton_iterations']:.1f}"
-             f" / max {row['max_newton_iterations']}, {row['cases_needing_continuation']} continued")
+            (
+                f"batched {row['batch_size']:>5}{how}",
+                f"{row['solves_per_s']:.1f} solves/s, {row['time_per_solve_ms']:.2f} ms/solve, "
+                f"conv {row['fraction_converged']:.3f}, Newton its mean {row['mean_newton_iterations']:.1f}"
+                f" / max {row['max_newton_iterations']}, {row['cases_needing_continuation']} continued",
+            )
         )
     sb = r.get("single_broyden", {})
     if "median_ms" in sb:
-        rows.append(("single solve, Broyden: median / p90",
-                     f"{_fmt(sb['median_ms'])} / {_fmt(sb['p90_ms'])} ms, converged "
-                     f"{sb['num_converged']}/{sb['num_cases']}, its {sb['mean_newton_iterations']:.2f}, "
-                     f"hard case {sb['hard_case']['time_ms']:.2f} ms"))
+        rows.append(
+            (
+                "single solve, Broyden: median / p90",
+                f"{_fmt(sb['median_ms'])} / {_fmt(sb['p90_ms'])} ms, converged "
+                f"{sb['num_converged']}/{sb['num_cases']}, its {sb['mean_newton_iterations']:.2f}, "
+                f"hard case {sb['hard_case']['time_ms']:.2f} ms",
+            )
+        )
     for row in r.get("solve_batch") if isinstance(r.get("solve_batch"), list) else []:
-        rows.append((f"solve_batch {row['batch_size']:>5}, workers {row.get('workers', 1)}",
-                     f"{row['solves_per_s']:.1f} solves/s, conv {row['fraction_converged']:.4f}, its mean "
-                     f"{row['mean_iterations']:.2f}, {row['cases_needing_continuation']} continued"
-                     + (f", compile {row['compile_s']:.1f} s" if "compile_s" in row else "")))
+        rows.append(
+            (
+                f"solve_batch {row['batch_size']:>5}, workers {row.get('workers', 1)}",
+                f"{row['solves_per_s']:.1f} solves/s, conv {row['fraction_converged']:.4f}, its mean "
+                f"{row['mean_iterations']:.2f}, {row['cases_needing_continuation']} continued"
+                + (f", compile {row['compile_s']:.1f} s" if "compile_s" in row else ""),
+            )
+        )
     mf = r.get("solve_batch_matrix_form")
     if isinstance(mf, dict) and "solves_per_s" in mf:
-        rows.append((f"solve_batch {mf['batch_size']:>5}, workers {mf['workers']}, matrix form",
-                     f"{mf['solves_per_s']:.1f} solves/s: the component form is "
-                     f"{mf['speedup_of_component_form']:.2f}x faster"))
+        rows.append(
+            (
+                f"solve_batch {mf['batch_size']:>5}, workers {mf['workers']}, matrix form",
+                f"{mf['solves_per_s']:.1f} solves/s: the component form is "
+                f"{mf['speedup_of_component_form']:.2f}x faster",
+            )
+        )
     ns = r.get("solve_batch_without_start_resolve")
     if isinstance(ns, dict) and "solves_per_s" in ns:
-        rows.append((f"solve_batch {ns['batch_size']:>5}, workers {ns['workers']}, no start re-solve",
-                     f"{ns['solves_per_s']:.1f} solves/s ({ns['cases_needing_continuation']} continued): "
-                     f"the re-solve from the start is {ns['speedup_of_resolve_from_start']:.2f}x faster"))
+        rows.append(
+            (
+                f"solve_batch {ns['batch_size']:>5}, workers {ns['workers']}, no start re-solve",
+                f"{ns['solves_per_s']:.1f} solves/s ({ns['cases_needing_continuation']} continued): "
+                f"the re-solve from the start is {ns['speedup_of_resolve_from_start']:.2f}x faster",
+            )
+        )
     if g.get("ok"):
-        rows.append((f"gradient median ({g['num_parameters']} params)",
-                     f"{_fmt(g['median_ms'])} ms = {g['ratio_to_single_solve']:.2f} x solve"))
+        rows.append(
+            (
+                f"gradient median ({g['num_parameters']} params)",
+                f"{_fmt(g['median_ms'])} ms = {g['ratio_to_single_solve']:.2f} x solve",
+            )
+        )
         for kind, row in g.get("by_solve_kind", {}).items():
-            rows.append((f"  gradient, solves {kind.replace('_', ' ')} ({row['num_cases']})",
-                         f"{_fmt(row['median_gradient_ms'])} ms against {_fmt(row['median_solve_ms'])} ms: "
-                         f"{row['ratio']:.2f} x"))
+            rows.append(
+                (
+                    f"  gradient, solves {kind.replace('_', ' ')} ({row['num_cases']})",
+                    f"{_fmt(row['median_gradient_ms'])} ms against {_fmt(row['median_solve_ms'])} ms: "
+                    f"{row['ratio']:.2f} x",
+                )
+            )
     else:
         rows.append(("gradient", f"FAILED: {g.get('error', 'non-finite')}"))
     rows += [
-        ("baseline (scipy) median", f"{_fmt(b['median_ms'], '.1f')} ms, "
-         f"converged {b['num_success']}/{b['num_cases']}"),
+        ("baseline (scipy) median", f"{_fmt(b['median_ms'], '.1f')} ms, converged {b['num_success']}/{b['num_cases']}"),
         ("baseline / jax single solve", f"{_fmt(b['ratio_to_jax_single'], '.1f')} x"),
         ("baseline hard case", f"{h['baseline']['time_ms']:.1f} ms, success {h['baseline']['success']}"),
     ]
     fd = b.get("fd_gradient")
     if fd:
-        rows.append((f"baseline FD gradient ({len(FD_PARAMS)} params)",
-                     f"{fd['median_ms']:.0f} ms = {_fmt(fd['ratio_to_jax_gradient'], '.1f')} x jax gradient, "
-                     f"rel. diff {_fmt(fd['max_relative_difference_to_jax'], '.1e')}, "
-                     f"{fd['num_success']}/{fd['num_solves']} solves success"))
+        rows.append(
+            (
+                f"baseline FD gradient ({len(FD_PARAMS)} params)",
+                f"{fd['median_ms']:.0f} ms = {_fmt(fd['ratio_to_jax_gradient'], '.1f')} x jax gradient, "
+                f"rel. diff {_fmt(fd['max_relative_difference_to_jax'], '.1e')}, "
+                f"{fd['num_success']}/{fd['num_solves']} solves success",
+            )
+        )
         rows.append(("  FD parameters", "E, nu, backbone radius, 2 segment lengths, 12 xy tendon offsets"))
     a = r["agreement"]
     rows += [
-        (f"tip agreement vs reference ({a['num_reference_cases']} cases)",
-         f"max {_fmt(a['reference_max_um_no_tip_force'], '.3f')} um without tip force, "
-         f"{_fmt(a['reference_max_um_tip_force'], '.1f')} um with ({a.get('num_reference_cases_tip_force', 0)} cases)"),
-        ("  whole-robot force balance error",
-         f"jax max {_fmt(a.get('jax_max_base_balance_N'), '.1e')} N, reference max "
-         f"{_fmt(a.get('reference_max_base_balance_N'), '.1e')} N (omits boundary kink forces)"),
-        (f"tip agreement vs baseline ({a['num_baseline_cases']} cases)",
-         f"max {_fmt(a.get('baseline_max_um_no_tip_force'), '.3f')} um without tip force, "
-         f"{_fmt(a['baseline_max_um'], '.1f')} um overall"),
-        ("published C++ (tdcr-modeling)",
-         f"{PUBLISHED['median_solve_ms']:.0f} ms median, {PUBLISHED['converged_directly']}/"
-         f"{PUBLISHED['num_cases']} converged directly (quoted, not run)"),
+        (
+            f"tip agreement vs reference ({a['num_reference_cases']} cases)",
+            f"max {_fmt(a['reference_max_um_no_tip_force'], '.3f')} um without tip force, "
+            f"{_fmt(a['reference_max_um_tip_force'], '.1f')} um with ({a.get('num_reference_cases_tip_force', 0)} cases)",
+        ),
+        (
+            "  whole-robot force balance error",
+            f"jax max {_fmt(a.get('jax_max_base_balance_N'), '.1e')} N, reference max "
+            f"{_fmt(a.get('reference_max_base_balance_N'), '.1e')} N (omits boundary kink forces)",
+        ),
+        (
+            f"tip agreement vs baseline ({a['num_baseline_cases']} cases)",
+            f"max {_fmt(a.get('baseline_max_um_no_tip_force'), '.3f')} um without tip force, "
+            f"{_fmt(a['baseline_max_um'], '.1f')} um overall",
+        ),
+        (
+            "published C++ (tdcr-modeling)",
+            f"{PUBLISHED['median_solve_ms']:.0f} ms median, {PUBLISHED['converged_directly']}/"
+            f"{PUBLISHED['num_cases']} converged directly (quoted, not run)",
+        ),
     ]
     width = max(len(k) for k, _ in rows)
     print("\n" + "=" * (width + 50))
@@ -649,17 +747,34 @@ def print_report(r):
 def parse_args(argv):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="smoke run: fewer cases, reps, sizes")
-    p.add_argument("--out", type=Path, default=None,
-                   help="JSON output path (default benchmarks/results/bench_rod-<UTC>.json; quick: a temp dir)")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="JSON output path (default benchmarks/results/bench_rod-<UTC>.json; quick: a temp dir)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the typical cases")
     p.add_argument("--cases", type=int, default=None, help="number of typical cases (40; quick 8)")
     p.add_argument("--reps", type=int, default=None, help="timed repeats per single case (3; quick 1)")
-    p.add_argument("--batch-sizes", type=int, nargs="+", default=None,
-                   help="batch sizes (1 10 100 1000 10000; quick 10: one vmapped compilation)")
-    p.add_argument("--max-call-s", type=float, default=None,
-                   help="skip batch sizes projected to take longer per call (400; quick 60)")
-    p.add_argument("--max-vmap", type=int, default=MAX_VMAP,
-                   help=f"largest single vmapped call; larger batches are chunked ({MAX_VMAP})")
+    p.add_argument(
+        "--batch-sizes",
+        type=int,
+        nargs="+",
+        default=None,
+        help="batch sizes (1 10 100 1000 10000; quick 10: one vmapped compilation)",
+    )
+    p.add_argument(
+        "--max-call-s",
+        type=float,
+        default=None,
+        help="skip batch sizes projected to take longer per call (400; quick 60)",
+    )
+    p.add_argument(
+        "--max-vmap",
+        type=int,
+        default=MAX_VMAP,
+        help=f"largest single vmapped call; larger batches are chunked ({MAX_VMAP})",
+    )
     p.add_argument("--no-baseline", action="store_true", help="skip the SciPy baseline")
     p.add_argument("--quiet", action="store_true", help="print only the final table")
     return p.parse_args(argv)
@@ -708,19 +823,22 @@ def main(argv=None) -> dict:
             "warm_start": f"guess = solution of the same case with {WARM_FACTOR} x tensions",
             "gradient": "eqx.filter_grad of sum(tip_position) w.r.t. the TendonRobot (all inexact arrays)",
             "single_solve_call": "jc.solve(robot, loads, guess=g), g = robot.initial_guess(loads) computed "
-                                 "outside the timed call (the library's default start: the base wrench "
-                                 "balancing the loads on the straight, undeformed robot); also g = 0",
+            "outside the timed call (the library's default start: the base wrench "
+            "balancing the loads on the straight, undeformed robot); also g = 0",
         },
         "cases": cases,
     }
-    log(f"bench_rod: {n_cases} cases, device {result['machine']['jax_device']}, "
-        f"load average {result['machine']['load_average_at_start']}")
+    log(
+        f"bench_rod: {n_cases} cases, device {result['machine']['jax_device']}, "
+        f"load average {result['machine']['load_average_at_start']}"
+    )
 
     # 2-3. Single solves.
     log("single solves (cold: the library's default guess, then the zero wrench)...")
     all_cases = cases + [hard]
-    single = C.measure_single(robot, all_cases, C.default_guesses(robot, all_cases), reps, log,
-                          "default guess (trace + compile + run)")
+    single = C.measure_single(
+        robot, all_cases, C.default_guesses(robot, all_cases), reps, log, "default guess (trace + compile + run)"
+    )
     per_case, hard_jax = single["per_case"][:-1], single["per_case"][-1]
     result["single"] = {**summarize_solves(per_case), "per_case": per_case}
     zero = C.measure_single(robot, all_cases, C.zero_guesses(robot, all_cases), reps, log, "zero guess")
@@ -729,29 +847,40 @@ def main(argv=None) -> dict:
         "hard_case": zero["per_case"][-1],
         "note": "guess = zeros (base wrench of the straight, unloaded rod)",
     }
-    log(f"  median {result['single']['median_ms']:.2f} ms, converged "
-        f"{result['single']['num_converged']}/{n_cases}")
+    log(f"  median {result['single']['median_ms']:.2f} ms, converged {result['single']['num_converged']}/{n_cases}")
     if quick:
         result["single_broyden"] = {"skipped": "quick mode (one more compilation)"}
     else:
         from jaxcontinuum._solve import batch_solver
 
         log("single solves by Broyden's method (default guess)...")
-        broyden = C.measure_single(robot, all_cases, C.default_guesses(robot, all_cases), reps, log,
-                               "Broyden (trace + compile + run)", solver=batch_solver("broyden"))
+        broyden = C.measure_single(
+            robot,
+            all_cases,
+            C.default_guesses(robot, all_cases),
+            reps,
+            log,
+            "Broyden (trace + compile + run)",
+            solver=batch_solver("broyden"),
+        )
         result["single_broyden"] = {
             **summarize_solves(broyden["per_case"][:-1]),
             "hard_case": broyden["per_case"][-1],
             "compile_s": broyden["compile_s"],
-            "max_tip_difference_to_newton_m": float(max(
-                np.max(np.abs(a["tip_position"] - b["tip_position"]))
-                for a, b in zip(broyden["per_case"], single["per_case"]))),
+            "max_tip_difference_to_newton_m": float(
+                max(
+                    np.max(np.abs(a["tip_position"] - b["tip_position"]))
+                    for a, b in zip(broyden["per_case"], single["per_case"])
+                )
+            ),
             "note": "jc.solve(..., solver=batch_solver('broyden')): jc.Broyden(atol=1e-12, refresh=None, "
-                    "initial_jacobian='forward_difference'), the batched default",
+            "initial_jacobian='forward_difference'), the batched default",
         }
         sb = result["single_broyden"]
-        log(f"  median {sb['median_ms']:.2f} ms, p90 {sb['p90_ms']:.2f} ms, converged "
-            f"{sb['num_converged']}/{n_cases}, tips within {sb['max_tip_difference_to_newton_m']:.1e} m of Newton's")
+        log(
+            f"  median {sb['median_ms']:.2f} ms, p90 {sb['p90_ms']:.2f} ms, converged "
+            f"{sb['num_converged']}/{n_cases}, tips within {sb['max_tip_difference_to_newton_m']:.1e} m of Newton's"
+        )
 
     # 4. Warm start.
     log("warm-started single solves...")
@@ -789,9 +918,14 @@ def main(argv=None) -> dict:
 
     # 7. Baseline.
     base = {"num_cases": 0, "num_success": 0, "median_ms": None, "ratio_to_jax_single": None}
-    agreement = {"num_reference_cases": 0, "reference_max_um": None,
-                 "reference_max_um_no_tip_force": None, "reference_max_um_tip_force": None,
-                 "num_baseline_cases": 0, "baseline_max_um": None}
+    agreement = {
+        "num_reference_cases": 0,
+        "reference_max_um": None,
+        "reference_max_um_no_tip_force": None,
+        "reference_max_um_tip_force": None,
+        "num_baseline_cases": 0,
+        "baseline_max_um": None,
+    }
     hard_base = {"time_ms": float("nan"), "success": None}
     if not args.no_baseline:
         log("SciPy baseline...")
@@ -799,7 +933,7 @@ def main(argv=None) -> dict:
         bl_cases, hard_base = bl[:-1], bl[-1]
         base = {
             "mode": "scipy_baseline.solve(spec, tensions, tip_force, tip_moment) (RK45 rtol 1e-6, "
-                    "LM with FD Jacobian), straight guess",
+            "LM with FD Jacobian), straight guess",
             "num_cases": len(bl_cases),
             "num_success": int(sum(c["success"] for c in bl_cases)),
             "fraction_success": float(np.mean([c["success"] for c in bl_cases])),
@@ -809,13 +943,16 @@ def main(argv=None) -> dict:
         }
         base["ratio_to_jax_single"] = base["median_ms"] / result["single"]["median_ms"]
         both = [i for i, c in enumerate(bl_cases) if c["success"] and per_case[i]["converged"]]
-        d_bl = [1e6 * float(np.linalg.norm(bl_cases[i]["tip_position"] - per_case[i]["tip_position"]))
-                for i in both]
+        d_bl = [1e6 * float(np.linalg.norm(bl_cases[i]["tip_position"] - per_case[i]["tip_position"])) for i in both]
         no_force = [d for i, d in zip(both, d_bl) if not np.any(cases[i]["tip_force"] != 0)]
-        agreement.update({"num_baseline_cases": len(both),
-                          "baseline_max_um": max(d_bl) if d_bl else None,
-                          "baseline_median_um": float(np.median(d_bl)) if d_bl else None,
-                          "baseline_max_um_no_tip_force": _max_or_none(no_force)})
+        agreement.update(
+            {
+                "num_baseline_cases": len(both),
+                "baseline_max_um": max(d_bl) if d_bl else None,
+                "baseline_median_um": float(np.median(d_bl)) if d_bl else None,
+                "baseline_max_um_no_tip_force": _max_or_none(no_force),
+            }
+        )
         if n_fd and grads is not None:
             log("baseline central-difference gradient...")
             fd = bench_fd_gradient(cases[:n_fd])
@@ -825,9 +962,9 @@ def main(argv=None) -> dict:
                 "parameters": list(FD_PARAMS),
                 "relative_step": FD_REL_STEP,
                 "note": "central differences of sum(tip) over E, nu (G = E / (2 (1 + nu))), backbone "
-                        "radius, the two segment lengths and the 12 xy tendon offsets; perturbed solves "
-                        "warm-started from the unperturbed one; compared with the JAX gradient mapped "
-                        "onto these parameters by the chain rule",
+                "radius, the two segment lengths and the 12 xy tendon offsets; perturbed solves "
+                "warm-started from the unperturbed one; compared with the JAX gradient mapped "
+                "onto these parameters by the chain rule",
                 "num_cases": len(fd),
                 "median_ms": float(np.median([f["time_ms"] for f in fd])),
                 "num_solves": int(sum(f["num_solves"] for f in fd)),
@@ -845,26 +982,28 @@ def main(argv=None) -> dict:
         labels = ref_idx + (["hard"] if hard_jax["converged"] else [])
         ref_cases = [cases[i] for i in ref_idx] + ([hard] if hard_jax["converged"] else [])
         ref_tips = [per_case[i]["tip_position"] for i in ref_idx] + (
-            [hard_jax["tip_position"]] if hard_jax["converged"] else [])
+            [hard_jax["tip_position"]] if hard_jax["converged"] else []
+        )
         ref_rows = [r for r in tip_agreement(ref_cases, labels, ref_tips) if r["reference_success"]]
-        agreement.update({
-            "num_reference_cases": len(ref_rows),
-            "reference": ref_rows,
-            "reference_max_um": _max_or_none([r["distance_um"] for r in ref_rows]),
-            "reference_max_um_no_tip_force": _max_or_none(
-                [r["distance_um"] for r in ref_rows if not r["has_tip_force"]]),
-            "reference_max_um_tip_force": _max_or_none(
-                [r["distance_um"] for r in ref_rows if r["has_tip_force"]]),
-            "num_reference_cases_tip_force": int(sum(r["has_tip_force"] for r in ref_rows)),
-            "reference_max_base_balance_N": _max_or_none(
-                [r["reference_base_balance_N"] for r in ref_rows]),
-            "jax_max_base_balance_N": _max_or_none([c["base_balance_N"] for c in per_case]),
-            "note": "the reference omits the kink force of tendons that pass the segment "
-                    "boundary (scipy_baseline docstring); its whole-robot force balance is off "
-                    "by that force, which is largest when a tip force is combined with tendons "
-                    "of both segments; compare reference_max_base_balance_N with "
-                    "jax_max_base_balance_N",
-        })
+        agreement.update(
+            {
+                "num_reference_cases": len(ref_rows),
+                "reference": ref_rows,
+                "reference_max_um": _max_or_none([r["distance_um"] for r in ref_rows]),
+                "reference_max_um_no_tip_force": _max_or_none(
+                    [r["distance_um"] for r in ref_rows if not r["has_tip_force"]]
+                ),
+                "reference_max_um_tip_force": _max_or_none([r["distance_um"] for r in ref_rows if r["has_tip_force"]]),
+                "num_reference_cases_tip_force": int(sum(r["has_tip_force"] for r in ref_rows)),
+                "reference_max_base_balance_N": _max_or_none([r["reference_base_balance_N"] for r in ref_rows]),
+                "jax_max_base_balance_N": _max_or_none([c["base_balance_N"] for c in per_case]),
+                "note": "the reference omits the kink force of tendons that pass the segment "
+                "boundary (scipy_baseline docstring); its whole-robot force balance is off "
+                "by that force, which is largest when a tip force is combined with tendons "
+                "of both segments; compare reference_max_base_balance_N with "
+                "jax_max_base_balance_N",
+            }
+        )
     result["baseline"] = base
     result["agreement"] = agreement
     result["hard_case"] = {"tensions": list(HARD_TENSIONS), "jax": hard_jax, "baseline": hard_base}
@@ -898,7 +1037,7 @@ def main(argv=None) -> dict:
         "every_case_converges": {
             "met": all_conv,
             "detail": f"{s['num_converged']}/{s['num_cases']} typical + hard case "
-                      f"{'converged' if hard_jax['converged'] else 'FAILED'}",
+            f"{'converged' if hard_jax['converged'] else 'FAILED'}",
         },
         "single_solve_le_2ms": {
             "met": s["median_ms"] <= TARGETS["single_solve_ms_max"],
@@ -907,13 +1046,14 @@ def main(argv=None) -> dict:
         "batched_ge_2000_per_s": {
             "met": best["solves_per_s"] >= TARGETS["batched_solves_per_s_min"],
             "detail": f"best {best['solves_per_s']:.1f} solves/s at batch {best['batch_size']}"
-                      + (f" ({best['workers']} workers)" if "workers" in best else "")
-                      + f" vs {TARGETS['batched_solves_per_s_min']:.0f}",
+            + (f" ({best['workers']} workers)" if "workers" in best else "")
+            + f" vs {TARGETS['batched_solves_per_s_min']:.0f}",
         },
         "gradient_le_3x_solve": {
             "met": ratio is not None and ratio <= TARGETS["gradient_over_solve_max"],
-            "detail": ("gradient failed" if ratio is None else f"{ratio:.2f} x vs "
-                       f"{TARGETS['gradient_over_solve_max']} x"),
+            "detail": (
+                "gradient failed" if ratio is None else f"{ratio:.2f} x vs {TARGETS['gradient_over_solve_max']} x"
+            ),
         },
     }
     result["total_wall_s"] = time.perf_counter() - wall0
@@ -925,8 +1065,14 @@ def main(argv=None) -> dict:
         hard_base.pop("base_strains", None)
 
     print_report(result)
-    C.write_results("bench_rod", result, out=args.out, quick=quick, figures=figures(result),
-                    argv=sys.argv if argv is None else [sys.argv[0], *argv])
+    C.write_results(
+        "bench_rod",
+        result,
+        out=args.out,
+        quick=quick,
+        figures=figures(result),
+        argv=sys.argv if argv is None else [sys.argv[0], *argv],
+    )
     print(f"({result['total_wall_s']:.0f} s)")
     return result
 

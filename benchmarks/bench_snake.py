@@ -30,8 +30,7 @@ import time
 import _common as C
 import numpy as np
 
-SEED_HOURS = {"2 positions (N 1)": 30.0, "241 positions (N 2)": 50.0,
-              "241 positions, buoyancy (N 3)": 90.0}
+SEED_HOURS = {"2 positions (N 1)": 30.0, "241 positions (N 2)": 50.0, "241 positions, buoyancy (N 3)": 90.0}
 
 
 def main(argv=None):
@@ -50,8 +49,9 @@ def main(argv=None):
     sb = C.baseline_module("snake_scipy_baseline")
 
     def optimise(robot, goals, tol=1e-6):
-        return jc.optimise_trajectory(robot, goals, VertebraLoads, tip_xy, num_actuators=4,
-                                   upper=2.5, pairs=PAIRS, tol=tol)
+        return jc.optimise_trajectory(
+            robot, goals, VertebraLoads, tip_xy, num_actuators=4, upper=2.5, pairs=PAIRS, tol=tol
+        )
 
     out = {"machine": C.machine_info()}
     two = lateral_undulation(0.05)
@@ -65,8 +65,7 @@ def main(argv=None):
     out["compile_s"] = first - second
     out["two_positions_s"] = second
     out["two_positions_max_error_m"] = float(res2.error.max())
-    print(f"compile: {first - second:.1f} s; 2 positions: {second:.3f} s, max error "
-          f"{res2.error.max() * 1e3:.2e} mm")
+    print(f"compile: {first - second:.1f} s; 2 positions: {second:.3f} s, max error {res2.error.max() * 1e3:.2e} mm")
 
     goals = head_trajectory_3d(241)
     rows = {}
@@ -76,11 +75,18 @@ def main(argv=None):
         res = optimise(robot, goals)
         dt = time.perf_counter() - t0
         reach = res.reachable
-        rows[name] = {"points": 241, "time_s": dt, "reachable": int(reach.sum()),
-                      "max_error_m": float(res.error[reach].max()) if reach.any() else None,
-                      "restarts": int(res.restarts.sum()), "iterations": int(res.iterations.sum())}
-        print(f"241 points, {name}: {dt:.2f} s, {reach.sum()}/241 reachable, max error "
-              f"{res.error[reach].max() * 1e3:.2e} mm, {res.restarts.sum()} restarts")
+        rows[name] = {
+            "points": 241,
+            "time_s": dt,
+            "reachable": int(reach.sum()),
+            "max_error_m": float(res.error[reach].max()) if reach.any() else None,
+            "restarts": int(res.restarts.sum()),
+            "iterations": int(res.iterations.sum()),
+        }
+        print(
+            f"241 points, {name}: {dt:.2f} s, {reach.sum()}/241 reachable, max error "
+            f"{res.error[reach].max() * 1e3:.2e} mm, {res.restarts.sum()} restarts"
+        )
     out["trajectory_241"] = rows
 
     # SciPy differential evolution on the 2-position problem, same (frictionless) model.
@@ -104,29 +110,62 @@ def main(argv=None):
     res_fine = optimise(free, two)
     t_fine = time.perf_counter() - t0
     out["differential_evolution"] = {
-        "maxiter": maxiter, "popsize": popsize, "evaluations": evals, "time_s": t_de,
-        "max_error_m": err_de, "ours_to_equal_error_s": t_eq,
+        "maxiter": maxiter,
+        "popsize": popsize,
+        "evaluations": evals,
+        "time_s": t_de,
+        "max_error_m": err_de,
+        "ours_to_equal_error_s": t_eq,
         "ours_equal_error_max_m": float(res_eq.error.max()),
-        "ratio_time_equal_error": t_de / t_eq, "ours_to_1e-6_m_s": t_fine,
+        "ratio_time_equal_error": t_de / t_eq,
+        "ours_to_1e-6_m_s": t_fine,
         "ours_1e-6_max_error_m": float(res_fine.error.max()),
     }
     print(f"baseline/ours tip agreement: {out['baseline_tip_agreement_m']:.1e} m")
-    print(f"differential_evolution ({evals} model solves): {t_de:.1f} s, max error "
-          f"{err_de * 1e3:.2f} mm; ours to that error: {t_eq:.3f} s "
-          f"(ratio {t_de / t_eq:.0f}x); ours to 1 um: {t_fine:.3f} s")
+    print(
+        f"differential_evolution ({evals} model solves): {t_de:.1f} s, max error "
+        f"{err_de * 1e3:.2f} mm; ours to that error: {t_eq:.3f} s "
+        f"(ratio {t_de / t_eq:.0f}x); ours to 1 um: {t_fine:.3f} s"
+    )
     out["seed_hours"] = SEED_HOURS
-    figures = [C.figure("2 positions (N 1)", second, "s", baseline="seed's genetic algorithm (30 h)",
-                        ratio=3600 * SEED_HOURS["2 positions (N 1)"] / second)]
+    figures = [
+        C.figure(
+            "2 positions (N 1)",
+            second,
+            "s",
+            baseline="seed's genetic algorithm (30 h)",
+            ratio=3600 * SEED_HOURS["2 positions (N 1)"] / second,
+        )
+    ]
     for (name, row), seed_key in zip(rows.items(), ("241 positions (N 2)", "241 positions, buoyancy (N 3)")):
-        figures.append(C.figure(f"241 positions, {name}", row["time_s"], "s",
-                                baseline=f"seed's genetic algorithm ({SEED_HOURS[seed_key]:.0f} h)",
-                                ratio=3600 * SEED_HOURS[seed_key] / row["time_s"],
-                                slowest=f"max error {row['max_error_m']} m"))
-    figures.append(C.figure("2 positions to differential evolution's error", t_eq, "s",
-                            baseline="SciPy differential_evolution", ratio=t_de / t_eq))
+        figures.append(
+            C.figure(
+                f"241 positions, {name}",
+                row["time_s"],
+                "s",
+                baseline=f"seed's genetic algorithm ({SEED_HOURS[seed_key]:.0f} h)",
+                ratio=3600 * SEED_HOURS[seed_key] / row["time_s"],
+                slowest=f"max error {row['max_error_m']} m",
+            )
+        )
+    figures.append(
+        C.figure(
+            "2 positions to differential evolution's error",
+            t_eq,
+            "s",
+            baseline="SciPy differential_evolution",
+            ratio=t_de / t_eq,
+        )
+    )
     figures.append(C.figure("compile, trajectory optimiser", out["compile_s"], "s"))
-    C.write_results("bench_snake", out, out=args.out, quick=args.quick, figures=figures,
-                    argv=sys.argv if argv is None else [sys.argv[0], *argv])
+    C.write_results(
+        "bench_snake",
+        out,
+        out=args.out,
+        quick=args.quick,
+        figures=figures,
+        argv=sys.argv if argv is None else [sys.argv[0], *argv],
+    )
     return out
 
 

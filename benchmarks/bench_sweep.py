@@ -52,8 +52,9 @@ def main(argv=None) -> dict:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--baseline-cases", type=int, default=5)
     p.add_argument("--workers", type=int, default=None, help="chunks at once (default: jc.cpu_workers())")
-    p.add_argument("--reference-n", type=int, default=10_240,
-                   help="samples swept again with workers=1, for the ratio (0: skip)")
+    p.add_argument(
+        "--reference-n", type=int, default=10_240, help="samples swept again with workers=1, for the ratio (0: skip)"
+    )
     p.add_argument("--quick", action="store_true", help="512 solves, 2 baseline cases")
     p.add_argument("--out", default=None, help="JSON output path (default benchmarks/results/; quick: a temp dir)")
     args = p.parse_args(argv)
@@ -90,8 +91,9 @@ def main(argv=None) -> dict:
     workers = jc.cpu_workers(devices) if args.workers is None else args.workers
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        res = jc.sweep(robot, loads, out=Path(tmp) / "sweep", chunk_size=chunk, keep=keep, progress=True,
-                       workers=workers)
+        res = jc.sweep(
+            robot, loads, out=Path(tmp) / "sweep", chunk_size=chunk, keep=keep, progress=True, workers=workers
+        )
         wall = time.perf_counter() - t0
     rss_end = _rss_mb()
     converged = res["result"] == 0
@@ -102,8 +104,13 @@ def main(argv=None) -> dict:
         t0 = time.perf_counter()
         one = jc.sweep(robot, part, chunk_size=chunk, keep=keep, workers=1)
         ref_wall = time.perf_counter() - t0
-        reference = {"n": m, "workers": 1, "wall_s": ref_wall, "solves_per_s": m / ref_wall,
-                     "same_tips": bool(np.array_equal(one["outputs"], res["outputs"]["outputs"][:m]))}
+        reference = {
+            "n": m,
+            "workers": 1,
+            "wall_s": ref_wall,
+            "solves_per_s": m / ref_wall,
+            "same_tips": bool(np.array_equal(one["outputs"], res["outputs"]["outputs"][:m])),
+        }
 
     # The SciPy baseline on the first few samples.
     sb = C.baseline_module("scipy_baseline")
@@ -126,8 +133,11 @@ def main(argv=None) -> dict:
         "converged_fraction": float(converged.mean()),
         "mean_iterations": float(res["num_steps"].mean()),
         "rss_mb": {"start": rss_start, "after_compile": rss_compiled, "after_sweep": rss_end},
-        "baseline": {"cases": args.baseline_cases, "per_solve_s": baseline_per_solve,
-                     "solves_per_s": 1.0 / baseline_per_solve},
+        "baseline": {
+            "cases": args.baseline_cases,
+            "per_solve_s": baseline_per_solve,
+            "solves_per_s": 1.0 / baseline_per_solve,
+        },
         "ratio_vs_baseline": (n / wall) * baseline_per_solve,
         "one_worker_reference": reference,
     }
@@ -140,20 +150,33 @@ def main(argv=None) -> dict:
         f"load average {load_start[0]:.1f} at the start, {C.load_average()[0]:.1f} at the end"
     )
     if reference is not None:
-        print(f"  the first {m} samples with workers=1: {reference['solves_per_s']:.0f} solves/s "
-              f"(the sweep's rate is {n / wall / reference['solves_per_s']:.2f}x that); "
-              f"same tips: {reference['same_tips']}")
+        print(
+            f"  the first {m} samples with workers=1: {reference['solves_per_s']:.0f} solves/s "
+            f"(the sweep's rate is {n / wall / reference['solves_per_s']:.2f}x that); "
+            f"same tips: {reference['same_tips']}"
+        )
     figures = [
-        C.figure(f"sweep, {n} solves, {workers} workers", n / wall, "solves/s", baseline="SciPy shooting baseline",
-                 ratio=report["ratio_vs_baseline"]),
+        C.figure(
+            f"sweep, {n} solves, {workers} workers",
+            n / wall,
+            "solves/s",
+            baseline="SciPy shooting baseline",
+            ratio=report["ratio_vs_baseline"],
+        ),
         C.figure("compile (first chunk)", report["compile_s"], "s"),
         C.figure("peak RSS after the sweep", rss_end, "MB"),
         C.figure("converged", report["converged_fraction"], "fraction"),
     ]
     if reference is not None:
         figures.append(C.figure(f"the first {m} samples, one worker", reference["solves_per_s"], "solves/s"))
-    C.write_results("bench_sweep", report, out=args.out, quick=args.quick, figures=figures,
-                    argv=sys.argv if argv is None else [sys.argv[0], *argv])
+    C.write_results(
+        "bench_sweep",
+        report,
+        out=args.out,
+        quick=args.quick,
+        figures=figures,
+        argv=sys.argv if argv is None else [sys.argv[0], *argv],
+    )
     return report
 
 

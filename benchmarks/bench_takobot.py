@@ -53,8 +53,13 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=None, help="JSON output path (default benchmarks/results/; quick: a temp dir)")
-    ap.add_argument("--sizes", type=int, nargs="+", default=None,
-                    help="numbers of units to run (default: 7 10 20 50 100; --quick: 7 10)")
+    ap.add_argument(
+        "--sizes",
+        type=int,
+        nargs="+",
+        default=None,
+        help="numbers of units to run (default: 7 10 20 50 100; --quick: 7 10)",
+    )
     args = ap.parse_args(argv)
 
     import jax
@@ -109,15 +114,20 @@ def main(argv=None):
         return resolved_rate_step(model, sol, phi, dp, tip)
 
     blas_threads = os.environ.get("OPENBLAS_NUM_THREADS", "default (one per core)")
-    results = {"machine": C.machine_info() | {"openblas_threads": blas_threads},
-               "config": {"quick": args.quick, "sizes": sizes, "cases": num_cases,
-                          "batch": batch, "case_range_rev": 2.0},
-               "sizes": []}
-    print(f"device {jax.devices()[0]}, jax {jax.__version__}, float64, OPENBLAS_NUM_THREADS "
-          f"{blas_threads}, load average {C.load_average()[0]:.1f} on {os.cpu_count()} cores")
-    print(f"{'n':>4} {'unk':>4} {'compile s':>9} {'solve ms':>9} {'iters':>5} {'cont':>4} "
-          f"{'fwd-mode ms':>11} {'batch ms/item':>13} "
-          f"{'IK step ms':>10} {'baseline ms':>11} {'ratio':>7} {'tip diff m':>10}")
+    results = {
+        "machine": C.machine_info() | {"openblas_threads": blas_threads},
+        "config": {"quick": args.quick, "sizes": sizes, "cases": num_cases, "batch": batch, "case_range_rev": 2.0},
+        "sizes": [],
+    }
+    print(
+        f"device {jax.devices()[0]}, jax {jax.__version__}, float64, OPENBLAS_NUM_THREADS "
+        f"{blas_threads}, load average {C.load_average()[0]:.1f} on {os.cpu_count()} cores"
+    )
+    print(
+        f"{'n':>4} {'unk':>4} {'compile s':>9} {'solve ms':>9} {'iters':>5} {'cont':>4} "
+        f"{'fwd-mode ms':>11} {'batch ms/item':>13} "
+        f"{'IK step ms':>10} {'baseline ms':>11} {'ratio':>7} {'tip diff m':>10}"
+    )
     for n in sizes:
         model = takobot(units=(n - n // 2, n // 2))
         phis = rng.uniform(-2 * REV, 2 * REV, (num_cases, 4))
@@ -169,17 +179,26 @@ def main(argv=None):
         for _ in range(5):
             jax.block_until_ready(ik_step(model, s0, phi0, dp))
         ik_ms = (time.perf_counter() - t0) / 5 * 1e3
-        row = {"n": n, "unknowns": model.num_unknowns, "compile_s": compile_s,
-               "solve_median_ms": _median_ms(times), "solve_median_cpu_ms": _median_ms(cpu_times),
-               "converged": conv, "mean_iterations": iters,
-               "mean_continuation_steps": cont,
-               "forward_mode_solve_median_ms": _median_ms(fwd_times),
-               "forward_mode_compile_s": fwd_first - fwd_times[0],
-               "speedup_over_forward_mode": _median_ms(fwd_times) / _median_ms(times),
-               "forward_mode_tip_max_difference_m": fwd_diff,
-               "jacobian_supplied_ms": jac_ms, "jacobian_forward_mode_ms": jac_fwd_ms,
-               "batch_ms_per_item": batch_ms, "batch_converged": float(np.mean(np.asarray(bs.converged))),
-               "ik_step_ms": ik_ms, "jacobian_bytes": 8 * model.num_unknowns**2}
+        row = {
+            "n": n,
+            "unknowns": model.num_unknowns,
+            "compile_s": compile_s,
+            "solve_median_ms": _median_ms(times),
+            "solve_median_cpu_ms": _median_ms(cpu_times),
+            "converged": conv,
+            "mean_iterations": iters,
+            "mean_continuation_steps": cont,
+            "forward_mode_solve_median_ms": _median_ms(fwd_times),
+            "forward_mode_compile_s": fwd_first - fwd_times[0],
+            "speedup_over_forward_mode": _median_ms(fwd_times) / _median_ms(times),
+            "forward_mode_tip_max_difference_m": fwd_diff,
+            "jacobian_supplied_ms": jac_ms,
+            "jacobian_forward_mode_ms": jac_fwd_ms,
+            "batch_ms_per_item": batch_ms,
+            "batch_converged": float(np.mean(np.asarray(bs.converged))),
+            "ik_step_ms": ik_ms,
+            "jacobian_bytes": 8 * model.num_unknowns**2,
+        }
         # The 50-step IK task (sec. 4.2) on the smaller robots.
         if n <= 20:
             # The notebook's lateral task: from motors (3, 3, 0, 3) rev (bent in the y-z
@@ -219,16 +238,22 @@ def main(argv=None):
         b = row.get("baseline_median_ms", float("nan"))
         r = row.get("ratio_baseline_over_jax", float("nan"))
         d = row.get("tip_max_difference_m") or float("nan")
-        print(f"{n:>4} {row['unknowns']:>4} {compile_s:>9.1f} {row['solve_median_ms']:>9.2f} {iters:>5.1f} "
-              f"{cont:>4.1f} {row['forward_mode_solve_median_ms']:>11.2f} "
-              f"{batch_ms:>13.3f} {ik_ms:>10.2f} {b:>11.1f} {r:>7.1f} {d:>10.1e}")
+        print(
+            f"{n:>4} {row['unknowns']:>4} {compile_s:>9.1f} {row['solve_median_ms']:>9.2f} {iters:>5.1f} "
+            f"{cont:>4.1f} {row['forward_mode_solve_median_ms']:>11.2f} "
+            f"{batch_ms:>13.3f} {ik_ms:>10.2f} {b:>11.1f} {r:>7.1f} {d:>10.1e}"
+        )
         print(f"      solve CPU time (excludes waiting for a core): {row['solve_median_cpu_ms']:.2f} ms")
-        print(f"      Jacobian: supplied {jac_ms:.3f} ms, forward mode {jac_fwd_ms:.3f} ms; "
-              f"solve {row['speedup_over_forward_mode']:.1f}x faster than the default path "
-              f"(tips agree to {fwd_diff:.1e} m)")
+        print(
+            f"      Jacobian: supplied {jac_ms:.3f} ms, forward mode {jac_fwd_ms:.3f} ms; "
+            f"solve {row['speedup_over_forward_mode']:.1f}x faster than the default path "
+            f"(tips agree to {fwd_diff:.1e} m)"
+        )
         if "ik_task_50_steps_s" in row:
-            print(f"      50-step IK task: {row['ik_task_50_steps_s']:.3f} s (target {IK_TASK_TARGET_S} s), "
-                  f"max error {row['ik_task_max_error_m'] * 1e6:.2f} um")
+            print(
+                f"      50-step IK task: {row['ik_task_50_steps_s']:.3f} s (target {IK_TASK_TARGET_S} s), "
+                f"max error {row['ik_task_max_error_m'] * 1e6:.2f} um"
+            )
         if n in TARGETS_MS:
             wall_met = "met" if row["solve_median_ms"] <= TARGETS_MS[n] else "NOT met"
             cpu_met = "met" if row["solve_median_cpu_ms"] <= TARGETS_MS[n] else "NOT met"
@@ -237,18 +262,41 @@ def main(argv=None):
     figures = []
     for row in results["sizes"]:
         n = row["n"]
-        figures.append(C.figure(f"solve, n = {n}", row["solve_median_ms"], "ms",
-                                baseline="NumPy Newton with FD Jacobian" if "ratio_baseline_over_jax" in row else None,
-                                ratio=row.get("ratio_baseline_over_jax")))
-        figures.append(C.figure(f"solve against the forward-mode default path, n = {n}",
-                                row["forward_mode_solve_median_ms"], "ms",
-                                baseline="this run's solve (ratio: its speed-up)",
-                                ratio=row["speedup_over_forward_mode"]))
+        figures.append(
+            C.figure(
+                f"solve, n = {n}",
+                row["solve_median_ms"],
+                "ms",
+                baseline="NumPy Newton with FD Jacobian" if "ratio_baseline_over_jax" in row else None,
+                ratio=row.get("ratio_baseline_over_jax"),
+            )
+        )
+        figures.append(
+            C.figure(
+                f"solve against the forward-mode default path, n = {n}",
+                row["forward_mode_solve_median_ms"],
+                "ms",
+                baseline="this run's solve (ratio: its speed-up)",
+                ratio=row["speedup_over_forward_mode"],
+            )
+        )
         if "ik_task_50_steps_s" in row:
-            figures.append(C.figure(f"50-step IK task, n = {n}", row["ik_task_50_steps_s"], "s",
-                                    slowest=f"max error {row['ik_task_max_error_m']:.1e} m"))
-    C.write_results("bench_takobot", results, out=args.out, quick=args.quick, figures=figures,
-                    argv=sys.argv if argv is None else [sys.argv[0], *argv])
+            figures.append(
+                C.figure(
+                    f"50-step IK task, n = {n}",
+                    row["ik_task_50_steps_s"],
+                    "s",
+                    slowest=f"max error {row['ik_task_max_error_m']:.1e} m",
+                )
+            )
+    C.write_results(
+        "bench_takobot",
+        results,
+        out=args.out,
+        quick=args.quick,
+        figures=figures,
+        argv=sys.argv if argv is None else [sys.argv[0], *argv],
+    )
     return results
 
 

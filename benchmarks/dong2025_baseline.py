@@ -36,19 +36,48 @@ class DongBaseline:
     **Arguments:** the physical numbers, all SI (defaults: the preset's).
     """
 
-    def __init__(self, *, seg_length, conn_length, youngs, poisson, radius, offsets,
-                 rod_line_density, shaft_line_density, disk_mass, disks_per_segment,
-                 static_friction, friction_coefficient, wrap_angle, wrist_mass, a0, a1, a2,
-                 gravity, shaft_youngs=0.0, shaft_poisson=0.32, shaft_radius=0.5e-3):
+    def __init__(
+        self,
+        *,
+        seg_length,
+        conn_length,
+        youngs,
+        poisson,
+        radius,
+        offsets,
+        rod_line_density,
+        shaft_line_density,
+        disk_mass,
+        disks_per_segment,
+        static_friction,
+        friction_coefficient,
+        wrap_angle,
+        wrist_mass,
+        a0,
+        a1,
+        a2,
+        gravity,
+        shaft_youngs=0.0,
+        shaft_poisson=0.32,
+        shaft_radius=0.5e-3,
+    ):
         self.seg_length, self.conn_length = seg_length, conn_length
-        self.spec = sb.RodSpec(lengths=[seg_length, seg_length], youngs_modulus=youngs,
-                               poisson=poisson, radius=radius, offsets=np.asarray(offsets),
-                               termination=[1, 1, 1, 0, 0, 0], gravity=np.asarray(gravity))
+        self.spec = sb.RodSpec(
+            lengths=[seg_length, seg_length],
+            youngs_modulus=youngs,
+            poisson=poisson,
+            radius=radius,
+            offsets=np.asarray(offsets),
+            termination=[1, 1, 1, 0, 0, 0],
+            gravity=np.asarray(gravity),
+        )
         self.gravity = np.asarray(gravity, float)
         self.disk_mass = disk_mass
         # Line weight of each flexible segment: spine + its shafts + its disks, averaged.
-        self.line_mass = [rod_line_density + 6 * shaft_line_density + disks_per_segment * disk_mass / seg_length,
-                          rod_line_density + 3 * shaft_line_density + disks_per_segment * disk_mass / seg_length]
+        self.line_mass = [
+            rod_line_density + 6 * shaft_line_density + disks_per_segment * disk_mass / seg_length,
+            rod_line_density + 3 * shaft_line_density + disks_per_segment * disk_mass / seg_length,
+        ]
         self.conn_mass = 5 * disk_mass
         # Stiffness per flexible segment: spine plus the shafts present (6, then 3) as
         # parallel beams bending about their own axes (shaft_youngs = 0: bare spine).
@@ -58,8 +87,9 @@ class DongBaseline:
         for n in (6, 3):
             E = youngs + n * shaft_youngs * ratio
             G = youngs / (2 * (1 + poisson)) + n * shaft_youngs / (2 * (1 + shaft_poisson)) * ratio
-            self.stiff.append((np.array([G * area, G * area, E * area]),
-                               np.array([E * inertia, E * inertia, 2 * G * inertia])))
+            self.stiff.append(
+                (np.array([G * area, G * area, E * area]), np.array([E * inertia, E * inertia, 2 * G * inertia]))
+            )
         self.f_s, self.mu, self.phi = map(np.asarray, (static_friction, friction_coefficient, wrap_angle))
         self.wrist_mass, self.a = wrist_mass, (a0, a1, a2)
 
@@ -72,15 +102,27 @@ class DongBaseline:
         offsets = np.stack([5e-3 * np.cos(ang), 5e-3 * np.sin(ang), np.zeros(6)], -1)
         area = np.pi * d.ROD_RADIUS**2
         kw = dict(
-            seg_length=seg, conn_length=10e-3, youngs=d.ROD_E, poisson=d.ROD_NU,
-            radius=d.ROD_RADIUS, offsets=offsets,
+            seg_length=seg,
+            conn_length=10e-3,
+            youngs=d.ROD_E,
+            poisson=d.ROD_NU,
+            radius=d.ROD_RADIUS,
+            offsets=offsets,
             rod_line_density=d.ROD_LINE_WEIGHT / d.GRAVITY,
             shaft_line_density=d.SHAFT_DENSITY * np.pi * d.SHAFT_RADIUS**2,
-            disk_mass=d.DISK_LINE_WEIGHT * 1e-3 / d.GRAVITY, disks_per_segment=5,
-            static_friction=d.STATIC_FRICTION, friction_coefficient=d.FRICTION_COEFFICIENT,
-            wrap_angle=np.deg2rad(d.BEND_ANGLES_DEG), wrist_mass=5e-3,
-            a0=13.63e-3, a1=14.7e-3, a2=7.36e-3, gravity=np.array([0.0, -d.GRAVITY, 0.0]),
-            shaft_youngs=d.SHAFT_E, shaft_poisson=d.SHAFT_NU, shaft_radius=d.SHAFT_RADIUS,
+            disk_mass=d.DISK_LINE_WEIGHT * 1e-3 / d.GRAVITY,
+            disks_per_segment=5,
+            static_friction=d.STATIC_FRICTION,
+            friction_coefficient=d.FRICTION_COEFFICIENT,
+            wrap_angle=np.deg2rad(d.BEND_ANGLES_DEG),
+            wrist_mass=5e-3,
+            a0=13.63e-3,
+            a1=14.7e-3,
+            a2=7.36e-3,
+            gravity=np.array([0.0, -d.GRAVITY, 0.0]),
+            shaft_youngs=d.SHAFT_E,
+            shaft_poisson=d.SHAFT_NU,
+            shaft_radius=d.SHAFT_RADIUS,
         )
         del area
         kw.update(overrides)
@@ -124,8 +166,16 @@ class DongBaseline:
         for j in range(2):
             self._set_segment(model, j)
             t_eval = np.linspace(0.0, self.seg_length, 6) if dense else None
-            sol = solve_ivp(model.rhs, (0.0, self.seg_length), y, method=method, rtol=rtol,
-                            atol=atol, t_eval=t_eval, args=(active[j],))
+            sol = solve_ivp(
+                model.rhs,
+                (0.0, self.seg_length),
+                y,
+                method=method,
+                rtol=rtol,
+                atol=atol,
+                t_eval=t_eval,
+                args=(active[j],),
+            )
             if sol.status != 0:
                 raise RuntimeError(sol.message)
             y = sol.y[:, -1].copy()
@@ -172,8 +222,7 @@ class DongBaseline:
                 nodes.append(y[:3].copy())
         raise AssertionError("unreachable")
 
-    def solve(self, shaft_forces, tip_mass=0.0, pitch=0.0, guess=None, method="RK45",
-              rtol=1e-6, atol=1e-9, tol=1e-8):
+    def solve(self, shaft_forces, tip_mass=0.0, pitch=0.0, guess=None, method="RK45", rtol=1e-6, atol=1e-9, tol=1e-8):
         """The equilibrium for motor-side `shaft_forces` [N], a payload [kg] and the wrist
         pitch [rad]. Returns a dict with the flexible tip `tip_position`, `positions` (base,
         disks, connection end), `success` and `nfev`."""
@@ -189,6 +238,11 @@ class DongBaseline:
 
         ls = least_squares(fun, x0, method="lm", xtol=tol, ftol=tol, gtol=tol, x_scale="jac")
         res, y, nodes = self.shoot(ls.x, model, tip, method, rtol, atol, dense=True)
-        return {"tip_position": y[:3].copy(), "positions": nodes, "base_wrench": ls.x.copy(),
-                "residual_norm": float(np.linalg.norm(res)),
-                "success": bool(np.linalg.norm(res) < 1e-6), "nfev": count[0]}
+        return {
+            "tip_position": y[:3].copy(),
+            "positions": nodes,
+            "base_wrench": ls.x.copy(),
+            "residual_norm": float(np.linalg.norm(res)),
+            "success": bool(np.linalg.norm(res) < 1e-6),
+            "nfev": count[0],
+        }

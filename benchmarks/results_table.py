@@ -70,10 +70,12 @@ def _cell(text) -> str:
 def _machine(run: dict) -> str:
     m = run.get("machine") or {}
     memory = m.get("memory_bytes")
-    parts = [m.get("cpu_model") or m.get("processor") or "unknown CPU",
-             f"{m.get('cpu_count', '?')} cores",
-             f"{memory / 2**30:.0f} GiB" if memory else None,
-             m.get("jax_device")]
+    parts = [
+        m.get("cpu_model") or m.get("processor") or "unknown CPU",
+        f"{m.get('cpu_count', '?')} cores",
+        f"{memory / 2**30:.0f} GiB" if memory else None,
+        m.get("jax_device"),
+    ]
     return ", ".join(p for p in parts if p)
 
 
@@ -99,8 +101,10 @@ def table(run: dict) -> str:
     ]
     for f in run.get("figures") or []:
         ratio = "" if f.get("ratio") is None else f"{_number(f['ratio'])} x ({f.get('baseline') or 'baseline'})"
-        lines.append(f"| {_cell(f['name'])} | {_number(f.get('value'))} | {_cell(f.get('unit') or '')} | "
-                     f"{_cell(ratio)} | {_cell(f.get('slowest') or '')} |")
+        lines.append(
+            f"| {_cell(f['name'])} | {_number(f.get('value'))} | {_cell(f.get('unit') or '')} | "
+            f"{_cell(ratio)} | {_cell(f.get('slowest') or '')} |"
+        )
     if not run.get("figures"):
         lines.append("| (no figures recorded) | | | | |")
     return "\n".join(lines) + "\n"

@@ -27,6 +27,7 @@ through* a segment boundary where v, u jump (its tangent kinks there) is
 ignored; global base equilibrium is therefore off by that kink force
 (~2e-4 N for rao2021 with ~4 N of tension), exact when no such tendon is loaded.
 """
+
 from __future__ import annotations
 
 import time
@@ -77,9 +78,15 @@ def rao2021_spec():
     angles = np.deg2rad([90.0, -30.0, 210.0])
     ring = np.stack([r * np.cos(angles), r * np.sin(angles), np.zeros(3)], axis=1)
     ring[np.abs(ring) < 1e-15] = 0.0  # exact (0, r, 0) for the 90-degree tendon
-    return RodSpec(lengths=[0.2, 0.2], youngs_modulus=54e9, poisson=0.3,
-                   radius=0.7e-3, offsets=np.vstack([ring, ring]),
-                   termination=[0, 0, 0, 1, 1, 1], gravity=np.zeros(3))
+    return RodSpec(
+        lengths=[0.2, 0.2],
+        youngs_modulus=54e9,
+        poisson=0.3,
+        radius=0.7e-3,
+        offsets=np.vstack([ring, ring]),
+        termination=[0, 0, 0, 1, 1, 1],
+        gravity=np.zeros(3),
+    )
 
 
 class _Model:
@@ -112,28 +119,27 @@ class _Model:
         v, u = y[12:15], y[15:18]
         U = hat(u)  # cross products via hat(): np.cross costs ~10 us per call
         nb = self.kse * (v - E3)  # body-frame internal force Kse (v - v*)
-        mb = self.kbt * u         # body-frame internal moment Kbt u
+        mb = self.kbt * u  # body-frame internal moment Kbt u
         c = -U @ mb - hat(v) @ nb  # (l_ext = 0)
         d = -U @ nb - R.T @ self.f_ext
         M = np.zeros((6, 6))
         M[:3, :3], M[3:, 3:] = self.Kse, self.Kbt
         if idx.size:
             tau, rh = self.tau[idx], self.rhat[idx]
-            q = v - rh @ u                        # q_i = v + u x r_i (body frame)
+            q = v - rh @ u  # q_i = v + u x r_i (body frame)
             nq2 = np.einsum("ki,ki->k", q, q)
             # hat(q)^2 = q q^T - |q|^2 I, so A_i = -tau_i hat(q_i)^2 / |q_i|^3 is
             # tau_i/|q_i| times the projector orthogonal to the tendon.
-            Ai = -(tau / nq2**1.5)[:, None, None] * (
-                q[:, :, None] * q[:, None, :] - nq2[:, None, None] * np.eye(3))
-            Bi = rh @ Ai                                       # B_i = hat(r_i) A_i
-            ai = np.einsum("kij,kj->ki", Ai, q @ U.T)          # A_i (u x q_i)
+            Ai = -(tau / nq2**1.5)[:, None, None] * (q[:, :, None] * q[:, None, :] - nq2[:, None, None] * np.eye(3))
+            Bi = rh @ Ai  # B_i = hat(r_i) A_i
+            ai = np.einsum("kij,kj->ki", Ai, q @ U.T)  # A_i (u x q_i)
             B = Bi.sum(0)
             M[:3, :3] += Ai.sum(0)
-            M[:3, 3:] += B.T          # G_i = -A_i hat(r_i) = B_i^T
+            M[:3, 3:] += B.T  # G_i = -A_i hat(r_i) = B_i^T
             M[3:, :3] += B
-            M[3:, 3:] -= (Bi @ rh).sum(0)                      # H_i = -hat(r_i) A_i hat(r_i)
+            M[3:, 3:] -= (Bi @ rh).sum(0)  # H_i = -hat(r_i) A_i hat(r_i)
             d -= ai.sum(0)
-            c -= np.einsum("kij,kj->i", rh, ai)                # b_i = r_i x a_i
+            c -= np.einsum("kij,kj->i", rh, ai)  # b_i = r_i x a_i
         vu_s = np.linalg.solve(M, np.concatenate([d, c]))
         dy = np.empty(18)
         dy[:3] = R @ v
@@ -159,8 +165,9 @@ class _Model:
         for j in range(self.nseg):
             s0, s1 = self.bounds[j], self.bounds[j + 1]
             t_eval = np.linspace(s0, s1, DISKS_PER_SEGMENT + 1) if dense else None
-            sol = solve_ivp(self.rhs, (s0, s1), y, method=method, rtol=rtol,
-                            atol=atol, t_eval=t_eval, args=(self.active[j],))
+            sol = solve_ivp(
+                self.rhs, (s0, s1), y, method=method, rtol=rtol, atol=atol, t_eval=t_eval, args=(self.active[j],)
+            )
             if sol.status != 0:
                 raise RuntimeError(f"integration failed in segment {j}: {sol.message}")
             y = sol.y[:, -1].copy()
@@ -173,13 +180,11 @@ class _Model:
             y[15:18] -= (R.T @ L) / self.kbt
         R, v, u = y[3:12].reshape(3, 3), y[12:15], y[15:18]
         # After the tip anchors were applied, n(L+) and m(L+) must equal the tip load.
-        residual = np.concatenate([R @ (self.kse * (v - E3)) - self.f_tip,
-                                   R @ (self.kbt * u) - self.l_tip])
+        residual = np.concatenate([R @ (self.kse * (v - E3)) - self.f_tip, R @ (self.kbt * u) - self.l_tip])
         return residual, y, (np.array(nodes) if dense else None)
 
 
-def solve(spec, tensions, tip_force=None, tip_moment=None, guess=None,
-          reference=False, *, rtol=None, atol=None):
+def solve(spec, tensions, tip_force=None, tip_moment=None, guess=None, reference=False, *, rtol=None, atol=None):
     """Solve the static shooting problem for tendon ``tensions`` (N, >= 0).
 
     ``tip_force``/``tip_moment`` are base-frame external tip loads; the tip
@@ -200,8 +205,7 @@ def solve(spec, tensions, tip_force=None, tip_moment=None, guess=None,
     else:
         method, rt, at, tol = "RK45", 1e-6, 1e-9, 1e-8  # 1e-8: scipy's defaults
     rt, at = rtol or rt, atol or at
-    x0 = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0]) if guess is None else \
-        np.asarray(guess, float).reshape(6)
+    x0 = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0]) if guess is None else np.asarray(guess, float).reshape(6)
     counter = [0]
 
     def fun(x):
@@ -216,12 +220,12 @@ def solve(spec, tensions, tip_force=None, tip_moment=None, guess=None,
         "tip_position": y[:3].copy(),
         "tip_rotation": y[3:12].reshape(3, 3).copy(),
         "base_strains": ls.x.copy(),
-        "base_force": model.kse * (ls.x[:3] - E3),   # n(0) (R(0) = I)
-        "base_moment": model.kbt * ls.x[3:],         # m(0)
+        "base_force": model.kse * (ls.x[:3] - E3),  # n(0) (R(0) = I)
+        "base_moment": model.kbt * ls.x[3:],  # m(0)
         "residual": residual,
         "residual_norm": rnorm,
         "success": bool(rnorm < 1e-6),
-        "nfev": counter[0],   # shooting integrations, FD-Jacobian ones included
+        "nfev": counter[0],  # shooting integrations, FD-Jacobian ones included
         "positions": nodes,
         "message": ls.message,
     }
@@ -237,6 +241,8 @@ if __name__ == "__main__":
             t0 = time.perf_counter()
             out = solve(spec, tensions, reference=ref)
             times.append(time.perf_counter() - t0)
-        print(f"reference={ref}: tip = {out['tip_position']} m, "
-              f"success = {out['success']}, residual = {out['residual_norm']:.2e}, "
-              f"nfev = {out['nfev']}, median time = {np.median(times) * 1e3:.1f} ms")
+        print(
+            f"reference={ref}: tip = {out['tip_position']} m, "
+            f"success = {out['success']}, residual = {out['residual_norm']:.2e}, "
+            f"nfev = {out['nfev']}, median time = {np.median(times) * 1e3:.1f} ms"
+        )

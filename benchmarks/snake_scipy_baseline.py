@@ -18,12 +18,13 @@ def robot_arrays(robot):
     """NumPy copies of a `VertebraRobot`'s parameters."""
     g = lambda x: np.asarray(x, dtype=float)  # noqa: E731
     return dict(
-        lengths=g(robot.lengths), stiffness=g(robot.stiffness), limits=g(robot.limits),
-        offset=g(robot.tendon_offset), angles=g(robot.tendon_angles),
-        w_disk=(g(robot.disk_masses) - g(robot.fluid_density) * g(robot.disk_volumes))[:, None]
-        * g(robot.gravity),
-        w_joint=(g(robot.joint_masses) - g(robot.fluid_density) * g(robot.joint_volumes))[:, None]
-        * g(robot.gravity),
+        lengths=g(robot.lengths),
+        stiffness=g(robot.stiffness),
+        limits=g(robot.limits),
+        offset=g(robot.tendon_offset),
+        angles=g(robot.tendon_angles),
+        w_disk=(g(robot.disk_masses) - g(robot.fluid_density) * g(robot.disk_volumes))[:, None] * g(robot.gravity),
+        w_joint=(g(robot.joint_masses) - g(robot.fluid_density) * g(robot.joint_volumes))[:, None] * g(robot.gravity),
     )
 
 
@@ -36,8 +37,7 @@ def _arc(ux, uy, l):
     a = np.where(small, 1 - t2 / 6 + t2**2 / 120, np.sin(ts) / ts)
     b = np.where(small, 0.5 - t2 / 24 + t2**2 / 720, (1 - np.cos(ts)) / ts**2)
     z = np.zeros_like(ux)
-    W = np.stack([np.stack([z, z, uy], -1), np.stack([z, z, -ux], -1),
-                  np.stack([-uy, ux, z], -1)], -2)
+    W = np.stack([np.stack([z, z, uy], -1), np.stack([z, z, -ux], -1), np.stack([-uy, ux, z], -1)], -2)
     R = np.eye(3) + a[..., None, None] * W + b[..., None, None] * (W @ W)
     d = l * np.stack([b * uy, -b * ux, a], -1)
     return R, d
@@ -46,8 +46,7 @@ def _arc(ux, uy, l):
 def potential(p, u, tensions):
     """External potential energy (..., ) of angles u (..., v, 2)."""
     nv = u.shape[-2]
-    holes = p["offset"][:, None, None] * np.stack(
-        [np.cos(p["angles"]), np.sin(p["angles"]), 0 * p["angles"]], -1)[None]
+    holes = p["offset"][:, None, None] * np.stack([np.cos(p["angles"]), np.sin(p["angles"]), 0 * p["angles"]], -1)[None]
     R = np.broadcast_to(np.eye(3), u.shape[:-2] + (3, 3))
     O = np.zeros(u.shape[:-2] + (3,))
     P_prev = O[..., None, :] + holes[0]
@@ -82,8 +81,7 @@ def solve(p, tensions, guess=None):
     """Equilibrium angles and tip position; `ok` if fsolve converged."""
     nv = p["lengths"].shape[0]
     x0 = np.zeros(2 * nv) if guess is None else guess
-    z, info, ier, _ = scipy.optimize.fsolve(residual, x0, args=(p, tensions), full_output=True,
-                                            xtol=1e-10)
+    z, info, ier, _ = scipy.optimize.fsolve(residual, x0, args=(p, tensions), full_output=True, xtol=1e-10)
     u = np.clip(z.reshape(nv, 2), -p["limits"], p["limits"])
     _, tip = potential(p, u, tensions)
     return z, tip, ier == 1
@@ -111,8 +109,8 @@ def de_point(p, goal, maxiter, popsize, seed=0, alpha=0.5):
         return e if ok else 1e3
 
     res = scipy.optimize.differential_evolution(
-        f, [(-2.5, 2.5)] * 2, maxiter=maxiter, popsize=popsize, seed=seed, tol=0.0,
-        polish=False, init="latinhypercube")
+        f, [(-2.5, 2.5)] * 2, maxiter=maxiter, popsize=popsize, seed=seed, tol=0.0, polish=False, init="latinhypercube"
+    )
     F = pair_tensions(res.x)
     _, tip, _ = solve(p, F)
     return F, tip, float(np.hypot(*(tip[:2] - goal))), evals[0]

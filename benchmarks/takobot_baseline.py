@@ -14,9 +14,21 @@ SIGN = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
 
 def params_of(model) -> dict:
     """The numbers of a `TakoBot` as floats (and its structure), for the baseline."""
-    names = ["segment_length", "base_offset", "tip_offset", "reference_slide", "eyelet_radius",
-             "spring_stiffness", "spring_free_length", "pretension_stiffness",
-             "pretension_compression", "lead", "disc_mass", "rod_mass", "payload"]
+    names = [
+        "segment_length",
+        "base_offset",
+        "tip_offset",
+        "reference_slide",
+        "eyelet_radius",
+        "spring_stiffness",
+        "spring_free_length",
+        "pretension_stiffness",
+        "pretension_compression",
+        "lead",
+        "disc_mass",
+        "rod_mass",
+        "payload",
+    ]
     p = {k: float(getattr(model, k)) for k in names}
     p["gravity"] = np.asarray(model.gravity, dtype=float)
     p["n"], p["m"], p["sliding"] = model.num_units, model.num_proximal, model.sliding
@@ -46,10 +58,10 @@ def slide_mask(p):
 
 def residual(v, phi, p):
     n, m, L = p["n"], p["m"], p["segment_length"]
-    tx, ty = v[:n], v[n:2 * n]
+    tx, ty = v[:n], v[n : 2 * n]
     free = slide_mask(p)
     l = np.full(n, p["reference_slide"])
-    l[free] += L * v[2 * n:]
+    l[free] += L * v[2 * n :]
     l[-1] = p["tip_offset"]
     # Frames and points, joint by joint (eqs. 1-4).
     R = np.eye(3)
@@ -73,12 +85,14 @@ def residual(v, phi, p):
     j = np.arange(1, n + 1)[:, None]
     present = (np.arange(8)[None] < 4) | (j <= m)
     # Wire tensions (eqs. 13-14).
-    straight = np.where(np.arange(8) < 4, p["base_offset"] + (n - 1) * L + p["tip_offset"],
-                        p["base_offset"] + (m - 1) * L + p["reference_slide"])
+    straight = np.where(
+        np.arange(8) < 4,
+        p["base_offset"] + (n - 1) * L + p["tip_offset"],
+        p["base_offset"] + (m - 1) * L + p["reference_slide"],
+    )
     path = (length * present).sum(0)
     pull = p["lead"] * phi / (2 * np.pi)
-    f = 0.5 * p["pretension_stiffness"] * (p["pretension_compression"]
-                                           + 0.5 * (SIGN * pull[MOTOR] + path - straight))
+    f = 0.5 * p["pretension_stiffness"] * (p["pretension_compression"] + 0.5 * (SIGN * pull[MOTOR] + path - straight))
     t = chord / length[..., None]
     tw = np.where(present[..., None], t, 0.0) * f[None, :, None]
     force_e = np.zeros((n + 1, 8, 3))

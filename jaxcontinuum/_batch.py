@@ -44,25 +44,30 @@ from ._solve import batch_solver, solve
 from ._solver.newton import _attempt, default_solver
 
 
-def _solve_one_impl(model, phi, warm, max_steps, max_continuation_steps, kind="auto",
-                    from_start=False):
+def _solve_one_impl(model, phi, warm, max_steps, max_continuation_steps, kind="auto", from_start=False):
     """One actuation `phi` (no batch axis), as an element of `_solve_chunk_impl` solves
     it; `warm` is `(guess, use)` or None."""
     solver = batch_solver(kind, model)
     if from_start:
         # From the model's guess at its start actuation (its `continuation_start` hook),
         # continuing along the actuation from there; warm starts are not used.
-        return solve(model, phi, solver=solver, max_steps=max_steps,
-                     max_continuation_steps=max_continuation_steps, continuation_start="model")
+        return solve(
+            model,
+            phi,
+            solver=solver,
+            max_steps=max_steps,
+            max_continuation_steps=max_continuation_steps,
+            continuation_start="model",
+        )
     guess = model.initial_guess(model.check_actuation(phi))
     if warm is not None:
         guess = jnp.where(warm[1], warm[0], guess)
-    return solve(model, phi, guess=guess, solver=solver, max_steps=max_steps,
-                 max_continuation_steps=max_continuation_steps)
+    return solve(
+        model, phi, guess=guess, solver=solver, max_steps=max_steps, max_continuation_steps=max_continuation_steps
+    )
 
 
-def _solve_chunk_impl(model, phi, warm, max_steps, max_continuation_steps, kind="auto",
-                      from_start=False):
+def _solve_chunk_impl(model, phi, warm, max_steps, max_continuation_steps, kind="auto", from_start=False):
     if from_start:
         return eqx.filter_vmap(
             lambda p: _solve_one_impl(model, p, None, max_steps, max_continuation_steps, kind, True)
@@ -73,14 +78,15 @@ def _solve_chunk_impl(model, phi, warm, max_steps, max_continuation_steps, kind=
     else:
         guesses, use = warm
         # A sample without a usable warm start begins at the model's own guess.
-        guesses = eqx.filter_vmap(
-            lambda p, g, u: jnp.where(u, g, model.initial_guess(model.check_actuation(p)))
-        )(phi, guesses, use)
+        guesses = eqx.filter_vmap(lambda p, g, u: jnp.where(u, g, model.initial_guess(model.check_actuation(p))))(
+            phi, guesses, use
+        )
     if max_continuation_steps == 0:
         return _direct_pass(model, phi, guesses, solver, max_steps)
     return eqx.filter_vmap(
-        lambda p, g: solve(model, p, guess=g, solver=solver, max_steps=max_steps,
-                           max_continuation_steps=max_continuation_steps)
+        lambda p, g: solve(
+            model, p, guess=g, solver=solver, max_steps=max_steps, max_continuation_steps=max_continuation_steps
+        )
     )(phi, guesses)
 
 
@@ -130,9 +136,9 @@ def _direct_pass(model, phi, guesses, solver, max_steps):
         idx = lax.dynamic_slice(order, (b * width,), (width,))
         valid = b * width + jnp.arange(width) < num_open
         sub = jtu.tree_map(lambda x: x[idx], phi)
-        value, ok, k, norm = eqx.filter_vmap(
-            lambda p, g, f: _attempt(model, p, g, f, solver, max_steps, tol)
-        )(sub, guesses[idx], f0[idx])
+        value, ok, k, norm = eqx.filter_vmap(lambda p, g, f: _attempt(model, p, g, f, solver, max_steps, tol))(
+            sub, guesses[idx], f0[idx]
+        )
         # A failure returns what `solve` would: the model's unloaded state.
         start = eqx.filter_vmap(lambda p: model.initial_guess(model.homotopy(p, zero)))(sub)
         value = jnp.where(ok[:, None], value, start)
@@ -153,9 +159,7 @@ def _direct_pass(model, phi, guesses, solver, max_steps):
     return Solution(
         value=values,
         outputs=outs if joint else eqx.filter_vmap(model.outputs)(values, phi),
-        result=eqx.filter_vmap(
-            lambda c: RESULTS.where(c, RESULTS.successful, RESULTS.continuation_failed)
-        )(converged),
+        result=eqx.filter_vmap(lambda c: RESULTS.where(c, RESULTS.successful, RESULTS.continuation_failed))(converged),
         residual=norms,
         num_steps=steps,
         num_continuation_steps=jnp.zeros(size, int),
@@ -170,16 +174,19 @@ _solve_chunk_jit = eqx.filter_jit(_solve_chunk_impl)
 _solve_one_jit = eqx.filter_jit(_solve_one_impl)
 
 
-def _solve_chunk(model, phi, max_steps, max_continuation_steps, warm=None, kind="auto",
-                 from_start=False, one=False):
+def _solve_chunk(model, phi, max_steps, max_continuation_steps, warm=None, kind="auto", from_start=False, one=False):
     """One vmapped chunk (or with `one`, a single actuation without a batch axis), through
     the runner now in use (`_scheduling.set_runner`; by default the jitted function)."""
     name, jitted = (
-        ("jaxcontinuum._batch.solve_one", _solve_one_jit) if one
+        ("jaxcontinuum._batch.solve_one", _solve_one_jit)
+        if one
         else ("jaxcontinuum._batch.solve_chunk", _solve_chunk_jit)
     )
     return _scheduling.run(
-        jitted, name, (model, phi, warm), (max_steps, max_continuation_steps, kind, from_start),
+        jitted,
+        name,
+        (model, phi, warm),
+        (max_steps, max_continuation_steps, kind, from_start),
     )
 
 
@@ -223,8 +230,7 @@ def _batch_size(phi) -> int:
     if None in sizes or len(sizes) != 1:
         shapes = [np.shape(x) for x in leaves]
         raise ValueError(
-            "solve_batch: every array leaf of the actuation needs the same leading batch "
-            f"axis; got shapes {shapes}."
+            f"solve_batch: every array leaf of the actuation needs the same leading batch axis; got shapes {shapes}."
         )
     (size,) = sizes
     return size
@@ -319,7 +325,10 @@ def iter_solve(
 
     # What selects the compiled programs of a chunk, but for its size and method.
     key = _program_key(
-        model, jtu.tree_map(lambda x: x[:1], phi), warm is None, getattr(place, "sharding", None),
+        model,
+        jtu.tree_map(lambda x: x[:1], phi),
+        warm is None,
+        getattr(place, "sharding", None),
         _scheduling.get_runner(),
     )
 
@@ -337,10 +346,12 @@ def iter_solve(
 
         real = stop - start
         start_at = None if warm is None else place(tuple(take(np.asarray(w)) for w in warm))
-        chunk = jax.device_get(_compile_once(
-            _extend(key, "direct", size, solver),
-            lambda: _solve_chunk(model, place(jtu.tree_map(take, phi)), DIRECT_STEPS, 0, start_at, solver),
-        ))
+        chunk = jax.device_get(
+            _compile_once(
+                _extend(key, "direct", size, solver),
+                lambda: _solve_chunk(model, place(jtu.tree_map(take, phi)), DIRECT_STEPS, 0, start_at, solver),
+            )
+        )
         chunk = jtu.tree_map(lambda x: np.array(x)[:real], chunk)
         width = 1 if one_at_a_time else FALLBACK_CHUNK
 
@@ -356,14 +367,21 @@ def iter_solve(
                 run_on, place_on = single_model, (lambda x: x)
             else:
                 run_on, place_on = model, place
-            out = jax.device_get(_compile_once(
-                _extend(key, "again", width, again_by, from_start),
-                lambda: _solve_chunk(
-                    run_on, place_on(sub), 32, 24,
-                    None if from_start or sub_warm is None else place_on(sub_warm),
-                    again_by, from_start, one_at_a_time,
-                ),
-            ))
+            out = jax.device_get(
+                _compile_once(
+                    _extend(key, "again", width, again_by, from_start),
+                    lambda: _solve_chunk(
+                        run_on,
+                        place_on(sub),
+                        32,
+                        24,
+                        None if from_start or sub_warm is None else place_on(sub_warm),
+                        again_by,
+                        from_start,
+                        one_at_a_time,
+                    ),
+                )
+            )
             if one_at_a_time:
                 out = jtu.tree_map(lambda x: np.asarray(x)[None], out)
             return out
@@ -394,8 +412,7 @@ def iter_solve(
                 return out
 
             failed = np.nonzero(~np.asarray(chunk.converged))[0]
-            results = ({int(i): chain(i) for i in failed} if share is None
-                       else share.run(start // size, failed, chain))
+            results = {int(i): chain(i) for i in failed} if share is None else share.run(start // size, failed, chain)
             for i, sols in results.items():
                 for sol in sols:
                     chunk = merge(chunk, np.array([i]), sol)
@@ -421,8 +438,6 @@ def iter_solve(
             raise
 
     yield from in_order(one_chunk if share is None else one_chunk_shared, starts, workers)
-
-
 
 
 def solve_batch(
@@ -476,8 +491,6 @@ def solve_batch(
     if len(chunks) == 1:
         return chunks[0]
     return jtu.tree_map(lambda *xs: np.concatenate(xs, axis=0), *chunks)
-
-
 
 
 __all__ = ["compiled_chunk_size", "iter_solve", "solve_batch"]

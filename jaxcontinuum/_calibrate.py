@@ -94,15 +94,9 @@ class MountedModel(eqx.Module):
     """
 
     model: AbstractEquilibriumModel
-    base_rotation: Float[Array, "3"] = eqx.field(
-        default_factory=lambda: np.zeros(3), converter=jnp.asarray
-    )
-    base_translation: Float[Array, "3"] = eqx.field(
-        default_factory=lambda: np.zeros(3), converter=jnp.asarray
-    )
-    marker_offset: Float[Array, "3"] = eqx.field(
-        default_factory=lambda: np.zeros(3), converter=jnp.asarray
-    )
+    base_rotation: Float[Array, "3"] = eqx.field(default_factory=lambda: np.zeros(3), converter=jnp.asarray)
+    base_translation: Float[Array, "3"] = eqx.field(default_factory=lambda: np.zeros(3), converter=jnp.asarray)
+    marker_offset: Float[Array, "3"] = eqx.field(default_factory=lambda: np.zeros(3), converter=jnp.asarray)
     point: Callable | None = eqx.field(default=None, static=True)
 
     def predict(self, outputs) -> Float[Array, "3"]:
@@ -167,15 +161,20 @@ class CalibrationResult:
         lines = [
             f"train RMSE (mean-offset aligned): {self.train_rmse_mm:.3f} mm over "
             f"{int(np.sum(self.converged_train))}/{len(self.converged_train)} converged solves"
-            + (f"; val: {self.val_rmse_mm:.3f} mm over {int(np.sum(self.converged_val))}/"
-               f"{len(self.converged_val)} converged solves (failed solves excluded)"
-               if self.val_rmse_mm is not None else ""),
+            + (
+                f"; val: {self.val_rmse_mm:.3f} mm over {int(np.sum(self.converged_val))}/"
+                f"{len(self.converged_val)} converged solves (failed solves excluded)"
+                if self.val_rmse_mm is not None
+                else ""
+            ),
             f"{self.num_iterations} iterations, {self.seconds:.1f} s",
         ]
         for name, value in self.values.items():
             se = self.std_errors[name]
-            lines.append(f"  {name} = {np.array2string(np.asarray(value), precision=5)} "
-                         f"+- {np.array2string(np.asarray(se), precision=3)}")
+            lines.append(
+                f"  {name} = {np.array2string(np.asarray(value), precision=5)} "
+                f"+- {np.array2string(np.asarray(se), precision=3)}"
+            )
         for name, why in self.unidentifiable.items():
             lines.append(f"  {name}: unidentifiable ({why}); kept at its prior")
         return "\n".join(lines)
@@ -253,9 +252,7 @@ def _apply(system, plist, z, keep):
         zp = p.z0().at[kidx].set(z[i : i + kidx.size])
         x = p.value(zp)
         i += kidx.size
-        system = eqx.tree_at(
-            lambda s, p=p: tuple(_leaves(p.where, s)), system, tuple(x for _ in range(p.count))
-        )
+        system = eqx.tree_at(lambda s, p=p: tuple(_leaves(p.where, s)), system, tuple(x for _ in range(p.count)))
     return system
 
 
@@ -265,8 +262,12 @@ def _apply(system, plist, z, keep):
 def _predict_all(system, phi, guess, max_steps, max_continuation_steps):
     def one(phi_i, g):
         sol = solve(
-            system.model, phi_i, guess=g, solver=batch_solver("auto", system.model),
-            max_steps=max_steps, max_continuation_steps=max_continuation_steps,
+            system.model,
+            phi_i,
+            guess=g,
+            solver=batch_solver("auto", system.model),
+            max_steps=max_steps,
+            max_continuation_steps=max_continuation_steps,
         )
         return system.predict(sol.outputs), jax.lax.stop_gradient(sol.value), sol.converged
 
@@ -347,9 +348,15 @@ def _walk_solve(system, plist, keep, z, phi_a, phi_b, v_a, max_steps, max_attemp
     a direct solve from `v_a`, then adaptive steps of the interpolated actuation,
     `max_steps` iterations each, at most `max_attempts` of them."""
     s = _apply(system, plist, z, keep)
-    sol = solve(s.model, phi_b, guess=v_a, continuation_start=phi_a,
-                solver=batch_solver("auto", s.model), max_steps=max_steps,
-                max_continuation_steps=max_attempts)
+    sol = solve(
+        s.model,
+        phi_b,
+        guess=v_a,
+        continuation_start=phi_a,
+        solver=batch_solver("auto", s.model),
+        max_steps=max_steps,
+        max_continuation_steps=max_attempts,
+    )
     return s.predict(sol.outputs), jax.lax.stop_gradient(sol.value), sol.converged
 
 
@@ -366,8 +373,7 @@ def _walk(system, plist, keep, z, phi, pred, ok, vals, steps, max_attempts):
     gained = 0
 
     def reach(i, k):
-        p_i, v_i, c = _walk_solve(system, plist, keep, zj, row(k), row(i), jnp.asarray(vals[k]),
-                                  steps[0], max_attempts)
+        p_i, v_i, c = _walk_solve(system, plist, keep, zj, row(k), row(i), jnp.asarray(vals[k]), steps[0], max_attempts)
         if bool(c):
             pred[i], vals[i], ok[i] = np.asarray(p_i), np.asarray(v_i), True
             return 1
@@ -384,8 +390,19 @@ def _walk(system, plist, keep, z, phi, pred, ok, vals, steps, max_attempts):
     return gained
 
 
-def predict_chunked(system, plist, keep, z, phi, chunk, steps, retries: int = 2, return_values=False,
-                    walk: bool = True, max_attempts: int = 64):
+def predict_chunked(
+    system,
+    plist,
+    keep,
+    z,
+    phi,
+    chunk,
+    steps,
+    retries: int = 2,
+    return_values=False,
+    walk: bool = True,
+    max_attempts: int = 64,
+):
     """Predictions and convergence flags of every sample of `phi` with the parameters `z`,
     in chunks of `chunk` samples (the last one padded by repetition) so that the compiled
     function of the fit (same shapes and static arguments) is reused.
@@ -416,8 +433,15 @@ def predict_chunked(system, plist, keep, z, phi, chunk, steps, retries: int = 2,
             idx = index[np.arange(a, a + chunk) % index.size]
             part = jtu.tree_map(lambda x, idx=idx: jnp.asarray(x)[idx], phi)
             _, pred, val, ok = _residuals(
-                system, plist, keep, jnp.asarray(z), part, jnp.asarray(guess_all[idx]),
-                np.zeros((chunk, 3)), np.ones(chunk), steps,
+                system,
+                plist,
+                keep,
+                jnp.asarray(z),
+                part,
+                jnp.asarray(guess_all[idx]),
+                np.zeros((chunk, 3)),
+                np.ones(chunk),
+                steps,
             )
             take = min(chunk, index.size - a)
             preds.append(np.asarray(pred)[:take])
@@ -543,7 +567,9 @@ def calibrate(
     if measured.shape != (n, 3):
         raise ValueError(f"measured must have shape ({n}, 3) for {n} inputs, got {measured.shape}.")
     if not np.all(np.isfinite(measured)):
-        raise ValueError("measured holds NaN or inf; drop those rows first (jaxcontinuum.load_motion_csv skips and reports them).")
+        raise ValueError(
+            "measured holds NaN or inf; drop those rows first (jaxcontinuum.load_motion_csv skips and reports them)."
+        )
     plist = _make_params(system, params, bounds, scales)
     sizes = [int(np.prod(p.shape)) for p in plist]
     total = sum(sizes)
@@ -571,14 +597,18 @@ def calibrate(
         g2, changed = _neighbour_guesses(guess, ok, np.asarray(guess))
         _, _, g3, ok2 = _residuals(system, plist, keep, z, inputs, jnp.asarray(g2), measured, weights, steps)
         if int(np.sum(ok2)) > int(ok.sum()):
-            log(f"calibrate: {int(ok.sum())}/{n} solves converged from a cold start; retrying "
-                f"the others from their neighbours' equilibria: {int(np.sum(ok2))}/{n}")
+            log(
+                f"calibrate: {int(ok.sum())}/{n} solves converged from a cold start; retrying "
+                f"the others from their neighbours' equilibria: {int(np.sum(ok2))}/{n}"
+            )
             g3 = jnp.where(jnp.asarray(ok2)[:, None], g3, jnp.asarray(g2))
             jac, (r, pred, guess, ok) = _jacobian(system, plist, keep, z, inputs, g3, measured, weights, steps)
             jac = np.asarray(jac)
             ok = np.asarray(ok)
-    log(f"calibrate: {n} samples, {total} parameter entries; prior cost "
-        f"{0.5 * float(np.sum(np.asarray(r) ** 2)):.4e} m^2, {int(ok.sum())}/{n} solves converged")
+    log(
+        f"calibrate: {n} samples, {total} parameter entries; prior cost "
+        f"{0.5 * float(np.sum(np.asarray(r) ** 2)):.4e} m^2, {int(ok.sum())}/{n} solves converged"
+    )
     if not ok.all():
         # Samples whose solve failed at the prior are left out of the fit (zero weight,
         # zero residual and Jacobian rows) and counted in the result.
@@ -677,14 +707,20 @@ def calibrate(
             return _residuals(system, plist, keep, zf, inputs, args, measured, weights, steps)[0]
 
         sol = optx.least_squares(
-            fn, optx.LevenbergMarquardt(rtol=ftol, atol=1e-12), z_all[sidx], args=guess,
-            max_steps=max_iterations, throw=False,
+            fn,
+            optx.LevenbergMarquardt(rtol=ftol, atol=1e-12),
+            z_all[sidx],
+            args=guess,
+            max_steps=max_iterations,
+            throw=False,
         )
         z = np.asarray(z_all.at[sidx].set(sol.value))
         iterations = int(sol.stats["num_steps"])
-        jac, (r, pred, guess, ok) = _jacobian(system, plist, keep, jnp.asarray(z), inputs, guess, measured, weights, steps)
+        jac, (r, pred, guess, ok) = _jacobian(
+            system, plist, keep, jnp.asarray(z), inputs, guess, measured, weights, steps
+        )
         jac, r = np.asarray(jac), np.asarray(r)
-        log(f"  optimistix LM: {iterations} steps, cost {0.5 * float(np.sum(r ** 2)):.4e}")
+        log(f"  optimistix LM: {iterations} steps, cost {0.5 * float(np.sum(r**2)):.4e}")
     elif method == "optax":
         import optax
 

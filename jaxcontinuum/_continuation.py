@@ -66,8 +66,18 @@ def _primal(inputs):
     f0 = model.residual(guess, phi)
     norm0 = _inf_norm(f0)
     solved = norm0 <= tol
-    init = (zero, jnp.ones((), dtype), guess, solved, jnp.array(0), jnp.array(0),
-            jnp.array(0), jnp.array(True), norm0, f0)
+    init = (
+        zero,
+        jnp.ones((), dtype),
+        guess,
+        solved,
+        jnp.array(0),
+        jnp.array(0),
+        jnp.array(0),
+        jnp.array(True),
+        norm0,
+        f0,
+    )
 
     def keep_going(done, step, tries):
         return (~done) & (tries <= max_continuation) & (step > 1e-4)

@@ -114,7 +114,9 @@ def load_motion_csv(path, num_inputs: int | None = None, verbose: bool = True) -
         inputs = sorted((h for h in header if _INPUT.match(h)), key=lambda h: int(h[6:]))
         expect = [f"input_{i}" for i in range(len(inputs))]
         if inputs != expect:
-            raise ValueError(f"{path}: input columns must be input_0..input_{len(inputs) - 1} without gaps, got {inputs}.")
+            raise ValueError(
+                f"{path}: input columns must be input_0..input_{len(inputs) - 1} without gaps, got {inputs}."
+            )
         point_cols = ["x", "y", "z"]
         known = {"time", "pattern", *inputs, *point_cols}
         pattern_col, time_col, scale = "pattern", "time", 1.0
@@ -127,8 +129,11 @@ def load_motion_csv(path, num_inputs: int | None = None, verbose: bool = True) -
     if extra:
         raise ValueError(
             f"{path}: unexpected column(s) {extra} for the {fmt} format (columns: "
-            + ("timestamp, pattern_label, servo_<id>_mm..., tip_x, tip_y, tip_z" if fmt == "opencr"
-               else "input_0..input_{k-1}, x, y, z, optional pattern, time")
+            + (
+                "timestamp, pattern_label, servo_<id>_mm..., tip_x, tip_y, tip_z"
+                if fmt == "opencr"
+                else "input_0..input_{k-1}, x, y, z, optional pattern, time"
+            )
             + ")."
         )
     if len(set(header)) != len(header):
@@ -155,8 +160,11 @@ def load_motion_csv(path, num_inputs: int | None = None, verbose: bool = True) -
         t = row[col[time_col]] if time_col in col else ""
         times.append(float(t) if t.strip() else np.nan)
     if skipped and verbose:
-        warnings.warn(f"{path}: skipped {len(skipped)} row(s) with NaN or empty cells: data rows {skipped[:20]}"
-                      + (" ..." if len(skipped) > 20 else ""), stacklevel=2)
+        warnings.warn(
+            f"{path}: skipped {len(skipped)} row(s) with NaN or empty cells: data rows {skipped[:20]}"
+            + (" ..." if len(skipped) > 20 else ""),
+            stacklevel=2,
+        )
     if not values:
         raise ValueError(f"{path}: no valid data rows.")
     arr = np.asarray(values, float)
@@ -184,9 +192,7 @@ def pattern_family(label: str) -> str:
     return s
 
 
-def motion_direction(
-    inputs, patterns=None, smoothing: float = 0.05e-3, memory: bool = False
-) -> np.ndarray:
+def motion_direction(inputs, patterns=None, smoothing: float = 0.05e-3, memory: bool = False) -> np.ndarray:
     """The direction of the last motion of every actuator, for friction hysteresis, per
     column (+1 pulling, -1 releasing), 0 for the first sample of a recording; a change of
     pattern label is *not* a reset (the robot moves on from where it was); rows must be in

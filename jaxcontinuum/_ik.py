@@ -145,9 +145,17 @@ def track_path(
 
     def body(carry, target):
         phi, sol, p = carry
-        dphi = resolved_rate_step(model, sol, phi, target - p, output, potential,
-                                  null_gain=null_gain, max_null_step=max_null_step,
-                                  damping=damping)
+        dphi = resolved_rate_step(
+            model,
+            sol,
+            phi,
+            target - p,
+            output,
+            potential,
+            null_gain=null_gain,
+            max_null_step=max_null_step,
+            damping=damping,
+        )
         phi_prev, phi = phi, jax.tree_util.tree_map(lambda a, b: a + b, phi, dphi)
         # Should the direct solve from the previous equilibrium fail, continue the
         # actuation from there (the branch the path is on), not the load from zero.
@@ -166,12 +174,14 @@ def track_path(
     ps = prepend(p0, ps)
     tg = prepend(p0, targets)
     conv = prepend(start.converged, conv)
-    return PathResult(phi=phis, outputs=outs, position=ps, target=tg,
-                      error=jnp.linalg.norm(ps - tg, axis=-1), converged=conv)
+    return PathResult(
+        phi=phis, outputs=outs, position=ps, target=tg, error=jnp.linalg.norm(ps - tg, axis=-1), converged=conv
+    )
 
 
-def line_targets(start: Float[Array, " m"], direction: Float[Array, " m"], distance: float,
-                 steps: int) -> Float[Array, "steps m"]:
+def line_targets(
+    start: Float[Array, " m"], direction: Float[Array, " m"], distance: float, steps: int
+) -> Float[Array, "steps m"]:
     """`steps` equally spaced targets from `start` (excluded) to `start + distance *
     direction / |direction|` (included): e.g. 50 steps of 1 mm over 50 mm."""
     d = jnp.asarray(direction, dtype=float)

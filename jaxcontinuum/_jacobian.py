@@ -109,8 +109,7 @@ def actuation_jacobian(
     v = solution.value if isinstance(solution, Solution) else solution
     flat, unravel = jax.flatten_util.ravel_pytree(phi)
     to_phi = unravel if actuation is None else (lambda f: actuation(unravel(f)))
-    return equilibrium_jacobian(lambda f: (model, to_phi(f)), v, flat,
-                                lambda out, _: output(out))
+    return equilibrium_jacobian(lambda f: (model, to_phi(f)), v, flat, lambda out, _: output(out))
 
 
 __all__ = ["actuation_jacobian", "equilibrium_jacobian"]

@@ -68,9 +68,7 @@ def identity_quat(dtype=None) -> Float[Array, "4"]:
 def transform(R: Float[Array, "*batch 3 3"], p: Float[Array, "*batch 3"]) -> Float[Array, "*batch 4 4"]:
     """Homogeneous 4 x 4 transforms from rotations and positions."""
     top = jnp.concatenate([R, p[..., :, None]], axis=-1)
-    bottom = jnp.broadcast_to(
-        jnp.array([0.0, 0.0, 0.0, 1.0], dtype=R.dtype), top.shape[:-2] + (1, 4)
-    )
+    bottom = jnp.broadcast_to(jnp.array([0.0, 0.0, 0.0, 1.0], dtype=R.dtype), top.shape[:-2] + (1, 4))
     return jnp.concatenate([top, bottom], axis=-2)
 
 
@@ -98,8 +96,12 @@ def inv3(m: Float[Array, "*batch 3 3"]) -> Float[Array, "*batch 3 3"]:
 
 
 def solve_blocks(
-    p: Float[Array, "3 3"], q: Float[Array, "3 3"], r: Float[Array, "3 3"], s: Float[Array, "3 3"],
-    b1: Float[Array, "3"], b2: Float[Array, "3"],
+    p: Float[Array, "3 3"],
+    q: Float[Array, "3 3"],
+    r: Float[Array, "3 3"],
+    s: Float[Array, "3 3"],
+    b1: Float[Array, "3"],
+    b2: Float[Array, "3"],
 ) -> tuple[Float[Array, "3"], Float[Array, "3"]]:
     """Solve `[[p, q], [r, s]] [x1; x2] = [b1; b2]` by the Schur complement of `p`.
 
@@ -203,6 +205,7 @@ def sinc3_sq(t: Float[Array, "*b"]) -> Float[Array, "*b"]:
 
 def sinc_sq_derivative(t: Float[Array, "*b"]) -> Float[Array, "*b"]:
     """`d sinc_sq / dt`: `(x cos x - sin x) / (2 x^3)` with `t = x^2`."""
+
     def exact(t):
         x = jnp.sqrt(t)
         return (x * jnp.cos(x) - jnp.sin(x)) / (2.0 * t * x)
@@ -212,6 +215,7 @@ def sinc_sq_derivative(t: Float[Array, "*b"]) -> Float[Array, "*b"]:
 
 def cosc_sq_derivative(t: Float[Array, "*b"]) -> Float[Array, "*b"]:
     """`d cosc_sq / dt`: `(x sin x - 2 (1 - cos x)) / (2 x^4)` with `t = x^2`."""
+
     def exact(t):
         x = jnp.sqrt(t)
         return (x * jnp.sin(x) - 4.0 * jnp.sin(0.5 * x) ** 2) / (2.0 * t * t)

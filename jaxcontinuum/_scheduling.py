@@ -158,8 +158,7 @@ class _TailShare:
         while True:
             with self._cond:
                 while True:
-                    owner = chunk if self._waiting[chunk] else max(
-                        self._waiting, key=lambda c: len(self._waiting[c]))
+                    owner = chunk if self._waiting[chunk] else max(self._waiting, key=lambda c: len(self._waiting[c]))
                     if self._waiting[owner]:
                         item = self._waiting[owner].popleft()
                         fn = self._work[owner]
@@ -221,9 +220,7 @@ def _program_key(*tree):
     shapes and dtypes of its arrays and its other (static) leaves; None if a static leaf
     is not hashable."""
     leaves, treedef = jtu.tree_flatten(tree)
-    sig = tuple(
-        (np.shape(x), np.result_type(x).str) if eqx.is_array(x) else x for x in leaves
-    )
+    sig = tuple((np.shape(x), np.result_type(x).str) if eqx.is_array(x) else x for x in leaves)
     try:
         hash((treedef, sig))
     except TypeError:

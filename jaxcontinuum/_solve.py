@@ -95,8 +95,7 @@ def solve(
     if isinstance(continuation_start, str):
         if continuation_start != "model":
             raise ValueError(
-                "solve: continuation_start must be an actuation, 'model' or None, got "
-                f"{continuation_start!r}."
+                f"solve: continuation_start must be an actuation, 'model' or None, got {continuation_start!r}."
             )
         if not supplies(model, "continuation_start"):
             raise ValueError(
@@ -149,7 +148,8 @@ def solve(
     norm = lax.stop_gradient(norm)
     if failure_residual:
         norm = lax.cond(
-            converged, lambda: norm,
+            converged,
+            lambda: norm,
             lambda: _residual_norm(model, lax.stop_gradient(value), phi).astype(norm.dtype),
         )
     else:
@@ -204,6 +204,5 @@ def batch_solver(kind: str, model=None):
         factor = 0.1 if jnp.finfo(dtype).bits < 64 else 1e-3
         # Its first Jacobian by forward differences: under `vmap` one residual per
         # unknown, cheaper than forward mode's JVPs.
-        return Broyden(atol=factor * default_tol(dtype), refresh=None,
-                       initial_jacobian="forward_difference")
+        return Broyden(atol=factor * default_tol(dtype), refresh=None, initial_jacobian="forward_difference")
     raise ValueError(f"solver must be 'auto', 'broyden' or 'newton', got {kind!r}.")

@@ -97,8 +97,7 @@ def _flatten_outputs(tree, prefix="outputs") -> dict:
     flat = {}
     for path, leaf in jtu.tree_flatten_with_path(tree)[0]:
         key = prefix + "".join(
-            f".{p.name}" if hasattr(p, "name") else f".{getattr(p, 'key', getattr(p, 'idx', p))}"
-            for p in path
+            f".{p.name}" if hasattr(p, "name") else f".{getattr(p, 'key', getattr(p, 'idx', p))}" for p in path
         )
         flat[key] = np.asarray(leaf)
     return flat
@@ -251,7 +250,13 @@ def sweep(
         # One chunk through the two-pass solve, on all devices.
         # Its re-solves are the sweep's tail only if the sweep has a chunk per worker.
         ((_, _, sol),) = iter_solve(
-            model, part, chunk_size, pad_to=chunk_size, place=shard, warm=warm, workers=1,
+            model,
+            part,
+            chunk_size,
+            pad_to=chunk_size,
+            place=shard,
+            warm=warm,
+            workers=1,
             tail=len(todo) <= workers,
         )
         return k, lo, hi, sol
@@ -279,10 +284,7 @@ def sweep(
             report(done, total)
     if directory is not None:
         return load_sweep(directory)
-    out = {
-        name: np.concatenate([a[name] for a, _ in results])
-        for name in ("result", "residual", "num_steps", "value")
-    }
+    out = {name: np.concatenate([a[name] for a, _ in results]) for name in ("result", "residual", "num_steps", "value")}
     out["outputs"] = jtu.tree_map(lambda *xs: np.concatenate(xs), *[o for _, o in results])
     return out
 

@@ -109,13 +109,11 @@ def _problem(num_actuators, lower, upper, pairs):
     used = [i for p in pairs for i in p]
     if len(set(used)) != len(used) or not all(0 <= i < num_actuators for i in used):
         raise ValueError(
-            f"optimise_trajectory: pairs must use distinct actuator indices in "
-            f"[0, {num_actuators}); got {pairs}."
+            f"optimise_trajectory: pairs must use distinct actuator indices in [0, {num_actuators}); got {pairs}."
         )
     if any(lower[i] != 0 for i in used):
         raise ValueError(
-            "optimise_trajectory: paired (antagonistic) actuators need lower bound 0 (the "
-            "released tendon is slack)."
+            "optimise_trajectory: paired (antagonistic) actuators need lower bound 0 (the released tendon is slack)."
         )
     singles = tuple(i for i in range(num_actuators) if i not in used)
     return _Problem(num_actuators, pairs, singles, jnp.asarray(lower), jnp.asarray(upper))
@@ -136,8 +134,7 @@ def _evaluate(model, problem, make_actuation, output, x, v, target, sqrt_w, max_
     return r, J, p, sol.value, sol.converged
 
 
-def _lm(model, problem, make_actuation, output, x, v, target, sqrt_w, tol, max_iterations,
-        max_steps):
+def _lm(model, problem, make_actuation, output, x, v, target, sqrt_w, tol, max_iterations, max_steps):
     """Projected Levenberg-Marquardt from `(x, v)` (`levenberg_marquardt` with Marquardt
     scaling, the box of `problem.bounds()`, and a stop when the step stalls or the
     damping explodes: a bound or a local minimum). The start is evaluated as the first
@@ -145,15 +142,22 @@ def _lm(model, problem, make_actuation, output, x, v, target, sqrt_w, tol, max_i
 
     def evaluate(x, aux):
         v, _ = aux
-        r, J, p, v2, ok = _evaluate(model, problem, make_actuation, output, x, v, target,
-                                    sqrt_w, max_steps)
+        r, J, p, v2, ok = _evaluate(model, problem, make_actuation, output, x, v, target, sqrt_w, max_steps)
         return r, J, (v2, p), ok
 
     m = target.shape[0]
     res = levenberg_marquardt(
-        evaluate, x, (v, jnp.zeros(m, x.dtype)), num_residuals=m, tol=tol,
-        max_iterations=max_iterations, scaling=marquardt_shifted, bounds=problem.bounds(),
-        stall_step=1e-12, stall_damping=1e10, evaluate_start_in_loop=True,
+        evaluate,
+        x,
+        (v, jnp.zeros(m, x.dtype)),
+        num_residuals=m,
+        tol=tol,
+        max_iterations=max_iterations,
+        scaling=marquardt_shifted,
+        bounds=problem.bounds(),
+        stall_step=1e-12,
+        stall_damping=1e10,
+        evaluate_start_in_loop=True,
         **_DAMPING,
     )
     v, p = res.aux
@@ -165,28 +169,26 @@ def _lm(model, problem, make_actuation, output, x, v, target, sqrt_w, tol, max_i
 _DAMPING = {"lam0": 1e-3, "down": 3.0, "up": 4.0, "lam_min": 1e-9}
 
 
-def _run(model, problem, make_actuation, output, targets, x0, v0, starts, sqrt_w, tol,
-         max_iterations, max_steps):
+def _run(model, problem, make_actuation, output, targets, x0, v0, starts, sqrt_w, tol, max_iterations, max_steps):
     """One chunk of goal points, jitted, through the runner now in use
     (`_scheduling.set_runner`; a caching runner may key on `make_actuation` and `output`,
     so they should be picklable: module-level functions or modules)."""
     return _scheduling.run(
-        _run_jit, "jaxcontinuum._trajectory.run",
+        _run_jit,
+        "jaxcontinuum._trajectory.run",
         (model, problem, make_actuation, output, targets, x0, v0, starts, sqrt_w, tol),
         (max_iterations, max_steps),
     )
 
 
-def _run_impl(model, problem, make_actuation, output, targets, x0, v0, starts, sqrt_w, tol,
-              max_iterations, max_steps):
+def _run_impl(model, problem, make_actuation, output, targets, x0, v0, starts, sqrt_w, tol, max_iterations, max_steps):
     def point(carry, target):
         x_prev, v_prev = carry
         # Restarts begin from the unloaded equilibrium (the solve continues the load).
         v_start = model.initial_guess(make_actuation(problem.actuation(x_prev)))
         candidates = jnp.concatenate([x_prev[None], starts])
         nan = jnp.asarray(jnp.inf, x_prev.dtype)
-        best0 = (x_prev, v_prev, jnp.full(targets.shape[1], jnp.nan, x_prev.dtype), nan,
-                 jnp.array(False), jnp.array(0))
+        best0 = (x_prev, v_prev, jnp.full(targets.shape[1], jnp.nan, x_prev.dtype), nan, jnp.array(False), jnp.array(0))
 
         def cond(c):
             k, best = c
@@ -195,11 +197,21 @@ def _run_impl(model, problem, make_actuation, output, targets, x0, v0, starts, s
         def body(c):
             k, best = c
             guess = jnp.where(k == 0, v_prev, v_start)
-            new = _lm(model, problem, make_actuation, output, candidates[k], guess, target,
-                      sqrt_w, tol, max_iterations, max_steps)
+            new = _lm(
+                model,
+                problem,
+                make_actuation,
+                output,
+                candidates[k],
+                guess,
+                target,
+                sqrt_w,
+                tol,
+                max_iterations,
+                max_steps,
+            )
             better = new[3] < best[3]
-            merged = jax.tree_util.tree_map(lambda a, b: jnp.where(better, a, b), new[:5],
-                                            best[:5])
+            merged = jax.tree_util.tree_map(lambda a, b: jnp.where(better, a, b), new[:5], best[:5])
             return k + 1, merged + (best[5] + new[5],)
 
         k, best = lax.while_loop(cond, body, (jnp.array(0), best0))
@@ -264,8 +276,7 @@ def optimise_trajectory(
     """
     targets = jnp.asarray(targets, dtype=float)
     if targets.ndim != 2 or targets.shape[0] == 0:
-        raise ValueError(f"optimise_trajectory: targets must be (n, m) with n >= 1, got "
-                         f"{targets.shape}.")
+        raise ValueError(f"optimise_trajectory: targets must be (n, m) with n >= 1, got {targets.shape}.")
     if not bool(jnp.all(jnp.isfinite(targets))):
         raise ValueError("optimise_trajectory: targets contain NaN or inf.")
     problem = _problem(num_actuators, lower, upper, pairs)
@@ -293,10 +304,22 @@ def optimise_trajectory(
         real = chunk.shape[0]
         if real < chunk_size:
             chunk = jnp.concatenate([chunk, jnp.repeat(chunk[-1:], chunk_size - real, 0)])
-        out = jax.device_get(_run(model, problem, make_actuation, output, chunk, x0, v0,
-                                  jnp.asarray(xs), jnp.sqrt(w), jnp.asarray(tol, float),
-                                  max_iterations,
-                                  max_steps))
+        out = jax.device_get(
+            _run(
+                model,
+                problem,
+                make_actuation,
+                output,
+                chunk,
+                x0,
+                v0,
+                jnp.asarray(xs),
+                jnp.sqrt(w),
+                jnp.asarray(tol, float),
+                max_iterations,
+                max_steps,
+            )
+        )
         out = [np.asarray(o)[:real] for o in out]
         pieces.append(out)
         ok_any = np.nonzero(out[3])[0]

@@ -256,8 +256,7 @@ def _format(path: Path, fmt: str | None) -> str:
     fmt = fmt or path.suffix.lstrip(".").lower()
     if fmt not in ("toml", "json"):
         raise ValueError(
-            f"cannot tell the format of {str(path)!r}: give a .toml or .json file name "
-            "(or format='toml' / 'json')."
+            f"cannot tell the format of {str(path)!r}: give a .toml or .json file name (or format='toml' / 'json')."
         )
     return fmt
 

@@ -43,8 +43,13 @@ def draw_workspace(
     points = [tips]
     if len(tips):
         sc = ax.scatter(
-            *(tips * _MM).T, c=tips[:, 2] * _MM, cmap="viridis", s=4, alpha=0.6,
-            depthshade=False, label=f"tips ({len(tips)})",
+            *(tips * _MM).T,
+            c=tips[:, 2] * _MM,
+            cmap="viridis",
+            s=4,
+            alpha=0.6,
+            depthshade=False,
+            label=f"tips ({len(tips)})",
         )
         fig.colorbar(sc, ax=ax, shrink=0.6, pad=0.08, label="tip z [mm]")
     for k, (backbone, disks) in enumerate(shapes):
@@ -65,8 +70,6 @@ def draw_workspace(
     fig.savefig(path, dpi=dpi, format="png")
 
 
-
-
 def robot_drawing(backbone, frames=None, disk_radius=None, eyelets=None, label=None) -> dict:
     """One robot shape for `draw_robots`.
 
@@ -78,8 +81,7 @@ def robot_drawing(backbone, frames=None, disk_radius=None, eyelets=None, label=N
       absent (it has ended), so each tendon is drawn as a line through its eyelets.
     - `label`: legend text.
     """
-    return {"backbone": backbone, "frames": frames, "disk_radius": disk_radius,
-            "eyelets": eyelets, "label": label}
+    return {"backbone": backbone, "frames": frames, "disk_radius": disk_radius, "eyelets": eyelets, "label": label}
 
 
 def _draw_one(ax, shape, color):

@@ -8,6 +8,7 @@ towards +x, i.e. a rotation about +y, so ``x' = sin(theta)`` and
 ``z' = cos(theta)`` (per unit arc length of the inextensible centreline).
 All functions return ``(lateral, axial, angle)`` of the tip as Python floats.
 """
+
 import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
@@ -106,11 +107,9 @@ def elastica_tip_force_numeric(L, EI, P, rtol=1e-13, atol=1e-15):
         return [w, -lam2 * np.cos(th), np.sin(th), np.cos(th)]
 
     def integrate(th_L):
-        return solve_ivp(rhs, (L, 0.0), [th_L, 0.0, 0.0, 0.0], method="DOP853",
-                         rtol=rtol, atol=atol).y[:, -1]
+        return solve_ivp(rhs, (L, 0.0), [th_L, 0.0, 0.0, 0.0], method="DOP853", rtol=rtol, atol=atol).y[:, -1]
 
-    th_L = brentq(lambda t: integrate(t)[0], 0.0, _HALF_PI, xtol=1e-15,
-                  rtol=4 * np.finfo(float).eps, maxiter=500)
+    th_L = brentq(lambda t: integrate(t)[0], 0.0, _HALF_PI, xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=500)
     y0 = integrate(th_L)
     return float(-sgn * y0[2]), float(-y0[3]), float(sgn * th_L)
 
@@ -133,10 +132,8 @@ def _arc(length, kappa, stretch=1.0):
     x = stretch (1 - cos theta)/kappa, z = stretch sin(theta)/kappa."""
     th = kappa * length
     if abs(th) < 1e-8:  # series to avoid 0/0; error O(th^4)
-        return (float(stretch * length * th / 2.0),
-                float(stretch * length * (1.0 - th * th / 6.0)), float(th))
-    return (float(stretch * (1.0 - np.cos(th)) / kappa),
-            float(stretch * np.sin(th) / kappa), float(th))
+        return (float(stretch * length * th / 2.0), float(stretch * length * (1.0 - th * th / 6.0)), float(th))
+    return (float(stretch * (1.0 - np.cos(th)) / kappa), float(stretch * np.sin(th) / kappa), float(th))
 
 
 def tip_moment_arc(L, EI, M):
@@ -185,6 +182,5 @@ if __name__ == "__main__":
     L, r, E, P = 0.2, 0.5e-3, 200e9, 0.1
     EI = E * np.pi * r**4 / 4.0
     a, b = elastica_tip_force(L, EI, P), elastica_tip_force_numeric(L, EI, P)
-    print("elliptic:", a, "\nshooting:", b, "\nEuler-Bernoulli:",
-          euler_bernoulli_tip_force(L, EI, P))
+    print("elliptic:", a, "\nshooting:", b, "\nEuler-Bernoulli:", euler_bernoulli_tip_force(L, EI, P))
     print("tip deflection [mm]: %.9f" % (1e3 * a[0]))

@@ -13,9 +13,16 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 # configured (the variable is restored once it is up): subprocesses, i.e. the console
 # script tests, benchmark smoke runs and notebooks, compile as a user's would.
 _XLA_FLAGS = os.environ.get("XLA_FLAGS")
-os.environ["XLA_FLAGS"] = " ".join(filter(None, [
-    _XLA_FLAGS, "--xla_backend_optimization_level=0", "--xla_llvm_disable_expensive_passes=true",
-]))
+os.environ["XLA_FLAGS"] = " ".join(
+    filter(
+        None,
+        [
+            _XLA_FLAGS,
+            "--xla_backend_optimization_level=0",
+            "--xla_llvm_disable_expensive_passes=true",
+        ],
+    )
+)
 
 import jax  # noqa: E402
 
@@ -60,12 +67,24 @@ def _free_compiled_code():
 # collection order, so starting these first keeps the two workers busy to the end
 # instead of leaving one long file running alone. Order within a file is unchanged.
 _HEAVY_FIRST = (
-    "test_benchmarks_smoke.py", "test_notebooks.py", "test_dong2025_slow.py",
-    "test_presets_cli.py", "test_cli_calibrate.py", "test_cli_ik.py",
-    "test_calibration_synthetic.py", "test_precision.py",
-    "test_rod_physics.py", "test_cli.py", "test_gradients.py", "test_dong2025_robot.py",
-    "test_rod_closed_forms.py", "test_bad_input.py", "test_displacement_tendons.py",
-    "test_snake_model.py", "test_takobot_model.py", "test_export_cache.py",
+    "test_benchmarks_smoke.py",
+    "test_notebooks.py",
+    "test_dong2025_slow.py",
+    "test_presets_cli.py",
+    "test_cli_calibrate.py",
+    "test_cli_ik.py",
+    "test_calibration_synthetic.py",
+    "test_precision.py",
+    "test_rod_physics.py",
+    "test_cli.py",
+    "test_gradients.py",
+    "test_dong2025_robot.py",
+    "test_rod_closed_forms.py",
+    "test_bad_input.py",
+    "test_displacement_tendons.py",
+    "test_snake_model.py",
+    "test_takobot_model.py",
+    "test_export_cache.py",
 )
 
 

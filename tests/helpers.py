@@ -37,6 +37,7 @@ def springs_root(f, k=2.0):
     d = np.sqrt((f / 2) ** 2 + (k / 3) ** 3)
     return np.cbrt(f / 2 + d) + np.cbrt(f / 2 - d)
 
+
 # A steel wire: L = 0.2 m, r = 0.5 mm, E = 200 GPa (EI = 9.8175e-3 N m^2), G = E / 2.6.
 STEEL = dict(length=0.2, youngs_modulus=200e9, shear_modulus=200e9 / 2.6, outer_radius=0.5e-3)
 
@@ -44,18 +45,14 @@ STEEL = dict(length=0.2, youngs_modulus=200e9, shear_modulus=200e9 / 2.6, outer_
 @functools.cache
 def single_rod() -> TendonRobot:
     """One segment, one tendon at +y, 10 mm; 10 massless disks, averaged gravity."""
-    seg = FlexibleSegment(
-        **STEEL, routing=straight(10e-3, [np.pi / 2]), num_disks=10, steps_per_disk=4
-    )
+    seg = FlexibleSegment(**STEEL, routing=straight(10e-3, [np.pi / 2]), num_disks=10, steps_per_disk=4)
     return TendonRobot(segments=(seg,), termination=(0,), disk_gravity="averaged")
 
 
 @functools.cache
 def disk_rod() -> TendonRobot:
     """One segment with 10 discrete disks, for point-load gravity."""
-    seg = FlexibleSegment(
-        **STEEL, routing=straight(10e-3, [np.pi / 2]), num_disks=10, steps_per_disk=4
-    )
+    seg = FlexibleSegment(**STEEL, routing=straight(10e-3, [np.pi / 2]), num_disks=10, steps_per_disk=4)
     return TendonRobot(segments=(seg,), termination=(0,), disk_gravity="discrete")
 
 
@@ -65,10 +62,8 @@ def hybrid_robot() -> TendonRobot:
     discrete disk masses, a tip body and gravity oblique to the backbone."""
     routing = straight(8e-3, [0.0, np.pi / 2, np.pi, 1.5 * np.pi])
     common = dict(youngs_modulus=60e9, shear_modulus=60e9 / 2.6, outer_radius=0.6e-3)
-    seg1 = FlexibleSegment(length=0.1, routing=routing, num_disks=5, steps_per_disk=8,
-                           disk_mass=2e-3, **common)
-    seg2 = FlexibleSegment(length=0.08, routing=routing, num_disks=4, steps_per_disk=8,
-                           disk_mass=1e-3, **common)
+    seg1 = FlexibleSegment(length=0.1, routing=routing, num_disks=5, steps_per_disk=8, disk_mass=2e-3, **common)
+    seg2 = FlexibleSegment(length=0.08, routing=routing, num_disks=4, steps_per_disk=8, disk_mass=1e-3, **common)
     rigid = RigidSegment(length=0.02, mass=5e-3, center_of_mass=[1e-3, 0.0, 0.012])
     return TendonRobot(
         segments=(seg1, rigid, seg2),
@@ -90,8 +85,9 @@ def rao_rw_convention() -> TendonRobot:
 
 
 def loads(tensions, tip_force=(0.0, 0.0, 0.0), tip_moment=(0.0, 0.0, 0.0)):
-    return jc.RodLoads(jnp.asarray(tensions, dtype=float), jnp.asarray(tip_force, dtype=float),
-                       jnp.asarray(tip_moment, dtype=float))
+    return jc.RodLoads(
+        jnp.asarray(tensions, dtype=float), jnp.asarray(tip_force, dtype=float), jnp.asarray(tip_moment, dtype=float)
+    )
 
 
 def scipy_baseline():
@@ -113,8 +109,10 @@ def central_difference(f, x, h):
 
 
 def tree_allclose(a, b, rtol=1e-8, atol=1e-10):
-    la, lb = jax.tree_util.tree_leaves(eqx.filter(a, eqx.is_array)), jax.tree_util.tree_leaves(
-        eqx.filter(b, eqx.is_array))
+    la, lb = (
+        jax.tree_util.tree_leaves(eqx.filter(a, eqx.is_array)),
+        jax.tree_util.tree_leaves(eqx.filter(b, eqx.is_array)),
+    )
     return len(la) == len(lb) and all(np.allclose(x, y, rtol=rtol, atol=atol) for x, y in zip(la, lb))
 
 
@@ -129,8 +127,12 @@ def global_imbalance(robot, sol, ld, extra_point_loads=()):
     # The base holds the backbone with -n(0) and the actuators pull each tendon with
     # -tau t(0) at its base hole; the tip load and the weights act on the robot.
     force = -np.asarray(o.base_force) - pull.sum(0) + np.asarray(ld.tip_force)
-    moment = (-np.asarray(o.base_moment) - np.cross(x0, pull).sum(0)
-              + np.asarray(ld.tip_moment) + np.cross(np.asarray(o.tip_position), np.asarray(ld.tip_force)))
+    moment = (
+        -np.asarray(o.base_moment)
+        - np.cross(x0, pull).sum(0)
+        + np.asarray(ld.tip_moment)
+        + np.cross(np.asarray(o.tip_position), np.asarray(ld.tip_force))
+    )
     for x, f in extra_point_loads:
         force = force + f
         moment = moment + np.cross(x, f)

@@ -21,6 +21,7 @@ def closed_form_position(kappa, phi, length):
 
 def closed_form_rotation(kappa, phi, length):
     """R_z(phi) R_y(kappa L) R_z(-phi)."""
+
     def rz(a):
         return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
 
@@ -52,8 +53,7 @@ def test_series_match_exact_functions_across_the_switch():
     # ~6 eps / x^2 to cancellation, so compare where that is below 1e-13.
     for t in (0.99e-2, 1.01e-2, 0.5, 4.0):
         x = np.sqrt(t)
-        np.testing.assert_allclose(sinc3_sq(jnp.asarray(t)), (x - np.sin(x)) / x**3,
-                                   rtol=2e-15 / t + 1e-14)
+        np.testing.assert_allclose(sinc3_sq(jnp.asarray(t)), (x - np.sin(x)) / x**3, rtol=2e-15 / t + 1e-14)
     # Below, against the series evaluated in exact rational arithmetic's float image.
     t = 1e-5
     np.testing.assert_allclose(sinc3_sq(jnp.asarray(t)), 1 / 6 - t / 120 + t**2 / 5040, rtol=1e-15)
@@ -66,7 +66,7 @@ def test_straight_arc_and_its_exact_derivative():
     # V = I + W/2 + ...), d R / d u = L hat(u). Finite and exact, no NaN.
     J = np.asarray(jax.jit(jax.jacfwd(lambda u: arc.arc_transform(u, L)))(jnp.zeros(2)))
     assert np.all(np.isfinite(J))
-    np.testing.assert_allclose(J[:3, 3], [[0, L**2 / 2], [-L**2 / 2, 0], [0, 0]], atol=1e-18)
+    np.testing.assert_allclose(J[:3, 3], [[0, L**2 / 2], [-(L**2) / 2, 0], [0, 0]], atol=1e-18)
     np.testing.assert_allclose(J[0, 2], [0, L], atol=1e-18)
     np.testing.assert_allclose(J[1, 2], [-L, 0], atol=1e-18)
     # Second derivatives too (the Hessian of the tip z: -L^3/3 per unit curvature^2,
@@ -93,8 +93,9 @@ def test_tiny_curvature_is_continuous():
     # (accurate for kL >= 1e-3) closed form where it is accurate, and check monotone
     # convergence to the straight arc below.
     for kappa in (1e-1, 1.0):
-        np.testing.assert_allclose(np.asarray(_transform(kappa, 0.4, L))[:3, 3],
-                                   closed_form_position(kappa, 0.4, L), atol=1e-16)
+        np.testing.assert_allclose(
+            np.asarray(_transform(kappa, 0.4, L))[:3, 3], closed_form_position(kappa, 0.4, L), atol=1e-16
+        )
     p = [np.asarray(_transform(k, 0.4, L))[0, 3] for k in (1e-8, 1e-6, 1e-4)]
     # x = kappa L^2 cos(phi) / 2 to first order.
     np.testing.assert_allclose(p, np.array([1e-8, 1e-6, 1e-4]) * L**2 * np.cos(0.4) / 2, rtol=1e-8)
@@ -112,7 +113,9 @@ def test_components_form_equals_matrix_form():
     lengths = jnp.array([0.03, 0.05, 0.02])
     np.testing.assert_allclose(
         tip_position_components(jnp.asarray(us.reshape(-1)), lengths),
-        arc.compose(jnp.asarray(us), lengths)[-1, :3, 3], atol=1e-16)
+        arc.compose(jnp.asarray(us), lengths)[-1, :3, 3],
+        atol=1e-16,
+    )
 
 
 def test_compose_planar_equals_single_arc():

@@ -81,7 +81,9 @@ def test_poe_equals_eq16_and_disk_position_is_the_arc(bent):
     # (-C2 S1 d3, C1 C2 d3, S2 d3).
     np.testing.assert_allclose(
         [frames[1, 0, 3], frames[1, 2, 3], -frames[1, 1, 3]],
-        [-np.cos(t2) * np.sin(t1) * d3, np.cos(t1) * np.cos(t2) * d3, np.sin(t2) * d3], atol=1e-17)
+        [-np.cos(t2) * np.sin(t1) * d3, np.cos(t1) * np.cos(t2) * d3, np.sin(t2) * d3],
+        atol=1e-17,
+    )
     # The model's closed form of eq. 16 is the product of exponentials, for all disks.
     np.testing.assert_allclose(MODEL.frames(alpha), frames, atol=1e-15)
     # Disk b of the first segment is exactly at the end of the CC arc (eqs. 5-7).
@@ -175,8 +177,9 @@ def test_elastic_energy_closed_form():
     for theta in (1e-4, 0.3, 0.7):
         psi = jnp.tile(jnp.array([-theta, 0.0, S]), (3, 1))
         # Planar: E = 2 beta theta^2 / S per segment; dE/dtheta_1 = 4 beta theta_1 / S (eq. 23).
-        np.testing.assert_allclose(arc.elastic_energy(psi, beta, MODEL.lengths),
-                                   3 * 2 * 3.7e-5 * theta**2 / S, rtol=1e-12)
+        np.testing.assert_allclose(
+            arc.elastic_energy(psi, beta, MODEL.lengths), 3 * 2 * 3.7e-5 * theta**2 / S, rtol=1e-12
+        )
         g = np.asarray(jax.grad(arc.elastic_energy)(psi, beta, MODEL.lengths))
         np.testing.assert_allclose(g[:, 0], 4 * 3.7e-5 * (-theta) / S, rtol=1e-9)
     # 3D: theta from cos(theta) = cos(theta_1) cos(theta_2); equals |alpha| / 2.
@@ -287,8 +290,7 @@ def test_bad_model_and_actuation_inputs():
     with pytest.raises(ValueError, match="12 tendon displacements"):
         jc.solve(MODEL, jnp.zeros(8))
     with pytest.raises(ValueError, match="lengths must be > 0"):
-        arc.MinirII(lengths=jnp.array([0.02, -0.02, 0.02]), r1=1e-3, r2=2e-3,
-                    flexural_rigidity=jnp.full(3, 1e-5))
+        arc.MinirII(lengths=jnp.array([0.02, -0.02, 0.02]), r1=1e-3, r2=2e-3, flexural_rigidity=jnp.full(3, 1e-5))
     with pytest.raises(ValueError, match="r2 must be >= 0"):
         arc.MinirII(lengths=jnp.full(3, 0.02), r1=1e-3, r2=-2e-3, flexural_rigidity=jnp.full(3, 1e-5))
     with pytest.raises(ValueError, match="kinematics"):

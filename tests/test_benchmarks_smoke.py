@@ -46,7 +46,11 @@ def _run(name: str, workdir: Path):
     t0 = time.perf_counter()
     proc = subprocess.run(
         [sys.executable, str(BENCHMARKS / f"bench_{name}.py"), "--quick", "--out", str(out)],
-        capture_output=True, text=True, timeout=TIMEOUT_S, env=env, cwd=BENCHMARKS.parent,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+        env=env,
+        cwd=BENCHMARKS.parent,
     )
     return proc, out, time.perf_counter() - t0
 
@@ -56,7 +60,8 @@ def bench_runs(request):
     """Futures of the selected tests' benchmark runs (`-k` selects fewer)."""
     selected = {
         item.callspec.params["name"] if hasattr(item, "callspec") else item.originalname
-        for item in request.session.items if item.module is request.module
+        for item in request.session.items
+        if item.module is request.module
     }
     names = [n for n in BENCHES if f"test_bench_{n}_quick" in selected]
     if "calibration" in names and not CALIBRATION_DATA.exists():
@@ -192,8 +197,7 @@ def test_bench_dong2025_quick(bench_runs):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not CALIBRATION_DATA.exists(),
-                    reason=f"opencr-ftdcr-v4 data not found at {CALIBRATION_DATA}")
+@pytest.mark.skipif(not CALIBRATION_DATA.exists(), reason=f"opencr-ftdcr-v4 data not found at {CALIBRATION_DATA}")
 def test_bench_calibration_quick(bench_runs):
     """The 3-segment FTDCR v4 solve and its parameter Jacobian; needs ../shared/data."""
     data, _ = bench_runs.json("calibration")
@@ -292,8 +296,7 @@ def test_bench_resolve_quick(bench_runs):
     committed reference of an earlier commit (benchmarks/results/reference/bench_resolve.json)."""
     r, stdout = bench_runs.json("resolve")
     assert r["n"] == 256 and r["quick"] is True
-    assert set(r["calls"]) == {"default", "without_start", "vmapped_resolves", "eighth_blocks",
-                               "unshared_resolves"}
+    assert set(r["calls"]) == {"default", "without_start", "vmapped_resolves", "eighth_blocks", "unshared_resolves"}
     for calls in r["calls"].values():
         assert calls[0]["fraction_converged"] == 1.0
     # Broyden's and Newton's stopping points differ within the 1e-9 residual tolerance
@@ -332,8 +335,16 @@ def test_bench_snake_quick(bench_runs):
 def test_bench_arc_quick(bench_runs):
     """The CC inverse-kinematics benchmark."""
     data, _ = bench_runs.json("arc")
-    assert {"machine", "target_set", "jax", "baseline_newton_fd", "baseline_scipy_least_squares",
-            "ratios", "published_reference", "targets"} <= set(data)
+    assert {
+        "machine",
+        "target_set",
+        "jax",
+        "baseline_newton_fd",
+        "baseline_scipy_least_squares",
+        "ratios",
+        "published_reference",
+        "targets",
+    } <= set(data)
     jax_row = data["jax"]
     assert jax_row["num_targets"] == 1000
     # Every quick target is reachable by construction; the success target is 99.9 %.

@@ -56,8 +56,9 @@ def test_newton_stops_at_the_first_converged_iterate(model):
     np.testing.assert_allclose(sol.value, v_np, rtol=0, atol=1e-10)
 
 
-@pytest.mark.parametrize("solver", [BROYDEN, BROYDEN_REFRESH, BROYDEN_FD],
-                         ids=["no-refresh", "refresh", "forward-difference"])
+@pytest.mark.parametrize(
+    "solver", [BROYDEN, BROYDEN_REFRESH, BROYDEN_FD], ids=["no-refresh", "refresh", "forward-difference"]
+)
 @pytest.mark.parametrize("phi", [SMALL, LARGE], ids=["direct", "continuation"])
 def test_broyden_finds_newtons_root(solver, phi):
     ref = _solve(PLAIN, phi, NEWTON)
@@ -92,9 +93,9 @@ def test_broyden_corrects_a_wrong_jacobian():
 
 def test_broyden_under_vmap_each_element_its_own_code():
     phis = jnp.stack([SMALL, LARGE, 0.5 * SMALL])
-    batched = eqx.filter_jit(
-        eqx.filter_vmap(lambda p: jc.solve(PLAIN, p, solver=BROYDEN, max_continuation_steps=0))
-    )(phis)
+    batched = eqx.filter_jit(eqx.filter_vmap(lambda p: jc.solve(PLAIN, p, solver=BROYDEN, max_continuation_steps=0)))(
+        phis
+    )
     # Without continuation, LARGE fails its direct attempt (see test_equilibrium_hook).
     np.testing.assert_array_equal(batched.converged, [True, False, True])
     for i in (0, 2):
@@ -161,17 +162,16 @@ def test_forward_difference_jacobian_under_vmap_folds_its_columns():
         # Truncation error ~ h |w''| with h = sqrt(eps) (as above).
         np.testing.assert_allclose(batched[i], exact(PLAIN, vs[i], phis[i]), rtol=0, atol=1e-6)
     models = jax.vmap(lambda s: eqx.tree_at(lambda m: m.stiffness, PLAIN, s))(
-        STIFFNESS[None, :] * jnp.array([[1.0], [1.5], [0.5]]))
+        STIFFNESS[None, :] * jnp.array([[1.0], [1.5], [0.5]])
+    )
     by_model = jax.vmap(fd)(models, vs, phis)
     for i in range(3):
         model = jax.tree_util.tree_map(lambda x: x[i] if eqx.is_array(x) else x, models)
         np.testing.assert_allclose(by_model[i], exact(model, vs[i], phis[i]), rtol=0, atol=1e-6)
-    nested = jax.vmap(jax.vmap(fd, in_axes=(None, 0, 0)), in_axes=(None, 0, None))(
-        PLAIN, jnp.stack([vs, -vs]), phis)
+    nested = jax.vmap(jax.vmap(fd, in_axes=(None, 0, 0)), in_axes=(None, 0, None))(PLAIN, jnp.stack([vs, -vs]), phis)
     for j, sign in enumerate((1.0, -1.0)):
         for i in range(3):
-            np.testing.assert_allclose(
-                nested[j, i], exact(PLAIN, sign * vs[i], phis[i]), rtol=0, atol=1e-6)
+            np.testing.assert_allclose(nested[j, i], exact(PLAIN, sign * vs[i], phis[i]), rtol=0, atol=1e-6)
 
 
 def test_batch_solver_names():
@@ -208,8 +208,7 @@ def test_reported_residual_is_the_residual_at_the_value():
         assert bool(ok.converged)
         assert float(ok.residual) == float(_residual_norm(PLAIN, ok.value, SMALL))
 
-    fail = eqx.filter_jit(lambda p, fr: jc.solve(PLAIN, p, max_continuation_steps=0,
-                                                  failure_residual=fr))
+    fail = eqx.filter_jit(lambda p, fr: jc.solve(PLAIN, p, max_continuation_steps=0, failure_residual=fr))
     honest, cheap = fail(LARGE, True), fail(LARGE, False)
     assert not bool(honest.converged) and not bool(cheap.converged)
     expected = float(_residual_norm(PLAIN, honest.value, LARGE))

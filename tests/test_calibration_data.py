@@ -101,8 +101,9 @@ def test_motion_direction_and_metric():
 def test_calibrate_bad_input():
     system, params, bounds, scales = ftdcr_v4_calibration()
     n = 3
-    phi = DisplacementLoads(jnp.zeros((n, 9)), jnp.zeros((n, 9)), jnp.zeros((n, 9)),
-                            jnp.zeros((n, 3)), jnp.zeros((n, 3)))
+    phi = DisplacementLoads(
+        jnp.zeros((n, 9)), jnp.zeros((n, 9)), jnp.zeros((n, 9)), jnp.zeros((n, 3)), jnp.zeros((n, 3))
+    )
     meas = np.tile([0.0, 0.0, 0.19], (n, 1))
     # 3 samples = 9 coordinates for 39 parameter entries.
     with pytest.raises(ValueError, match="fewer measurements than parameters"):
@@ -116,8 +117,7 @@ def test_calibrate_bad_input():
     with pytest.raises(ValueError, match="not in params"):
         calibrate(system, phi, meas, params, bounds={"nope": "positive"}, verbose=False)
     with pytest.raises(ValueError, match="inside bounds"):
-        calibrate(system, phi, meas, {"f": lambda s: s.model.friction}, bounds={"f": (0.1, 1.0)},
-                  verbose=False)
+        calibrate(system, phi, meas, {"f": lambda s: s.model.friction}, bounds={"f": (0.1, 1.0)}, verbose=False)
 
 
 def test_ftdcr_v4_preset_functions():
@@ -178,8 +178,7 @@ def test_calibrate_command_bad_mapping(tmp_path):
     with pytest.raises(ValueError, match="select must be"):
         calibrate_command("ftdcr_v4", train, tmp_path / "out", select="random", verbose=False)
     with pytest.raises(ValueError, match="internal_friction=True needs friction=True"):
-        calibrate_command("ftdcr_v4", train, tmp_path / "out", friction=False,
-                          internal_friction=True, verbose=False)
+        calibrate_command("ftdcr_v4", train, tmp_path / "out", friction=False, internal_friction=True, verbose=False)
 
 
 def test_neighbour_guesses_follow_recorded_order():
@@ -235,8 +234,8 @@ def test_motion_direction_with_memory():
     s = motion_direction(u, memory=True)
     e = np.exp(-1.0)
     expected = [0.0, 1 - np.exp(-20.0), 0, 0, 0, 0, 0]
-    expected[2] = expected[3] = expected[1]          # holding keeps the state
-    expected[4] = -1 + (expected[3] + 1) * e         # one smoothing length of release
+    expected[2] = expected[3] = expected[1]  # holding keeps the state
+    expected[4] = -1 + (expected[3] + 1) * e  # one smoothing length of release
     expected[5] = expected[4]
     expected[6] = -1 + (expected[5] + 1) * np.exp(-19.0)
     np.testing.assert_allclose(s[:, 0], expected, rtol=0, atol=1e-15)

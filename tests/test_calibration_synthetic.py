@@ -30,9 +30,13 @@ NOISE = 20e-6  # m, motion-capture-like noise
 
 def _rod_system(k, d0, t):
     seg = FlexibleSegment(
-        length=0.1, youngs_modulus=50e9, shear_modulus=50e9 / 2.6, outer_radius=0.5e-3,
+        length=0.1,
+        youngs_modulus=50e9,
+        shear_modulus=50e9 / 2.6,
+        outer_radius=0.5e-3,
         routing=straight(4.5e-3, np.array([0.0, 2 * np.pi / 3, 4 * np.pi / 3])),
-        num_disks=1, steps_per_disk=3,
+        num_disks=1,
+        steps_per_disk=3,
     )
     rod = TendonRobot(segments=(seg,), termination=(0, 0, 0), disk_gravity="averaged")
     model = DisplacementControlledRobot(rod, np.asarray(k, float), np.asarray(d0, float), np.zeros(3))
@@ -70,8 +74,9 @@ def rod_fit():
     phi = DisplacementLoads(jnp.asarray(d), jnp.asarray(z), jnp.asarray(z), jnp.asarray(z), jnp.asarray(z))
     meas = _data(truth, phi, 2)
     start = _rod_system([1000.0] * 3, [0.0] * 3, [0.0] * 3)
-    res = calibrate(start, phi, meas, ROD_PARAMS, bounds=ROD_BOUNDS, scales=ROD_SCALES,
-                    max_iterations=20, verbose=False)
+    res = calibrate(
+        start, phi, meas, ROD_PARAMS, bounds=ROD_BOUNDS, scales=ROD_SCALES, max_iterations=20, verbose=False
+    )
     return truth, start, phi, meas, res
 
 
@@ -117,8 +122,16 @@ def test_unidentifiable_parameter_is_reported(rod_fit):
     """Friction with no motion direction in the data has no effect: reported, not fitted."""
     _, start, phi, meas, _ = rod_fit
     params = dict(ROD_PARAMS, friction=lambda s: s.model.friction)
-    res = calibrate(start, phi, meas, params, bounds=dict(ROD_BOUNDS, friction=(-1.0, 1.0)),
-                    scales=ROD_SCALES, max_iterations=1, verbose=False)
+    res = calibrate(
+        start,
+        phi,
+        meas,
+        params,
+        bounds=dict(ROD_BOUNDS, friction=(-1.0, 1.0)),
+        scales=ROD_SCALES,
+        max_iterations=1,
+        verbose=False,
+    )
     assert {"friction[0]", "friction[1]", "friction[2]"} <= set(res.unidentifiable)
     assert all("no effect" in res.unidentifiable[f"friction[{i}]"] for i in range(3))
     assert np.all(np.isnan(res.std_errors["friction"]))
@@ -141,7 +154,8 @@ def test_takobot_recovery():
     start = eqx.tree_at(lambda s: s.model.spring_stiffness, truth, jnp.asarray(k_true / 1.3))
     start = eqx.tree_at(lambda s: s.base_translation, start, jnp.zeros(3))
     params = {"k": lambda s: s.model.spring_stiffness, "t": lambda s: s.base_translation}
-    res = calibrate(start, phi, meas, params, bounds={"k": "positive"}, scales={"t": 1e-3},
-                    max_iterations=15, verbose=False)
+    res = calibrate(
+        start, phi, meas, params, bounds={"k": "positive"}, scales={"t": 1e-3}, max_iterations=15, verbose=False
+    )
     assert abs(res.values["k"] - k_true) <= 4 * res.std_errors["k"]
     assert np.all(np.abs(res.values["t"] - [2e-3, -1e-3, 0.0]) <= 4 * res.std_errors["t"])

@@ -81,9 +81,7 @@ def test_solve_matches_direct_solve(results, robot):
         assert res["converged"] is True and bool(sol.converged)
         np.testing.assert_allclose(res["tip_position"], out.tip_position, rtol=0, atol=1e-12)
         np.testing.assert_allclose(res["tip_rotation"], out.tip_rotation, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(
-            res["disk_positions"], out.disk_frames[:, :3, 3], rtol=0, atol=1e-12
-        )
+        np.testing.assert_allclose(res["disk_positions"], out.disk_frames[:, :3, 3], rtol=0, atol=1e-12)
         assert res["residual"] <= jc.default_tol(np.float64)
 
 
@@ -131,8 +129,11 @@ def test_solve_rejects_negative_tension(tmp_path, capsys):
 
 @pytest.mark.parametrize("command", ["solve", "workspace"])
 def test_workers_must_be_a_positive_integer(tmp_path, capsys, command):
-    files = ["-i", str(tmp_path / "c.json"), "-o", str(tmp_path / "r.json")] if command == "solve" else [
-        "--out", str(tmp_path / "ws")]
+    files = (
+        ["-i", str(tmp_path / "c.json"), "-o", str(tmp_path / "r.json")]
+        if command == "solve"
+        else ["--out", str(tmp_path / "ws")]
+    )
     assert main([command, ROBOT, *files, "--workers", "0"]) == 2
     assert "--workers: expected a positive integer, got 0" in capsys.readouterr().err
     assert not list(tmp_path.iterdir())
@@ -192,8 +193,9 @@ def test_unknown_preset_lists_known_names(tmp_path, capsys):
 
 def test_workspace(tmp_path, robot, capsys):
     out = tmp_path / "ws"
-    rc = main(["workspace", ROBOT, "--samples", "8", "--seed", "3", "--out", str(out), "--chunk-size", "8",
-               "--workers", "1"])
+    rc = main(
+        ["workspace", ROBOT, "--samples", "8", "--seed", "3", "--out", str(out), "--chunk-size", "8", "--workers", "1"]
+    )
     assert rc == 0
     stdout = capsys.readouterr().out
     assert "8/8" in stdout and "ETA" in stdout and "converged" in stdout
@@ -310,8 +312,7 @@ def test_solve_jacobian_matches_finite_differences(tmp_path, robot):
             t[j] += sign * h
             perturbed.append(t)
     tensions = np.stack(perturbed)
-    loads = jc.RodLoads(tensions, np.repeat(np.asarray(base.tip_force)[None], 4, 0),
-                        np.zeros((4, 3)))
+    loads = jc.RodLoads(tensions, np.repeat(np.asarray(base.tip_force)[None], 4, 0), np.zeros((4, 3)))
     sol = jc.solve_batch(robot, loads, chunk_size=8)
     assert np.all(sol.converged)
     tips = sol.outputs.tip_position
@@ -374,5 +375,6 @@ def test_draw_command(tmp_path, robot, capsys):
 
 def _loads_batch(cases):
     loads = [_loads(c) for c in cases]
-    return jc.RodLoads(*(np.stack([np.asarray(getattr(x, k)) for x in loads])
-                         for k in ("tensions", "tip_force", "tip_moment")))
+    return jc.RodLoads(
+        *(np.stack([np.asarray(getattr(x, k)) for x in loads]) for k in ("tensions", "tip_force", "tip_moment"))
+    )

@@ -29,15 +29,20 @@ def test_second_run_starts_in_seconds(tmp_path):
     env = dict(os.environ, JAX_PLATFORMS="cpu", JAXCONTINUUM_CACHE_DIR=str(cache))
     env.pop("EQX_ON_ERROR", None)
     cases = tmp_path / "cases.json"
-    cases.write_text(json.dumps({"cases": [
-        {"tensions": [1.0, 0, 0, 0, 0, 0]},
-        {"tensions": [0, 2.0, 0, 0, 0.5, 0], "tip_force": [0.05, 0, 0]},
-    ]}))
+    cases.write_text(
+        json.dumps(
+            {
+                "cases": [
+                    {"tensions": [1.0, 0, 0, 0, 0, 0]},
+                    {"tensions": [0, 2.0, 0, 0, 0.5, 0], "tip_force": [0.05, 0, 0]},
+                ]
+            }
+        )
+    )
 
     def run(*args):
         start = time.perf_counter()
-        proc = subprocess.run(_script() + list(args), capture_output=True, text=True,
-                              timeout=1200, env=env)
+        proc = subprocess.run(_script() + list(args), capture_output=True, text=True, timeout=1200, env=env)
         assert proc.returncode == 0, proc.stderr
         assert "cache of traced programs" not in proc.stderr  # no fallback warning
         return time.perf_counter() - start

@@ -21,8 +21,7 @@ TRAIN = DATA / "tdcr_sysid_20260511-183002_train.csv"
 VAL = DATA / "tdcr_sysid_20260511-183002_val.csv"
 need_data = pytest.mark.skipif(not TRAIN.exists(), reason=f"opencr-ftdcr-v4 data not found at {DATA}")
 
-HEADER = (["timestamp", "pattern_label"] + [f"servo_{i}_mm" for i in range(1, 10)]
-          + ["tip_x", "tip_y", "tip_z"])
+HEADER = ["timestamp", "pattern_label"] + [f"servo_{i}_mm" for i in range(1, 10)] + ["tip_x", "tip_y", "tip_z"]
 
 
 def _synthetic_csv(path, rows=4, scale=1.0, header=HEADER):
@@ -51,8 +50,23 @@ def _run(argv, capsys):
 def test_help_lists_formats_and_units(capsys):
     assert main(["calibrate", "--help"]) == 0
     text = capsys.readouterr().out
-    for word in ("--train", "--val", "--out", "--samples", "--time-limit", "--no-friction", "--gravity", "--mapping",
-                 "servo_<id>_mm", "tip_x", "[mm]", "[m]", "report.json", "robot.toml", "ftdcr_v4"):
+    for word in (
+        "--train",
+        "--val",
+        "--out",
+        "--samples",
+        "--time-limit",
+        "--no-friction",
+        "--gravity",
+        "--mapping",
+        "servo_<id>_mm",
+        "tip_x",
+        "[mm]",
+        "[m]",
+        "report.json",
+        "robot.toml",
+        "ftdcr_v4",
+    ):
         assert word in text, word
 
 
@@ -64,8 +78,9 @@ def test_unknown_robot_lists_the_calibratable_ones(tmp_path, capsys):
 
 
 def test_missing_file(tmp_path, capsys):
-    code, err = _run(["calibrate", "ftdcr_v4", "--train", str(tmp_path / "nope.csv"),
-                      "--out", str(tmp_path / "o")], capsys)
+    code, err = _run(
+        ["calibrate", "ftdcr_v4", "--train", str(tmp_path / "nope.csv"), "--out", str(tmp_path / "o")], capsys
+    )
     assert code == 2 and "no such file" in err
     assert not (tmp_path / "o").exists()
 
@@ -81,8 +96,9 @@ def test_missing_column_is_named(tmp_path, capsys):
 def test_unit_mistake_in_the_validation_file(tmp_path, capsys):
     train = _synthetic_csv(tmp_path / "t.csv")
     val = _synthetic_csv(tmp_path / "v.csv", scale=1000.0)  # tip 187 m away: micrometres?
-    code, err = _run(["calibrate", "ftdcr_v4", "--train", str(train), "--val", str(val),
-                      "--out", str(tmp_path / "o")], capsys)
+    code, err = _run(
+        ["calibrate", "ftdcr_v4", "--train", str(train), "--val", str(val), "--out", str(tmp_path / "o")], capsys
+    )
     assert code == 2 and "unit mistake" in err and "v.csv" in err
     assert not (tmp_path / "o").exists()
 
@@ -92,16 +108,18 @@ def test_output_path_that_is_a_file(tmp_path, capsys):
     (tmp_path / "o").write_text("x")
     code, err = _run(["calibrate", "ftdcr_v4", "--train", str(train), "--out", str(tmp_path / "o")], capsys)
     assert code == 2 and "is a file" in err
-    code, err = _run(["calibrate", "ftdcr_v4", "--train", str(train),
-                      "--out", str(tmp_path / "no" / "such" / "o")], capsys)
+    code, err = _run(
+        ["calibrate", "ftdcr_v4", "--train", str(train), "--out", str(tmp_path / "no" / "such" / "o")], capsys
+    )
     assert code == 2 and "does not exist" in err
 
 
 @pytest.mark.parametrize("flag,value", [("--time-limit", "-1"), ("--samples", "0"), ("--iterations", "x")])
 def test_bad_numbers(tmp_path, capsys, flag, value):
     train = _synthetic_csv(tmp_path / "t.csv")
-    code, err = _run(["calibrate", "ftdcr_v4", "--train", str(train), "--out", str(tmp_path / "o"),
-                      flag, value], capsys)
+    code, err = _run(
+        ["calibrate", "ftdcr_v4", "--train", str(train), "--out", str(tmp_path / "o"), flag, value], capsys
+    )
     assert code == 2 and flag in err
 
 
@@ -115,8 +133,9 @@ def test_too_few_samples(tmp_path, capsys):
 
 def test_unknown_mapping_lists_the_candidates(tmp_path, capsys):
     train = _synthetic_csv(tmp_path / "t.csv", rows=16)
-    code, err = _run(["calibrate", "ftdcr_v4", "--train", str(train), "--out", str(tmp_path / "o"),
-                      "--mapping", "sideways"], capsys)
+    code, err = _run(
+        ["calibrate", "ftdcr_v4", "--train", str(train), "--out", str(tmp_path / "o"), "--mapping", "sideways"], capsys
+    )
     assert code == 2 and "--mapping must be one of" in err
     for name in ("given", "mirrored", "mirrored_0_1_2", "search", "search_segments"):
         assert name in err
@@ -153,9 +172,29 @@ def test_calibrate_end_to_end_console_script(tmp_path):
     out = tmp_path / "fit"
     env = dict(os.environ, JAXCONTINUUM_CACHE_DIR="")
     proc = subprocess.run(
-        [exe, "calibrate", "ftdcr_v4", "--train", str(train), "--val", str(val), "--out", str(out),
-         "--samples", "16", "--iterations", "2", "--time-limit", "300", "--mapping", "given"],
-        capture_output=True, text=True, env=env, timeout=1800,
+        [
+            exe,
+            "calibrate",
+            "ftdcr_v4",
+            "--train",
+            str(train),
+            "--val",
+            str(val),
+            "--out",
+            str(out),
+            "--samples",
+            "16",
+            "--iterations",
+            "2",
+            "--time-limit",
+            "300",
+            "--mapping",
+            "given",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=1800,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "validation RMSE" in proc.stdout

@@ -186,8 +186,7 @@ def test_model_start_is_the_continuation_from_the_hook(with_start):
     sol = _solve_from_model_start(with_start, pb)
     # The same as the explicit call: the hook's actuation, the model's guess there.
     pa = with_start.continuation_start(pb)
-    ref = jc.solve(with_start, pb, guess=with_start.initial_guess(pa), continuation_start=pa,
-                   max_steps=STEPS)
+    ref = jc.solve(with_start, pb, guess=with_start.initial_guess(pa), continuation_start=pa, max_steps=STEPS)
     np.testing.assert_array_equal(sol.value, ref.value)
     assert int(sol.num_steps) == int(ref.num_steps)
     assert int(sol.num_continuation_steps) == int(ref.num_continuation_steps) > 0

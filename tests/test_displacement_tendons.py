@@ -41,8 +41,13 @@ K = 1000.0  # N/m: k L r^2 / EI = 2.04, so the rod's compliance matters
 
 def _robot(offset=0.0, friction=0.0):
     seg = FlexibleSegment(
-        length=L, youngs_modulus=E, shear_modulus=G, outer_radius=RADIUS,
-        routing=straight(OFFSET_R, [np.pi / 2, -np.pi / 2]), num_disks=1, steps_per_disk=8,
+        length=L,
+        youngs_modulus=E,
+        shear_modulus=G,
+        outer_radius=RADIUS,
+        routing=straight(OFFSET_R, [np.pi / 2, -np.pi / 2]),
+        num_disks=1,
+        steps_per_disk=8,
     )
     rod = TendonRobot(segments=(seg,), termination=(0, 0), disk_gravity="averaged")
     return DisplacementControlledRobot(
@@ -66,9 +71,7 @@ def _solve(model, d, t, s):
 
 def _closed(d, t, g, d0=0.0):
     gk = g * K
-    tau = gk * (d + d0 - L * t / EA + L * OFFSET_R**2 * t / EI) / (
-        1 + gk * L * (1 / EA + OFFSET_R**2 / EI)
-    )
+    tau = gk * (d + d0 - L * t / EA + L * OFFSET_R**2 * t / EI) / (1 + gk * L * (1 / EA + OFFSET_R**2 / EI))
     tau = max(tau, 0.0)
     kappa = (tau - t) * OFFSET_R / EI
     v3 = 1 - (tau + t) / EA
@@ -127,9 +130,7 @@ def test_gradient_wrt_stiffness_and_displacement_vs_closed_form():
         return tip[:, 1]
 
     d0 = 5e-3
-    (gk, gk_slack), (gd, gd_slack) = jax.jacfwd(tip_y, argnums=(0, 1))(
-        jnp.asarray(K), jnp.asarray(d0)
-    )
+    (gk, gk_slack), (gd, gd_slack) = jax.jacfwd(tip_y, argnums=(0, 1))(jnp.asarray(K), jnp.asarray(d0))
 
     def ref(k, d):
         global K

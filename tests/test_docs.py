@@ -105,8 +105,7 @@ def test_every_public_name_is_in_the_api_reference():
         if f"{module}.{name}" not in paths and id(obj) not in documented
     ]
     assert not missing, (
-        "public names without an API reference entry (add `::: <path>` to a page of "
-        f"docs/api/): {', '.join(missing)}"
+        f"public names without an API reference entry (add `::: <path>` to a page of docs/api/): {', '.join(missing)}"
     )
 
 

@@ -70,8 +70,9 @@ def test_inverse_round_trip(releasing):
     back = TUBES.input_force(tau, releasing)
     np.testing.assert_allclose(back, forces, rtol=1e-14, atol=1e-14)
     tensions = jnp.asarray([0.0, 0.3, 2.0, 10.0, 20.0, 5.0]) + 2.0  # above the release dead zone
-    np.testing.assert_allclose(TUBES.delivered_tension(TUBES.input_force(tensions, releasing), releasing),
-                               tensions, rtol=1e-14)
+    np.testing.assert_allclose(
+        TUBES.delivered_tension(TUBES.input_force(tensions, releasing), releasing), tensions, rtol=1e-14
+    )
 
 
 def test_stick_band_and_hysteresis():

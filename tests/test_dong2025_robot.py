@@ -48,8 +48,7 @@ def imbalance(model, sol, phi):
     x0 = np.asarray(rod.segments[0].routing.offsets(0.0))
     force = -np.asarray(out.rod.base_force) - pull.sum(0)
     moment = -np.asarray(out.rod.base_moment) - np.cross(x0, pull).sum(0)
-    s, p, R = (np.asarray(a) for a in (out.rod.node_arclength, out.rod.node_positions,
-                                       out.rod.node_rotations))
+    s, p, R = (np.asarray(a) for a in (out.rod.node_arclength, out.rod.node_positions, out.rod.node_rotations))
     prox, conn, dist = rod.segments
     n1 = prox.num_steps
     pieces = [(prox, slice(0, n1 + 1)), (dist, slice(n1 + 1, n1 + 2 + dist.num_steps))]
@@ -115,11 +114,11 @@ def test_friction_enters_the_solve(robot):
     # tolerance, 1e-9 of the scales: ~1e-10 m).
     phi = loads(*CASES["in-plane 5/2"])
     sol = jc.solve(robot, phi)
-    ideal = eqx.tree_at(lambda r: (r.tubes.static_friction, r.tubes.friction_coefficient), robot,
-                        (jnp.zeros(6), jnp.zeros(6)))
+    ideal = eqx.tree_at(
+        lambda r: (r.tubes.static_friction, r.tubes.friction_coefficient), robot, (jnp.zeros(6), jnp.zeros(6))
+    )
     sol_ideal = jc.solve(ideal, eqx.tree_at(lambda p: p.shaft_forces, phi, sol.outputs.tensions))
-    np.testing.assert_allclose(sol.outputs.rod.node_positions, sol_ideal.outputs.rod.node_positions,
-                               atol=1e-9)
+    np.testing.assert_allclose(sol.outputs.rod.node_positions, sol_ideal.outputs.rod.node_positions, atol=1e-9)
     # ...and differs from the frictionless robot driven with the motor forces themselves
     # (friction costs 3.3 N on shaft 5 and 6.4 N on shaft 2: millimetres at the tip).
     sol_raw = jc.solve(ideal, phi)
@@ -143,11 +142,11 @@ def test_releasing_branch_full_solve(robot):
     fs, gain = np.asarray(robot.tubes.static_friction), np.asarray(robot.tubes.gain)
     expected = np.where(np.asarray(releasing), (f + fs) * gain, np.maximum(f - fs, 0.0) / gain)
     np.testing.assert_allclose(sol.outputs.tensions, expected, rtol=1e-14)
-    ideal = eqx.tree_at(lambda r: (r.tubes.static_friction, r.tubes.friction_coefficient), robot,
-                        (jnp.zeros(6), jnp.zeros(6)))
+    ideal = eqx.tree_at(
+        lambda r: (r.tubes.static_friction, r.tubes.friction_coefficient), robot, (jnp.zeros(6), jnp.zeros(6))
+    )
     sol_ideal = jc.solve(ideal, loads(expected, angles, mass))
-    np.testing.assert_allclose(sol.outputs.rod.node_positions, sol_ideal.outputs.rod.node_positions,
-                               atol=1e-9)
+    np.testing.assert_allclose(sol.outputs.rod.node_positions, sol_ideal.outputs.rod.node_positions, atol=1e-9)
     pulled = jc.solve(robot, loads(forces, angles, mass))
     t_release, t_pull = np.asarray(sol.outputs.tensions), np.asarray(pulled.outputs.tensions)
     assert np.all(t_release[[1, 4]] > 1.2 * t_pull[[1, 4]])
@@ -164,8 +163,7 @@ def test_below_static_friction_no_motion(robot):
     np.testing.assert_array_equal(sol.outputs.tensions, 0.0)
     np.testing.assert_allclose(sol.outputs.rod.tip_position, sol0.outputs.rod.tip_position, atol=1e-12)
     # The preset warns, naming the case and the shafts.
-    cases = {"shaft_forces": np.stack([below, np.zeros(6)]), "shaft_angles": np.zeros((2, 3)),
-             "tip_mass": np.zeros(2)}
+    cases = {"shaft_forces": np.stack([below, np.zeros(6)]), "shaft_angles": np.zeros((2, 3)), "tip_mass": np.zeros(2)}
     with pytest.warns(UserWarning, match=r"static friction.*\(0, \[1, 2, 3, 4, 5, 6\]\)"):
         DONG2025.actuation(robot, cases)
 
@@ -175,16 +173,23 @@ def test_disk_gravity_and_payload_sag(robot):
     # payload. The seed found neglecting disk weight an error of 20.56 % of L at most; with
     # our assumed disk, wrist and shaft masses the disks move some disk by 5-40 % of L.
     # (zeros_like keeps the leaves' dtype and weak type: the same compiled solve.)
-    light = eqx.tree_at(lambda r: (r.rod.segments[0].disk_mass, r.rod.segments[2].disk_mass,
-                                   r.rod.segments[1].mass), robot,
-                        (jnp.zeros_like(robot.rod.segments[0].disk_mass),) * 3)
+    light = eqx.tree_at(
+        lambda r: (r.rod.segments[0].disk_mass, r.rod.segments[2].disk_mass, r.rod.segments[1].mass),
+        robot,
+        (jnp.zeros_like(robot.rod.segments[0].disk_mass),) * 3,
+    )
     with_disks = jc.solve(robot, loads())
     without = jc.solve(light, loads())
     loaded = jc.solve(robot, loads(tip_mass=0.02))
     y = [float(s.outputs.rod.tip_position[1]) for s in (without, with_disks, loaded)]
     assert y[0] > y[1] > y[2]
-    err = np.max(np.linalg.norm(np.asarray(with_disks.outputs.rod.disk_frames[:, :3, 3])
-                                - np.asarray(without.outputs.rod.disk_frames[:, :3, 3]), axis=-1))
+    err = np.max(
+        np.linalg.norm(
+            np.asarray(with_disks.outputs.rod.disk_frames[:, :3, 3])
+            - np.asarray(without.outputs.rod.disk_frames[:, :3, 3]),
+            axis=-1,
+        )
+    )
     assert 0.05 < err / TOTAL_LENGTH < 0.40
 
 

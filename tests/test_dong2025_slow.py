@@ -105,20 +105,37 @@ def test_parameter_gradient_vs_finite_differences(robot):
         return solve(model, phi, guess=sol0.value).outputs.gripper_frame[1, 3]
 
     grads = eqx.filter_grad(height)(robot)
-    got = np.array([float(grads.tubes.friction_coefficient[3]), float(grads.tubes.static_friction[2]),
-                    float(grads.rod.segments[0].youngs_modulus)])
+    got = np.array(
+        [
+            float(grads.tubes.friction_coefficient[3]),
+            float(grads.tubes.static_friction[2]),
+            float(grads.rod.segments[0].youngs_modulus),
+        ]
+    )
 
     def with_params(x):
         mu = robot.tubes.friction_coefficient.at[3].set(x[0])
         fs = robot.tubes.static_friction.at[2].set(x[1])
-        m = eqx.tree_at(lambda r: (r.tubes.friction_coefficient, r.tubes.static_friction,
-                                   r.rod.segments[0].youngs_modulus), robot, (mu, fs, jnp.asarray(x[2])))
+        m = eqx.tree_at(
+            lambda r: (r.tubes.friction_coefficient, r.tubes.static_friction, r.rod.segments[0].youngs_modulus),
+            robot,
+            (mu, fs, jnp.asarray(x[2])),
+        )
         return np.asarray(height(m))
 
-    x0 = np.array([float(robot.tubes.friction_coefficient[3]), float(robot.tubes.static_friction[2]),
-                   float(robot.rod.segments[0].youngs_modulus)])
+    x0 = np.array(
+        [
+            float(robot.tubes.friction_coefficient[3]),
+            float(robot.tubes.static_friction[2]),
+            float(robot.rod.segments[0].youngs_modulus),
+        ]
+    )
     steps = 1e-5 * x0
-    fd = np.array([(with_params(x0 + steps[i] * np.eye(3)[i]) - with_params(x0 - steps[i] * np.eye(3)[i]))
-                   / (2 * steps[i]) for i in range(3)])
+    fd = np.array(
+        [
+            (with_params(x0 + steps[i] * np.eye(3)[i]) - with_params(x0 - steps[i] * np.eye(3)[i])) / (2 * steps[i])
+            for i in range(3)
+        ]
+    )
     np.testing.assert_allclose(got, fd, rtol=1e-4)
     assert np.all(np.abs(got) > 0)

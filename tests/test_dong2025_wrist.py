@@ -17,12 +17,14 @@ A0, A1, A2 = 13.63e-3, 14.7e-3, 7.36e-3
 def _eq5(t1, t2):
     """Eq. 5 with the signs restored (see `jaxcontinuum.rod._wrist`), written out by hand."""
     c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
-    return np.array([
-        [-s2, -c2, 0.0, 0.0],
-        [c1 * c2, -c1 * s2, -s1, -s1 * (A0 + A1)],
-        [s1 * c2, -s1 * s2, c1, A2 + (A0 + A1) * c1],
-        [0.0, 0.0, 0.0, 1.0],
-    ])
+    return np.array(
+        [
+            [-s2, -c2, 0.0, 0.0],
+            [c1 * c2, -c1 * s2, -s1, -s1 * (A0 + A1)],
+            [s1 * c2, -s1 * s2, c1, A2 + (A0 + A1) * c1],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
 
 
 @pytest.mark.parametrize("t1,t2", [(0.0, 0.0), (0.3, 0.7), (-0.6, 2.5), (0.78, -3.0)])
@@ -64,8 +66,11 @@ def test_gear_trains_and_lead_screw():
     w2 = dong2025_wrist()
     import equinox as eqx
 
-    w2 = eqx.tree_at(lambda w: (w.pitch_ratio, w.roll_ratio, w.grip_ratio), w2,
-                     (jnp.asarray(3.5), jnp.asarray(2.0), jnp.asarray(0.8)))
+    w2 = eqx.tree_at(
+        lambda w: (w.pitch_ratio, w.roll_ratio, w.grip_ratio),
+        w2,
+        (jnp.asarray(3.5), jnp.asarray(2.0), jnp.asarray(0.8)),
+    )
     back = w2.joints(w2.shaft_angles(jnp.asarray(0.2), jnp.asarray(-1.0), jnp.asarray(0.7e-3)))
     np.testing.assert_allclose(np.asarray(back), [0.2, -1.0, 0.7e-3], rtol=1e-14)
 
@@ -104,10 +109,8 @@ def test_linkage_root_find_vs_circle_intersection(d):
     assert min(abs(float(t3) - c) for c in cands) < 1e-10
     assert abs(float(t3) - np.deg2rad(154.4)) < np.deg2rad(30.0)
     # Both loop equations (9) and (10) hold.
-    np.testing.assert_allclose(
-        5.1e-3 * np.sin(float(t3)), 3e-3 * np.sin(float(t4)) - 0.5e-3, atol=1e-15)
-    np.testing.assert_allclose(
-        5.1e-3 * np.cos(float(t3)), 3e-3 * np.cos(float(t4)) - (3.3e-3 - d), atol=1e-15)
+    np.testing.assert_allclose(5.1e-3 * np.sin(float(t3)), 3e-3 * np.sin(float(t4)) - 0.5e-3, atol=1e-15)
+    np.testing.assert_allclose(5.1e-3 * np.cos(float(t3)), 3e-3 * np.cos(float(t4)) - (3.3e-3 - d), atol=1e-15)
 
 
 def test_gripper_opening_range():

@@ -177,6 +177,7 @@ def test_gradients_equal_default_path_and_finite_differences(phi):
     ga, gb = _grads(PLAIN, phi), _grads(HOOKED, phi)
     for x, y in zip(ga, gb):
         np.testing.assert_allclose(y, x, rtol=1e-10, atol=1e-12)
+
     # Central differences of the solve in phi: with h = 1e-5 the truncation error is
     # ~h^2 |f'''| ~ 1e-10 and the rounding ~(solve error ~1e-13) / h ~ 1e-8, so 1e-6
     # relative is a safe bound that a wrong gradient (O(1) off) cannot meet.

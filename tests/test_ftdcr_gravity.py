@@ -84,8 +84,9 @@ def test_gravity_jacobian_vs_central_differences(setup, g0):
 @pytest.mark.slow
 def test_gravity_recovered_within_standard_errors(setup):
     system, params, bounds, scales, _, _, phi, _, meas, _ = setup
-    res = calibrate(system, phi, meas, params, bounds={}, scales={"gravity": scales["gravity"]},
-                    max_iterations=6, verbose=False)
+    res = calibrate(
+        system, phi, meas, params, bounds={}, scales={"gravity": scales["gravity"]}, max_iterations=6, verbose=False
+    )
     assert res.unidentifiable == {}
     g, se = np.asarray(res.values["gravity"]), np.asarray(res.std_errors["gravity"])
     assert np.all(np.isfinite(se)) and np.all(se > 0)

@@ -45,12 +45,10 @@ def test_reverse_mode_gradient_wrt_parameters():
     # Strongly typed float64 like the preset's own fields: a weakly typed Python scalar
     # would compile the solve anew for each of the two perturbed fields.
     def with_E(E):
-        return float(objective(eqx.tree_at(lambda r: r.segments[0].youngs_modulus, rao(),
-                                           jnp.asarray(E, jnp.float64))))
+        return float(objective(eqx.tree_at(lambda r: r.segments[0].youngs_modulus, rao(), jnp.asarray(E, jnp.float64))))
 
     def with_L(L):
-        return float(objective(eqx.tree_at(lambda r: r.segments[1].length, rao(),
-                                           jnp.asarray(L, jnp.float64))))
+        return float(objective(eqx.tree_at(lambda r: r.segments[1].length, rao(), jnp.asarray(L, jnp.float64))))
 
     fd_E = (with_E(54e9 * (1 + 1e-5)) - with_E(54e9 * (1 - 1e-5))) / (2 * 54e9 * 1e-5)
     fd_L = (with_L(0.2 + 1e-6) - with_L(0.2 - 1e-6)) / 2e-6
@@ -77,8 +75,10 @@ def test_vmap_matches_loop_and_grad_of_vmap():
 
     for i in range(3):
         np.testing.assert_allclose(
-            sols.outputs.tip_position[i], one(jnp.asarray(cases[i]), jnp.asarray(forces[i])),
-            rtol=1e-10, atol=1e-13,
+            sols.outputs.tip_position[i],
+            one(jnp.asarray(cases[i]), jnp.asarray(forces[i])),
+            rtol=1e-10,
+            atol=1e-13,
         )
     # grad of a vmapped objective equals the per-case derivatives, here by central
     # differences of the (already compiled) batched solve: case i's tip depends on its

@@ -27,8 +27,11 @@ class HandJacobianSprings(Springs):
         return jnp.diag((self.k + 3 * v**2) / (1.0 + jnp.abs(phi)))
 
 
-MODELS = [Springs(jnp.array([2.0, 1.0, 3.0])), JointSprings(jnp.array([2.0, 1.0, 3.0])),
-          HandJacobianSprings(jnp.array([2.0, 1.0, 3.0]))]
+MODELS = [
+    Springs(jnp.array([2.0, 1.0, 3.0])),
+    JointSprings(jnp.array([2.0, 1.0, 3.0])),
+    HandJacobianSprings(jnp.array([2.0, 1.0, 3.0])),
+]
 PHI = np.array([0.7, -1.3, 2.1])
 
 
@@ -62,14 +65,11 @@ def test_parameter_jacobian_matches_central_differences(model):
         return eqx.tree_at(lambda m: m.k, model, k), phi
 
     sol = _solved(model, PHI)
-    J = np.asarray(equilibrium_jacobian(build, sol.value, jnp.asarray(k0),
-                                        lambda o, _: _output(o)))
-    fd = central_difference(lambda k: _output(_solved(build(jnp.asarray(k))[0], PHI).outputs),
-                            k0, 1e-5)
+    J = np.asarray(equilibrium_jacobian(build, sol.value, jnp.asarray(k0), lambda o, _: _output(o)))
+    fd = central_difference(lambda k: _output(_solved(build(jnp.asarray(k))[0], PHI).outputs), k0, 1e-5)
     np.testing.assert_allclose(J, fd, rtol=1e-7, atol=1e-9)
     # A failed solve is masked to zero rows, finite.
-    Jm = equilibrium_jacobian(build, sol.value, jnp.asarray(k0), lambda o, _: _output(o),
-                              valid=jnp.array(False))
+    Jm = equilibrium_jacobian(build, sol.value, jnp.asarray(k0), lambda o, _: _output(o), valid=jnp.array(False))
     assert np.all(np.asarray(Jm) == 0)
 
 
@@ -85,8 +85,9 @@ def test_actuation_map_under_vmap(model):
     def one(load, bias):
         phi = actuation({"load": load, "bias": bias})
         sol = jc.solve(model, phi, tol=1e-13)
-        return jc.actuation_jacobian(model, sol, load, _output,
-                                     actuation=lambda x: actuation({"load": x, "bias": bias}))
+        return jc.actuation_jacobian(
+            model, sol, load, _output, actuation=lambda x: actuation({"load": x, "bias": bias})
+        )
 
     J = np.asarray(jax.vmap(one)(cases["load"], cases["bias"]))
     assert J.shape == (3, 4, 1)

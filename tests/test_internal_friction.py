@@ -35,17 +35,25 @@ TERMINATION = (0, 1, 1)
 
 
 def _segments(angles):
-    common = dict(youngs_modulus=E, shear_modulus=E / 2.6, outer_radius=RADIUS,
-                  routing=straight(R_T, angles), num_disks=1, steps_per_disk=6)
+    common = dict(
+        youngs_modulus=E,
+        shear_modulus=E / 2.6,
+        outer_radius=RADIUS,
+        routing=straight(R_T, angles),
+        num_disks=1,
+        steps_per_disk=6,
+    )
     return (FlexibleSegment(length=0.08, **common), FlexibleSegment(length=0.07, **common))
 
 
 def _model(mu):
-    rod = TendonRobot(segments=_segments(ANGLES), termination=TERMINATION,
-                      disk_gravity="averaged")
+    rod = TendonRobot(segments=_segments(ANGLES), termination=TERMINATION, disk_gravity="averaged")
     return DisplacementControlledRobot(
-        rod, stiffness=np.full(3, 2000.0), offset=np.full(3, 0.2e-3),
-        friction=np.zeros(3), internal_friction=None if mu is None else jnp.asarray(mu),
+        rod,
+        stiffness=np.full(3, 2000.0),
+        offset=np.full(3, 0.2e-3),
+        friction=np.zeros(3),
+        internal_friction=None if mu is None else jnp.asarray(mu),
     )
 
 
@@ -68,8 +76,9 @@ def test_bend_angle_is_the_smoothed_tangent_angle():
         assert a == pytest.approx(exact, abs=1e-14)
         assert abs(a - theta) <= 1.01 * e  # within the smoothing width (theta < pi)
     # Differentiable at the straight pose (the true angle has a kink there).
-    g = jax.grad(lambda t: _bend_angle(jnp.array([1.0, 0, 0, 0]),
-                                       jnp.array([jnp.cos(t / 2), jnp.sin(t / 2), 0, 0])))(0.0)
+    g = jax.grad(lambda t: _bend_angle(jnp.array([1.0, 0, 0, 0]), jnp.array([jnp.cos(t / 2), jnp.sin(t / 2), 0, 0])))(
+        0.0
+    )
     assert np.isfinite(g) and g == 0.0
 
 
@@ -89,25 +98,26 @@ def test_equals_an_extra_tendon_that_ends_where_the_tension_drops(s):
     f = np.exp(-mu * s * theta0)
     # Equivalent robot: the distal tendons carry tau f; copies of them on the same paths
     # carry tau (1 - f) and end at segment 0.
-    rod = TendonRobot(segments=_segments(ANGLES + ANGLES[1:]), termination=TERMINATION + (0, 0),
-                      disk_gravity="averaged")
-    t_eq = jnp.asarray(np.concatenate([tau * np.where(np.array(TERMINATION) == 1, f, 1.0),
-                                       tau[1:] * (1 - f[1:])]))
+    rod = TendonRobot(
+        segments=_segments(ANGLES + ANGLES[1:]), termination=TERMINATION + (0, 0), disk_gravity="averaged"
+    )
+    t_eq = jnp.asarray(np.concatenate([tau * np.where(np.array(TERMINATION) == 1, f, 1.0), tau[1:] * (1 - f[1:])]))
     # Releasing (s < 0), the tension grows distally and the copies carry negative
     # tensions, which `solve` rejects as actuation: there the equivalent robot's residual
     # at our solution is checked instead (zero there, with a regular Jacobian, means the
     # same equilibrium).
     res, out_eq = rod.shoot(v[:6], jc.RodLoads(t_eq), record=True)
     assert float(jnp.max(jnp.abs(res))) < 1e-8
-    np.testing.assert_allclose(np.asarray(out_eq.tip_position), np.asarray(out.tip_position),
-                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(out_eq.tip_position), np.asarray(out.tip_position), rtol=0, atol=1e-12)
     if s > 0:
         sol = jc.solve(rod, jc.RodLoads(t_eq))
         assert bool(sol.converged)
-        np.testing.assert_allclose(np.asarray(sol.outputs.tip_position),
-                                   np.asarray(out.tip_position), rtol=0, atol=1e-9)
-        np.testing.assert_allclose(np.asarray(sol.outputs.disk_frames),
-                                   np.asarray(out.rod.disk_frames), rtol=0, atol=1e-8)
+        np.testing.assert_allclose(
+            np.asarray(sol.outputs.tip_position), np.asarray(out.tip_position), rtol=0, atol=1e-9
+        )
+        np.testing.assert_allclose(
+            np.asarray(sol.outputs.disk_frames), np.asarray(out.rod.disk_frames), rtol=0, atol=1e-8
+        )
 
 
 def test_direction_orders_the_bend_and_zero_friction_is_none():

@@ -86,11 +86,16 @@ def _doc(tmp_path, model, fmt="json"):
 
 
 def test_errors_name_the_key(tmp_path):
-    seg = {"type": "jaxcontinuum.rod.FlexibleSegment",
-           "fields": {"length": -1.0, "youngs_modulus": 1e9, "shear_modulus": 1e9,
-                      "outer_radius": 1e-3,
-                      "routing": {"type": "jaxcontinuum.rod.StraightRouting",
-                                  "fields": {"offsets_": [[0.01, 0, 0]]}}}}
+    seg = {
+        "type": "jaxcontinuum.rod.FlexibleSegment",
+        "fields": {
+            "length": -1.0,
+            "youngs_modulus": 1e9,
+            "shear_modulus": 1e9,
+            "outer_radius": 1e-3,
+            "routing": {"type": "jaxcontinuum.rod.StraightRouting", "fields": {"offsets_": [[0.01, 0, 0]]}},
+        },
+    }
     model = {"type": "jaxcontinuum.rod.TendonRobot", "fields": {"segments": [seg], "termination": [0]}}
     with pytest.raises(io.RobotFileError, match=r"model\.fields\.segments\[0\].*length"):
         io.load_robot(_doc(tmp_path, model))
@@ -121,8 +126,7 @@ def test_not_a_robot_file(tmp_path):
 
 def test_custom_functions_cannot_be_written(tmp_path):
     routing = jc.rod.CustomRouting(lambda s, p: jnp.stack([p, 0.0 * p, 0.0 * p])[None], jnp.asarray(0.01), 1)
-    seg = jc.rod.FlexibleSegment(length=0.1, youngs_modulus=1e9, shear_modulus=4e8,
-                                 outer_radius=1e-3, routing=routing)
+    seg = jc.rod.FlexibleSegment(length=0.1, youngs_modulus=1e9, shear_modulus=4e8, outer_radius=1e-3, routing=routing)
     robot = jc.TendonRobot(segments=(seg,), termination=(0,))
     with pytest.raises(ValueError, match="custom functions"):
         io.save_robot(robot, tmp_path / "c.toml")

@@ -110,8 +110,7 @@ def test_rod_gradients_match_the_plain_path():
     @eqx.filter_jit
     @eqx.filter_grad
     def plain(r):
-        return jnp.sum(jc.solve(jc.ForwardModeJacobian(r), ld).outputs.tip_position
-                       * jnp.array([1.0, 2.0, 3.0]))
+        return jnp.sum(jc.solve(jc.ForwardModeJacobian(r), ld).outputs.tip_position * jnp.array([1.0, 2.0, 3.0]))
 
     a = jax.tree_util.tree_leaves(eqx.filter(joint(robot), eqx.is_inexact_array))
     b = jax.tree_util.tree_leaves(eqx.filter(plain(robot), eqx.is_inexact_array))

@@ -65,9 +65,7 @@ def violations(modules: dict[str, set[str]]) -> list[str]:
                 bad.append(f"{importer} -> {target}: the library imports the command line")
             if in_presets and any(_under(target, f"jaxcontinuum.{m}") for m in NOT_FOR_PRESETS):
                 bad.append(f"{importer} -> {target}: presets are robot data only")
-            if in_engine and any(
-                _under(target, f"jaxcontinuum.{m}") for m in (*MODEL_FAMILIES, "presets")
-            ):
+            if in_engine and any(_under(target, f"jaxcontinuum.{m}") for m in (*MODEL_FAMILIES, "presets")):
                 bad.append(f"{importer} -> {target}: the engine imports a model or preset")
     return bad
 

@@ -61,9 +61,18 @@ def test_damping_rule_and_acceptance():
 
 @pytest.mark.parametrize("in_loop", [False, True])
 def test_rosenbrock_converges_to_its_minimum(in_loop):
-    out = jax.jit(lambda x: levenberg_marquardt(
-        _rosenbrock, x, None, num_residuals=2, tol=1e-12, max_iterations=200,
-        scaling=marquardt_shifted, evaluate_start_in_loop=in_loop))(jnp.array([-1.2, 1.0]))
+    out = jax.jit(
+        lambda x: levenberg_marquardt(
+            _rosenbrock,
+            x,
+            None,
+            num_residuals=2,
+            tol=1e-12,
+            max_iterations=200,
+            scaling=marquardt_shifted,
+            evaluate_start_in_loop=in_loop,
+        )
+    )(jnp.array([-1.2, 1.0]))
     np.testing.assert_allclose(out.x, [1.0, 1.0], atol=1e-10)
     assert bool(out.converged) and not bool(out.stalled)
     assert 1 < int(out.iterations) < 200
@@ -72,12 +81,21 @@ def test_rosenbrock_converges_to_its_minimum(in_loop):
 def test_bounds_are_respected_and_the_box_minimum_found():
     # Rosenbrock in the box x <= 0.5: the constrained minimum is on x0 = 0.5, x1 = 0.25.
     lo, hi = jnp.array([-2.0, -2.0]), jnp.array([0.5, 2.0])
+
     def evaluate(x, aux):
         return _rosenbrock(jnp.where(jnp.all((x >= lo) & (x <= hi)), x, jnp.nan), aux)
 
-    out = levenberg_marquardt(evaluate, jnp.array([-1.2, 1.0]), None, num_residuals=2,
-                              tol=1e-12, max_iterations=200, bounds=(lo, hi),
-                              scaling=marquardt_shifted, stall_step=1e-12)
+    out = levenberg_marquardt(
+        evaluate,
+        jnp.array([-1.2, 1.0]),
+        None,
+        num_residuals=2,
+        tol=1e-12,
+        max_iterations=200,
+        bounds=(lo, hi),
+        scaling=marquardt_shifted,
+        stall_step=1e-12,
+    )
     # The iterate stays in the box (an evaluation outside it would be NaN), and it
     # iterate ends on the active bound near the constrained minimum. (Projection of the
     # coupled step converges slowly along a bound: close, not exact.)
@@ -90,8 +108,15 @@ def test_bounds_are_respected_and_the_box_minimum_found():
 
 
 def test_budget_spent_is_reported_not_converged():
-    out = levenberg_marquardt(_rosenbrock, jnp.array([-1.2, 1.0]), None, num_residuals=2,
-                              tol=1e-12, max_iterations=3, scaling=marquardt_shifted)
+    out = levenberg_marquardt(
+        _rosenbrock,
+        jnp.array([-1.2, 1.0]),
+        None,
+        num_residuals=2,
+        tol=1e-12,
+        max_iterations=3,
+        scaling=marquardt_shifted,
+    )
     assert int(out.iterations) == 3
     assert not bool(out.converged) and not bool(out.stalled)
     assert float(out.cost) > 1e-6
@@ -102,8 +127,9 @@ def test_unusable_start_stalls_honestly():
         r, J, aux, _ = _linear(x, aux)
         return r, J, aux, jnp.array(False)
 
-    out = levenberg_marquardt(bad, jnp.zeros(2), None, num_residuals=3, tol=1e-9,
-                              max_iterations=50, evaluate_start_in_loop=True)
+    out = levenberg_marquardt(
+        bad, jnp.zeros(2), None, num_residuals=3, tol=1e-9, max_iterations=50, evaluate_start_in_loop=True
+    )
     assert int(out.iterations) == 1
     assert not bool(out.converged) and bool(out.stalled)
     assert not np.isfinite(float(out.cost))
@@ -113,8 +139,9 @@ def test_vmap_agrees_with_a_loop():
     starts = jnp.array([[-1.2, 1.0], [2.0, 2.0], [0.0, -1.0]])
 
     def run(x):
-        return levenberg_marquardt(_rosenbrock, x, None, num_residuals=2, tol=1e-12,
-                                   max_iterations=100, scaling=marquardt_shifted).x
+        return levenberg_marquardt(
+            _rosenbrock, x, None, num_residuals=2, tol=1e-12, max_iterations=100, scaling=marquardt_shifted
+        ).x
 
     batched = jax.vmap(run)(starts)
     for i in range(starts.shape[0]):

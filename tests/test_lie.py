@@ -36,16 +36,14 @@ T = np.array([0.0, 1e-9, 0.9e-6, 1.1e-6, 0.9e-4, 1.1e-4, 0.9e-2, 1.1e-2, 0.3, 2.
 
 @pytest.mark.parametrize(
     # sinc3's closed form cancels (relative error ~6 eps / t just above its switch).
-    "fn, first, rtol", [(_lie.sinc_sq, 1, 2e-15), (_lie.cosc_sq, 2, 2e-15), (_lie.sinc3_sq, 3, 2e-13)]
+    "fn, first, rtol",
+    [(_lie.sinc_sq, 1, 2e-15), (_lie.cosc_sq, 2, 2e-15), (_lie.sinc3_sq, 3, 2e-13)],
 )
 def test_coefficients_match_series(fn, first, rtol):
-    np.testing.assert_allclose(np.asarray(fn(jnp.asarray(T))), _power_series(T, first),
-                               rtol=rtol, atol=0)
+    np.testing.assert_allclose(np.asarray(fn(jnp.asarray(T))), _power_series(T, first), rtol=rtol, atol=0)
 
 
-@pytest.mark.parametrize(
-    "fn, first", [(_lie.sinc_sq_derivative, 1), (_lie.cosc_sq_derivative, 2)]
-)
+@pytest.mark.parametrize("fn, first", [(_lie.sinc_sq_derivative, 1), (_lie.cosc_sq_derivative, 2)])
 def test_derivatives_match_series(fn, first):
     got = np.asarray(fn(jnp.asarray(T)))
     want = _power_series(T, first, derivative=True)
@@ -107,7 +105,8 @@ def test_arc_family_expectation():
     T4 = np.asarray(arc_transform(u, length))
     c = 1 - np.cos(kappa * length)
     np.testing.assert_allclose(
-        T4[:3, 3], np.array([c * np.cos(phi), c * np.sin(phi), np.sin(kappa * length)]) / kappa,
+        T4[:3, 3],
+        np.array([c * np.cos(phi), c * np.sin(phi), np.sin(kappa * length)]) / kappa,
         rtol=1e-14,
     )
     np.testing.assert_array_equal(T4[3], [0.0, 0.0, 0.0, 1.0])
@@ -126,6 +125,4 @@ def test_vertebra_expectation():
     R, d = vertebra_arc_transform(jnp.asarray([ux, uy, eps]), jnp.asarray(length))
     np.testing.assert_allclose(np.asarray(R), Rz(phi) @ Ry(theta) @ Rz(-phi) @ Rz(eps), atol=1e-15)
     b = (1 - np.cos(theta)) / theta**2
-    np.testing.assert_allclose(
-        np.asarray(d), length * np.array([b * uy, -b * ux, np.sin(theta) / theta]), rtol=1e-14
-    )
+    np.testing.assert_allclose(np.asarray(d), length * np.array([b * uy, -b * ux, np.sin(theta) / theta]), rtol=1e-14)

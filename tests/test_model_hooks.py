@@ -53,13 +53,13 @@ def test_supplies_detects_an_override():
     assert jc.supplies(model, "for_batches")
     assert not jc.supplies(model, "residual_and_outputs")
     assert not jc.supplies(model, "continuation_start")
-    np.testing.assert_allclose(model.residual_jacobian(V, PHI), jax.jacfwd(model.residual)(V, PHI),
-                               rtol=1e-14, atol=0)
+    np.testing.assert_allclose(model.residual_jacobian(V, PHI), jax.jacfwd(model.residual)(V, PHI), rtol=1e-14, atol=0)
     assert model.for_batches().batched
     # `ForwardModeJacobian` hides the hooks other than the two it forwards.
     hidden = jc.ForwardModeJacobian(model)
     assert [h for h in HOOKS if jc.supplies(hidden, h)] == ["homotopy", "check_actuation"]
     assert hidden.for_batches() is hidden
+
     # A hook supplied by a mixin ahead of the model in the method order counts too.
     class Start:
         def continuation_start(self, phi):

@@ -56,8 +56,12 @@ def _run(path: Path, workdir: Path):
     env = dict(os.environ, MPLBACKEND="Agg", JAX_PLATFORMS="cpu")
     t0 = time.perf_counter()
     proc = subprocess.run(
-        [sys.executable, str(script)], cwd=path.parent, capture_output=True, text=True,
-        timeout=TIMEOUT_S, env=env,
+        [sys.executable, str(script)],
+        cwd=path.parent,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+        env=env,
     )
     return proc, time.perf_counter() - t0
 
@@ -67,7 +71,8 @@ def notebook_runs(request):
     """Futures of the selected notebooks' runs (`-k` selects fewer), `PARALLEL` at a time,
     longest first."""
     selected = {
-        item.callspec.params["path"] for item in request.session.items
+        item.callspec.params["path"]
+        for item in request.session.items
         if getattr(item, "originalname", None) == "test_notebook_runs" and hasattr(item, "callspec")
     }
     rank = {name: i for i, name in enumerate(_LONGEST_FIRST)}
@@ -93,4 +98,4 @@ def test_notebook_runs(path, notebook_runs):
     # data is absent: report that as a skip, not a pass.
     skipped = [ln for ln in proc.stdout.splitlines() if ln.startswith("SKIPPED:")]
     if skipped:
-        pytest.skip(f"{path.name}: {skipped[0][len('SKIPPED:'):].strip()}")
+        pytest.skip(f"{path.name}: {skipped[0][len('SKIPPED:') :].strip()}")

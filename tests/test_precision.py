@@ -30,8 +30,9 @@ print(json.dumps(out))
 def test_float32_converges_and_agrees_with_float64():
     # The float32 process compiles while this one compiles and runs the float64 reference:
     # each compilation uses about one core, so the two overlap on CI's two cores.
-    proc = subprocess.Popen([sys.executable, "-c", _SCRIPT, json.dumps(CASES)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _SCRIPT, json.dumps(CASES)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     try:
         refs = [np.asarray(jc.solve(rao(), loads(t)).outputs.tip_position) for t in CASES]
         stdout, stderr = proc.communicate(timeout=900)

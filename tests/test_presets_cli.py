@@ -46,11 +46,15 @@ def test_preset_solves_through_the_cli(name, tmp_path):
     preset = ADAPTERS[name]
     robot = preset.build()
     cases = preset.sample(robot, 2, 1)
-    doc = {"cases": [
-        {k.name: (float(cases[k.name][i]) if k.scalar else np.asarray(cases[k.name][i]).tolist())
-         for k in preset.case_keys}
-        for i in range(2)
-    ]}
+    doc = {
+        "cases": [
+            {
+                k.name: (float(cases[k.name][i]) if k.scalar else np.asarray(cases[k.name][i]).tolist())
+                for k in preset.case_keys
+            }
+            for i in range(2)
+        ]
+    }
     path = tmp_path / "cases.json"
     path.write_text(json.dumps(doc))
     out = tmp_path / "results.json"

@@ -45,8 +45,7 @@ def _run(monkeypatch, cpu, warm=None, **kw):
     `_cpu_only`. Returns the solution of the whole batch and the calls."""
     calls = []
 
-    def record(model, phi, max_steps, max_continuation_steps, warm=None, kind="auto",
-               from_start=False, one=False):
+    def record(model, phi, max_steps, max_continuation_steps, warm=None, kind="auto", from_start=False, one=False):
         calls.append((one, model.batched, np.shape(phi)))
         return _SOLVE_CHUNK(model, phi, max_steps, max_continuation_steps, warm, kind, from_start, one)
 
@@ -71,8 +70,7 @@ def test_resolves_run_one_at_a_time_on_a_cpu_and_agree_with_batched_ones(monkeyp
     batched, batched_calls = _run(monkeypatch, False, start)
     for sol in (one, batched):
         assert np.all(sol.converged) and np.all(np.asarray(sol.residual) <= 1e-9)
-        np.testing.assert_array_equal(np.asarray(sol.num_continuation_steps) > 0,
-                                      [False, True, False, True, False])
+        np.testing.assert_array_equal(np.asarray(sol.num_continuation_steps) > 0, [False, True, False, True, False])
     np.testing.assert_allclose(one.value, batched.value, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(one.num_steps, batched.num_steps)
     # The direct pass: vmapped, the batch form, the whole (padded) chunk.
@@ -159,6 +157,7 @@ def test_a_thread_without_resolves_left_takes_another_chunks():
             ran_on[(chunk, i)] = threading.current_thread().name
             time.sleep(0.05)
             return (chunk, i * i)
+
         return work
 
     out = _run_share(share, [(0, [], slow(0)), (1, [3, 5, 7, 9], slow(1))])
@@ -187,9 +186,12 @@ def test_two_chunks_share_their_resolves_and_agree_with_unshared_ones(monkeypatc
     direct-pass failure in the second. Shared between the threads, the re-solves give
     the solutions they give without sharing (each failure's fallbacks are the same
     solves, one at a time)."""
-    loads = jnp.concatenate([jnp.stack([SMALL * (1 + 0.1 * k) for k in range(8)]),
-                             jnp.stack([LARGE, -LARGE, 1.1 * LARGE, -1.1 * LARGE,
-                                        SMALL, 0.5 * SMALL, 2.0 * SMALL, -SMALL])])
+    loads = jnp.concatenate(
+        [
+            jnp.stack([SMALL * (1 + 0.1 * k) for k in range(8)]),
+            jnp.stack([LARGE, -LARGE, 1.1 * LARGE, -1.1 * LARGE, SMALL, 0.5 * SMALL, 2.0 * SMALL, -SMALL]),
+        ]
+    )
     monkeypatch.setattr(_batch, "_cpu_only", lambda place: True)
     runs = []
     share_class = _scheduling._TailShare
@@ -206,8 +208,7 @@ def test_two_chunks_share_their_resolves_and_agree_with_unshared_ones(monkeypatc
     alone = jc.solve_batch(MODEL, loads, workers=2)
     for sol in (shared, alone):
         assert np.all(sol.converged) and np.all(np.asarray(sol.residual) <= 1e-9)
-    np.testing.assert_array_equal(np.asarray(shared.num_continuation_steps) > 0,
-                                  [False] * 8 + [True] * 4 + [False] * 4)
+    np.testing.assert_array_equal(np.asarray(shared.num_continuation_steps) > 0, [False] * 8 + [True] * 4 + [False] * 4)
     np.testing.assert_allclose(shared.value, alone.value, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(shared.num_steps, alone.num_steps)
     np.testing.assert_array_equal(shared.num_continuation_steps, alone.num_continuation_steps)

@@ -11,10 +11,17 @@ import results_table
 
 def _run(bench, date, figures, quick=False, commit="abc123def4567890"):
     return {
-        "benchmark": bench, "schema": 1, "date": date, "quick": quick,
+        "benchmark": bench,
+        "schema": 1,
+        "date": date,
+        "quick": quick,
         "command": f"python benchmarks/{bench}.py",
-        "machine": {"cpu_model": "Test CPU 9000", "cpu_count": 2, "memory_bytes": 8 * 2**30,
-                    "jax_device": "TFRT_CPU_0"},
+        "machine": {
+            "cpu_model": "Test CPU 9000",
+            "cpu_count": 2,
+            "memory_bytes": 8 * 2**30,
+            "jax_device": "TFRT_CPU_0",
+        },
         "versions": {"python": "3.11.0", "jax": "0.10.2", "git_commit": commit, "git_dirty": False},
         "figures": figures,
     }
@@ -23,21 +30,58 @@ def _run(bench, date, figures, quick=False, commit="abc123def4567890"):
 def test_latest_run_per_benchmark(tmp_path):
     results = tmp_path / "results"
     (results / "reference").mkdir(parents=True)
-    old = _run("bench_rod", "2026-01-01T00:00:00Z",
-               [{"name": "single solve, median", "value": 9.0, "unit": "ms", "baseline": None, "ratio": None,
-                 "slowest": None}], commit="0ld0ld0ld0ld0ld")
-    new = _run("bench_rod", "2026-02-01T00:00:00Z", [
-        {"name": "single solve, median", "value": 1.25, "unit": "ms", "baseline": "SciPy baseline",
-         "ratio": 300.0, "slowest": "case 3: 4.10 ms"},
-        {"name": "tips | max", "value": 2.5e-7, "unit": "um", "baseline": None, "ratio": None, "slowest": None},
-    ])
+    old = _run(
+        "bench_rod",
+        "2026-01-01T00:00:00Z",
+        [
+            {
+                "name": "single solve, median",
+                "value": 9.0,
+                "unit": "ms",
+                "baseline": None,
+                "ratio": None,
+                "slowest": None,
+            }
+        ],
+        commit="0ld0ld0ld0ld0ld",
+    )
+    new = _run(
+        "bench_rod",
+        "2026-02-01T00:00:00Z",
+        [
+            {
+                "name": "single solve, median",
+                "value": 1.25,
+                "unit": "ms",
+                "baseline": "SciPy baseline",
+                "ratio": 300.0,
+                "slowest": "case 3: 4.10 ms",
+            },
+            {"name": "tips | max", "value": 2.5e-7, "unit": "um", "baseline": None, "ratio": None, "slowest": None},
+        ],
+    )
     # A later quick run does not replace a full one; a reference is not a run.
     quick = _run("bench_rod", "2026-03-01T00:00:00Z", [], quick=True)
-    other = _run("bench_arc", "2026-01-15T12:00:00Z",
-                 [{"name": "batched IK", "value": 123456.0, "unit": "solves/s", "baseline": "NumPy Newton",
-                   "ratio": 250.0, "slowest": None}])
-    for name, run in (("bench_rod-20260101T000000Z", old), ("bench_rod-20260201T000000Z", new),
-                      ("bench_rod-20260301T000000Z", quick), ("bench_arc-20260115T120000Z", other)):
+    other = _run(
+        "bench_arc",
+        "2026-01-15T12:00:00Z",
+        [
+            {
+                "name": "batched IK",
+                "value": 123456.0,
+                "unit": "solves/s",
+                "baseline": "NumPy Newton",
+                "ratio": 250.0,
+                "slowest": None,
+            }
+        ],
+    )
+    for name, run in (
+        ("bench_rod-20260101T000000Z", old),
+        ("bench_rod-20260201T000000Z", new),
+        ("bench_rod-20260301T000000Z", quick),
+        ("bench_arc-20260115T120000Z", other),
+    ):
         (results / f"{name}.json").write_text(json.dumps(run))
     (results / "reference" / "bench_rod.json").write_text(json.dumps({"benchmark": "bench_rod", "tips": []}))
     out = tmp_path / "RESULTS.md"

@@ -83,8 +83,9 @@ def test_self_weight_small_deflection():
     # (Timoshenko, shear coefficient 1).
     import equinox as eqx
 
-    robot = eqx.tree_at(lambda r: (r.segments[0].density, r.gravity), single_rod(),
-                        (jnp.asarray(7800.0), jnp.array([-1e-3, 0.0, 0.0])))
+    robot = eqx.tree_at(
+        lambda r: (r.segments[0].density, r.gravity), single_rod(), (jnp.asarray(7800.0), jnp.array([-1e-3, 0.0, 0.0]))
+    )
     sol = jc.solve(robot, loads([0.0]))
     assert sol.converged
     q = 7800.0 * np.pi * R**2 * 1e-3
@@ -99,8 +100,9 @@ def test_discrete_disk_weights_superpose():
     import equinox as eqx
 
     P = 1e-5
-    robot = eqx.tree_at(lambda r: (r.segments[0].disk_mass, r.gravity), disk_rod(),
-                        (jnp.asarray(P), jnp.array([1.0, 0.0, 0.0])))
+    robot = eqx.tree_at(
+        lambda r: (r.segments[0].disk_mass, r.gravity), disk_rod(), (jnp.asarray(P), jnp.array([1.0, 0.0, 0.0]))
+    )
     sol = jc.solve(robot, loads([0.0]))
     assert sol.converged
     a = L * np.arange(1, 11) / 10
@@ -108,8 +110,9 @@ def test_discrete_disk_weights_superpose():
     expected = np.sum(P * a**2 * (3 * L - a) / (6 * EI) + P * a / GA)
     np.testing.assert_allclose(sol.outputs.tip_position[0], expected, rtol=1e-7)
     # The averaged model of the same mass deflects less (weight nearer the base on average).
-    robot_avg = eqx.tree_at(lambda r: (r.segments[0].disk_mass, r.gravity), single_rod(),
-                            (jnp.asarray(P), jnp.array([1.0, 0.0, 0.0])))
+    robot_avg = eqx.tree_at(
+        lambda r: (r.segments[0].disk_mass, r.gravity), single_rod(), (jnp.asarray(P), jnp.array([1.0, 0.0, 0.0]))
+    )
     avg = jc.solve(robot_avg, loads([0.0])).outputs.tip_position[0]
     q = 10 * P / L
     np.testing.assert_allclose(avg, q * L**4 / (8 * EI) + q * L**2 / (2 * GA), rtol=1e-7)

@@ -23,8 +23,7 @@ def _hybrid_point_loads(robot, sol):
     start = frames[seg1.num_disks]
     pts.append((start[:3, 3] + start[:3, :3] @ np.asarray(rigid.center_of_mass), float(rigid.mass) * g))
     tip_R = np.asarray(o.tip_rotation)
-    pts.append((np.asarray(o.tip_position) + tip_R @ np.asarray(robot.tip_center_of_mass),
-                float(robot.tip_mass) * g))
+    pts.append((np.asarray(o.tip_position) + tip_R @ np.asarray(robot.tip_center_of_mass), float(robot.tip_mass) * g))
     return pts
 
 
@@ -154,13 +153,24 @@ def test_vector_field_matches_dense_rucker_webster_system():
     from jaxcontinuum.rod._vector_field import rod_derivatives
 
     seg = FlexibleSegment(
-        length=0.2, youngs_modulus=54e9, shear_modulus=54e9 / 2.6, outer_radius=0.7e-3,
+        length=0.2,
+        youngs_modulus=54e9,
+        shear_modulus=54e9 / 2.6,
+        outer_radius=0.7e-3,
         routing=HelicalRouting(np.full(3, 8e-3), np.array([0.0, 2.0, 4.0]), np.array([5.0, -3.0, 10.0])),
         precurvature=np.array([0.5, -1.0, 0.2]),
     )
     rng = np.random.default_rng(3)
-    states = [(rng.normal(size=4), 1e-4 * rng.normal(size=3), 5.0 * rng.normal(size=3),
-               rng.uniform(0.0, 5.0, 3), rng.normal(size=3)) for _ in range(3)]
+    states = [
+        (
+            rng.normal(size=4),
+            1e-4 * rng.normal(size=3),
+            5.0 * rng.normal(size=3),
+            rng.uniform(0.0, 5.0, 3),
+            rng.normal(size=3),
+        )
+        for _ in range(3)
+    ]
     # One compiled, vmapped evaluation (eager dispatch would be slower than compiling).
     field = jax.jit(jax.vmap(lambda *x: rod_derivatives(seg, jnp.asarray(0.07), jnp.zeros(3), *x)[2:4]))
     dv, du = field(*(jnp.asarray(np.stack(x)) for x in zip(*states)))

@@ -47,8 +47,7 @@ def test_arc_matches_seed_eqs_1_to_4(u):
     phi = np.arctan2(-u[0], u[1])
     R_ref = _rot_z(phi) @ _rot_y(theta) @ _rot_z(-phi)
     r = l / theta
-    d_ref = [r * np.cos(phi) * (1 - np.cos(theta)), r * np.sin(phi) * (1 - np.cos(theta)),
-             r * np.sin(theta)]
+    d_ref = [r * np.cos(phi) * (1 - np.cos(theta)), r * np.sin(phi) * (1 - np.cos(theta)), r * np.sin(theta)]
     # The closed form itself loses digits as theta -> 0 (1 - cos t); 1e-12 m covers it.
     np.testing.assert_allclose(R, R_ref, atol=1e-12)
     np.testing.assert_allclose(d, d_ref, atol=1e-12)
@@ -99,10 +98,27 @@ def _residual(robot, v, phi):
 
 
 def _fields(robot):
-    names = ["lengths", "stiffness", "torsional_stiffness", "limits", "tendon_offset",
-             "tendon_angles", "disk_masses", "joint_masses", "disk_volumes", "joint_volumes",
-             "gravity", "fluid_density", "friction_coefficient", "friction_decay",
-             "max_tension", "twist", "balance", "antagonistic_pairs", "antagonistic"]
+    names = [
+        "lengths",
+        "stiffness",
+        "torsional_stiffness",
+        "limits",
+        "tendon_offset",
+        "tendon_angles",
+        "disk_masses",
+        "joint_masses",
+        "disk_volumes",
+        "joint_volumes",
+        "gravity",
+        "fluid_density",
+        "friction_coefficient",
+        "friction_decay",
+        "max_tension",
+        "twist",
+        "balance",
+        "antagonistic_pairs",
+        "antagonistic",
+    ]
     return {n: getattr(robot, n) for n in names}
 
 
@@ -114,8 +130,7 @@ def _variant(robot, **changes):
 def test_pure_tip_moment_closed_form(balance):
     """A pure moment M about y0 bends every vertebra by exactly M / K_y (planar bending
     about a fixed axis: the angular Jacobian is the identity on it), in both balances."""
-    robot = _variant(snake(friction=False, stops=False), gravity=(0.0, 0.0, 0.0),
-                     balance=balance)
+    robot = _variant(snake(friction=False, stops=False), gravity=(0.0, 0.0, 0.0), balance=balance)
     M = 0.02
     phi = loads(np.zeros(4), tip_moment=jnp.array([0.0, M, 0.0]))
     exact = jnp.stack([jnp.zeros(8), M / robot.stiffness[:, 1]], axis=1).reshape(-1)
@@ -241,9 +256,13 @@ def test_buoyancy_is_reduced_weight():
     rho = float(water.fluid_density)
     # eqx.tree_at bypasses the constructor's check (negative "masses" are the point here).
     dry = eqx.tree_at(
-        lambda r: (r.fluid_density, r.disk_masses, r.joint_masses), water,
-        (jnp.asarray(0.0, dtype=float), water.disk_masses - rho * water.disk_volumes,
-         water.joint_masses - rho * water.joint_volumes),
+        lambda r: (r.fluid_density, r.disk_masses, r.joint_masses),
+        water,
+        (
+            jnp.asarray(0.0, dtype=float),
+            water.disk_masses - rho * water.disk_volumes,
+            water.joint_masses - rho * water.joint_volumes,
+        ),
     )
     t = loads([0.4, 0, 0.3, 0])
     a = jc.solve(water, t).outputs.tip_position

@@ -25,8 +25,12 @@ PRESET = PRESETS["snake"]
 
 def _cases(t):
     n = len(t)
-    return {"tensions": np.asarray(t, float), "tip_force": np.zeros((n, 3)),
-            "tip_moment": np.zeros((n, 3)), "friction_sign": np.ones(n)}
+    return {
+        "tensions": np.asarray(t, float),
+        "tip_force": np.zeros((n, 3)),
+        "tip_moment": np.zeros((n, 3)),
+        "friction_sign": np.ones(n),
+    }
 
 
 def test_preset_build_actuation_report_and_projection():
@@ -52,8 +56,7 @@ def test_preset_build_actuation_report_and_projection():
     np.testing.assert_allclose(rep["tip_position"][1], rep["tip_position"][0], atol=1e-12)
     # Rotations are orthonormal.
     R = rep["tip_rotation"]
-    np.testing.assert_allclose(R @ np.swapaxes(R, 1, 2), np.broadcast_to(np.eye(3), R.shape),
-                               atol=1e-12)
+    np.testing.assert_allclose(R @ np.swapaxes(R, 1, 2), np.broadcast_to(np.eye(3), R.shape), atol=1e-12)
     # Tendon 1 (+x) bends the tip towards +x (seed numbering, eq. 5 with pairs 1-4, 2-3).
     assert rep["tip_position"][0, 0] > 0.02 and abs(rep["tip_position"][0, 1]) < 1e-12
     backbone, disks = PRESET.shape(sol.outputs, 0)
@@ -100,8 +103,7 @@ def test_trajectory_generators_and_csv(tmp_path):
     np.testing.assert_allclose(np.abs(traj).max(0), [0.05, 0.015], rtol=1e-3)
     path = tmp_path / "t.csv"
     path.write_text("t,y,x\n0,1.5,2\n1,-3,4.25\n")
-    np.testing.assert_allclose(load_trajectory_csv(path, scale=1e-3), [[2e-3, 1.5e-3],
-                                                                       [4.25e-3, -3e-3]])
+    np.testing.assert_allclose(load_trajectory_csv(path, scale=1e-3), [[2e-3, 1.5e-3], [4.25e-3, -3e-3]])
     with pytest.raises(ValueError, match="no column 'z'"):
         load_trajectory_csv(path, columns=("x", "z"))
     path.write_text("x,y\n1,oops\n")
@@ -120,8 +122,7 @@ def test_work_of_forces_closed_forms():
     x = np.linspace(0.0, 0.05, 11)
     d = np.stack([x, 0 * x, 0 * x], 1)
     F = np.stack([4.0 * x, 0 * x, 0 * x], 1)
-    np.testing.assert_allclose(work_of_forces(d, F, rule="trapezoid")["total_work"],
-                               2.0 * 0.05**2, rtol=1e-13)
+    np.testing.assert_allclose(work_of_forces(d, F, rule="trapezoid")["total_work"], 2.0 * 0.05**2, rtol=1e-13)
     back = work_of_forces(d[::-1], F[::-1], rule="trapezoid")
     assert back["energy"] == pytest.approx(2.0 * 0.05**2) and back["total_work"] < 0
     with pytest.raises(ValueError, match="rule"):
@@ -130,14 +131,37 @@ def test_work_of_forces_closed_forms():
 
 def test_bad_optimiser_inputs():
     with pytest.raises(ValueError, match="lower bound 0"):
-        optimise_trajectory(jc.presets.snake(), np.zeros((1, 2)), VertebraLoads, tip_xy,
-                            num_actuators=4, upper=2.5, lower=0.1, pairs=PAIRS)
+        optimise_trajectory(
+            jc.presets.snake(),
+            np.zeros((1, 2)),
+            VertebraLoads,
+            tip_xy,
+            num_actuators=4,
+            upper=2.5,
+            lower=0.1,
+            pairs=PAIRS,
+        )
     with pytest.raises(ValueError, match="upper > lower"):
-        optimise_trajectory(jc.presets.snake(), np.zeros((1, 2)), VertebraLoads, tip_xy,
-                            num_actuators=4, upper=0.0, pairs=PAIRS)
+        optimise_trajectory(
+            jc.presets.snake(), np.zeros((1, 2)), VertebraLoads, tip_xy, num_actuators=4, upper=0.0, pairs=PAIRS
+        )
     with pytest.raises(ValueError, match="NaN"):
-        optimise_trajectory(jc.presets.snake(), np.array([[np.nan, 0.0]]), VertebraLoads,
-                            tip_xy, num_actuators=4, upper=2.5, pairs=PAIRS)
+        optimise_trajectory(
+            jc.presets.snake(),
+            np.array([[np.nan, 0.0]]),
+            VertebraLoads,
+            tip_xy,
+            num_actuators=4,
+            upper=2.5,
+            pairs=PAIRS,
+        )
     with pytest.raises(ValueError, match="distinct"):
-        optimise_trajectory(jc.presets.snake(), np.zeros((1, 2)), VertebraLoads, tip_xy,
-                            num_actuators=4, upper=2.5, pairs=((0, 3), (3, 2)))
+        optimise_trajectory(
+            jc.presets.snake(),
+            np.zeros((1, 2)),
+            VertebraLoads,
+            tip_xy,
+            num_actuators=4,
+            upper=2.5,
+            pairs=((0, 3), (3, 2)),
+        )

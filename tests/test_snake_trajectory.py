@@ -23,8 +23,7 @@ def robot():
 
 
 def run(targets, **kw):
-    return optimise_trajectory(robot(), targets, VertebraLoads, tip_xy, num_actuators=4,
-                               upper=2.5, pairs=PAIRS, **kw)
+    return optimise_trajectory(robot(), targets, VertebraLoads, tip_xy, num_actuators=4, upper=2.5, pairs=PAIRS, **kw)
 
 
 def test_reaches_goals_within_bounds_and_the_antagonistic_rule():

@@ -75,13 +75,21 @@ def test_direct_pass_of_a_batch_iterates_only_where_the_guess_fails(model):
     use = np.ones(16, bool)
     use[[0, 1, 3, 5, 6, 8, 9, 11, 12, 14]] = False  # these start cold (from 0)
     assert (~use).sum() > _direct_block_size(16)  # more than one block
-    direct = _solve_chunk_jit(model, jnp.asarray(f), (jnp.asarray(exact), jnp.asarray(use)),
-                              DIRECT_STEPS, 0, "auto")
+    direct = _solve_chunk_jit(model, jnp.asarray(f), (jnp.asarray(exact), jnp.asarray(use)), DIRECT_STEPS, 0, "auto")
     solver = batch_solver("auto", model)
-    one = jax.jit(jax.vmap(lambda p, g: jc.solve(model, p, guess=g, solver=solver,
-                                                 max_steps=DIRECT_STEPS,
-                                                 max_continuation_steps=0,
-                                                 failure_residual=False)))
+    one = jax.jit(
+        jax.vmap(
+            lambda p, g: jc.solve(
+                model,
+                p,
+                guess=g,
+                solver=solver,
+                max_steps=DIRECT_STEPS,
+                max_continuation_steps=0,
+                failure_residual=False,
+            )
+        )
+    )
     ref = one(jnp.asarray(f), jnp.where(use[:, None], exact, 0.0))
     np.testing.assert_array_equal(direct.converged, ref.converged)
     # Not vacuous: of the cold starts, the short direct budget solves some and fails
@@ -94,8 +102,7 @@ def test_direct_pass_of_a_batch_iterates_only_where_the_guess_fails(model):
     np.testing.assert_array_equal(direct.residual, ref.residual)  # inf where failed
     np.testing.assert_array_equal(direct.outputs["v"], direct.value)
     v = np.asarray(direct.value)
-    np.testing.assert_allclose(direct.outputs["energy"], np.sum(v**2 + 0.25 * v**4, axis=1),
-                               rtol=1e-14)
+    np.testing.assert_allclose(direct.outputs["energy"], np.sum(v**2 + 0.25 * v**4, axis=1), rtol=1e-14)
     np.testing.assert_allclose(direct.outputs["energy"], ref.outputs["energy"], rtol=0, atol=1e-10)
     # The whole of solve_batch: the failures are solved again, with continuation.
     full = jc.solve_batch(model, jnp.asarray(f))

@@ -55,8 +55,7 @@ def test_sweep_streams_and_resumes(tmp_path):
         jc.load_sweep(out)
 
     seen = []
-    res = jc.sweep(MODEL, FORCES, out=out, chunk_size=16, keep=lambda o: o["v"],
-                   progress=lambda d, t: seen.append(d))
+    res = jc.sweep(MODEL, FORCES, out=out, chunk_size=16, keep=lambda o: o["v"], progress=lambda d, t: seen.append(d))
     # The rerun starts from the 32 samples on disk and solves only the last two chunks.
     assert seen == [32, 48, 50]
     _near_roots(res["value"])
@@ -154,8 +153,7 @@ def test_workers_do_not_change_the_results(tmp_path):
     sols = {}
     for w in (1, 2, 3):
         calls[w] = []
-        sols[w] = jc.solve_batch(MODEL, FORCES, chunk_size=8, workers=w,
-                                 progress=lambda d, t, w=w: calls[w].append(d))
+        sols[w] = jc.solve_batch(MODEL, FORCES, chunk_size=8, workers=w, progress=lambda d, t, w=w: calls[w].append(d))
     for w in (2, 3):
         np.testing.assert_array_equal(sols[w].value, sols[1].value)
         np.testing.assert_array_equal(sols[w].num_steps, sols[1].num_steps)

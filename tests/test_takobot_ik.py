@@ -59,8 +59,9 @@ def test_null_space_step_decreases_potential_not_position(bent, potential):
     """With dp = 0 the null-space step (eqs. 21-23) leaves the tip in place to first
     order and lowers the potential: the seed's k_nz^2 and a user-given potential of the
     wire tensions. The step is clipped to 0.5 rad so the first-order argument holds."""
-    dphi = resolved_rate_step(SLIDING, bent, PHI, jnp.zeros(3), tip_position, potential,
-                              null_gain=1.0, max_null_step=0.5)
+    dphi = resolved_rate_step(
+        SLIDING, bent, PHI, jnp.zeros(3), tip_position, potential, null_gain=1.0, max_null_step=0.5
+    )
     assert 1e-3 < np.linalg.norm(dphi) <= 0.5 + 1e-12
     J = np.asarray(jc.actuation_jacobian(SLIDING, bent, PHI, tip_position))
     np.testing.assert_allclose(J @ np.asarray(dphi), 0.0, atol=1e-12)

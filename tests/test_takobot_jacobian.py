@@ -26,7 +26,9 @@ MODELS = {
     # the backbone axis, so that every term of the gravity Hessian is exercised.
     "seed_payload_tilted": dataclasses.replace(
         takobot(units=(3, 2), twisting=True, twist_stiffness=0.2, payload=0.05),
-        tip_twists=True, gravity=jnp.array([3.0, -4.0, 8.0])),
+        tip_twists=True,
+        gravity=jnp.array([3.0, -4.0, 8.0]),
+    ),
 }
 
 

@@ -122,8 +122,13 @@ def test_symmetry_of_motor_pairs():
     ta, tc = tip([phi, 0, 0, 0]), tip([0, 0, phi, 0])
     tb, td = tip([0, phi, 0, 0]), tip([0, 0, 0, phi])
     tm = tip([-phi, 0, 0, 0])
-    rz = lambda deg: np.array([[np.cos(np.deg2rad(deg)), -np.sin(np.deg2rad(deg)), 0],
-                               [np.sin(np.deg2rad(deg)), np.cos(np.deg2rad(deg)), 0], [0, 0, 1]])
+    rz = lambda deg: np.array(
+        [
+            [np.cos(np.deg2rad(deg)), -np.sin(np.deg2rad(deg)), 0],
+            [np.sin(np.deg2rad(deg)), np.cos(np.deg2rad(deg)), 0],
+            [0, 0, 1],
+        ]
+    )
     np.testing.assert_allclose(tc, rz(-90) @ ta, atol=1e-10)
     np.testing.assert_allclose(td, tb * [-1, 1, 1], atol=1e-10)
     assert 1e-5 < np.max(np.abs(td - rz(90) @ tb)) < 1e-3

@@ -155,8 +155,7 @@ def test_tip_joint_is_the_same_balance(name):
     balance of everything distal of joint n. The seed gives the tip unit no mass of its
     own (its eq. 9 sums m_p over k = i + 1..n - 1), so with massless discs and rods the
     two residual rows of joint n agree on any state, while joint n - 1's do not."""
-    consistent, seed = (eqx.tree_at(lambda m: (m.disc_mass, m.rod_mass), x, (0.0, 0.0))
-                        for x in PAIRS[name])
+    consistent, seed = (eqx.tree_at(lambda m: (m.disc_mass, m.rod_mass), x, (0.0, 0.0)) for x in PAIRS[name])
     n = consistent.num_units
     rng = np.random.default_rng(11)
     for _ in range(3):
@@ -251,9 +250,17 @@ def test_seed_actuation_jacobian_matches_central_differences():
     assert sol.converged and int(sol.outputs.status) == 0
     jac = np.asarray(_tip_jacobian(seed, sol, phi))
     h = 1e-3
-    fd = np.stack([(np.asarray(solve(seed, phi + h * e, sol.value).outputs.tip_position)
-                    - np.asarray(solve(seed, phi - h * e, sol.value).outputs.tip_position)) / (2 * h)
-                   for e in np.eye(4)], -1)
+    fd = np.stack(
+        [
+            (
+                np.asarray(solve(seed, phi + h * e, sol.value).outputs.tip_position)
+                - np.asarray(solve(seed, phi - h * e, sol.value).outputs.tip_position)
+            )
+            / (2 * h)
+            for e in np.eye(4)
+        ],
+        -1,
+    )
     scale = np.abs(fd).max()
     assert scale > 1e-4  # m/rad: the motors move the tip
     np.testing.assert_allclose(jac, fd, rtol=0, atol=1e-6 * scale)

@@ -25,8 +25,7 @@ from jaxcontinuum.rod._vector_field import (
 def _wavy(s, p):
     # Offsets whose r' and r'' are nonzero in all three components (z included).
     a = p["phase"] + 7.0 * s
-    return jnp.stack([p["radius"] * jnp.cos(a), p["radius"] * jnp.sin(a),
-                      1e-3 * jnp.sin(3.0 * a)], -1)
+    return jnp.stack([p["radius"] * jnp.cos(a), p["radius"] * jnp.sin(a), 1e-3 * jnp.sin(3.0 * a)], -1)
 
 
 SEGMENTS = {
@@ -91,13 +90,22 @@ def _small_robot(vector_field=None):
     """One segment with helical tendons ending at two places, precurvature, and gravity
     with discrete disk masses: every term of the field. (The interfaces are common to
     both forms; one segment keeps the compilations short.)"""
-    routing = HelicalRouting(jnp.array([8e-3, 8e-3, 6e-3]), jnp.array([0.0, 2.1, 4.2]),
-                             jnp.array([5.0, 5.0, -8.0]))
-    seg = FlexibleSegment(length=0.1, routing=routing, num_disks=2, steps_per_disk=3,
-                          disk_mass=2e-3, youngs_modulus=60e9, shear_modulus=60e9 / 2.6,
-                          outer_radius=0.6e-3, density=6450.0, precurvature=jnp.array([0.0, 2.0, 0.0]))
-    return TendonRobot(segments=(seg,), termination=(0, 0, 0),
-                       gravity=jnp.array([-9.81, 0.0, -2.0]), vector_field=vector_field)
+    routing = HelicalRouting(jnp.array([8e-3, 8e-3, 6e-3]), jnp.array([0.0, 2.1, 4.2]), jnp.array([5.0, 5.0, -8.0]))
+    seg = FlexibleSegment(
+        length=0.1,
+        routing=routing,
+        num_disks=2,
+        steps_per_disk=3,
+        disk_mass=2e-3,
+        youngs_modulus=60e9,
+        shear_modulus=60e9 / 2.6,
+        outer_radius=0.6e-3,
+        density=6450.0,
+        precurvature=jnp.array([0.0, 2.0, 0.0]),
+    )
+    return TendonRobot(
+        segments=(seg,), termination=(0, 0, 0), gravity=jnp.array([-9.81, 0.0, -2.0]), vector_field=vector_field
+    )
 
 
 @eqx.filter_jit
@@ -181,8 +189,13 @@ def test_models_wrapping_a_rod_pass_the_form_on():
 
     seg = FlexibleSegment(**STEEL, routing=straight(8e-3, [np.pi / 2, -np.pi / 2]), num_disks=1, steps_per_disk=4)
     rod = TendonRobot(segments=(seg,), termination=(0, 0), disk_gravity="averaged")
-    model = DisplacementControlledRobot(rod, stiffness=np.array([1000.0, 1.0]), offset=np.zeros(2),
-                                        friction=np.array([0.1, 0.0]), controlled=(True, False))
+    model = DisplacementControlledRobot(
+        rod,
+        stiffness=np.array([1000.0, 1.0]),
+        offset=np.zeros(2),
+        friction=np.array([0.1, 0.0]),
+        controlled=(True, False),
+    )
     batched = model.for_batches()
     assert batched.robot.vector_field == "components" and model.robot.vector_field is None
     assert batched.controlled == model.controlled

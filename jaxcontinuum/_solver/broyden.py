@@ -56,8 +56,7 @@ class Broyden(eqx.Module):
     def __check_init__(self):
         if self.initial_jacobian not in ("exact", "forward_difference"):
             raise ValueError(
-                "Broyden.initial_jacobian must be 'exact' or 'forward_difference', got "
-                f"{self.initial_jacobian!r}."
+                f"Broyden.initial_jacobian must be 'exact' or 'forward_difference', got {self.initial_jacobian!r}."
             )
 
 
@@ -89,6 +88,7 @@ def _residuals_at(model, phi, ys):
         def one(d, y):
             m, p = eqx.combine(d, static)
             return m.residual(y, p)
+
         return jax.vmap(one, in_axes=(axes, 0))(dynamic, ys)
 
     @jax.custom_batching.custom_vmap
@@ -101,8 +101,7 @@ def _residuals_at(model, phi, ys):
         k, n = ys.shape[-2:]
         if not ys_batched:
             ys = jnp.broadcast_to(ys, (axis_size, k, n))
-        folded = jtu.tree_map(
-            lambda x, b: jnp.repeat(x, k, axis=0) if b else x, dynamic, dynamic_batched)
+        folded = jtu.tree_map(lambda x, b: jnp.repeat(x, k, axis=0) if b else x, dynamic, dynamic_batched)
         axes = jtu.tree_map(lambda b: 0 if b else None, dynamic_batched)
         out = evaluate(folded, ys.reshape(axis_size * k, n), axes)
         return out.reshape(axis_size, k, *out.shape[1:]), True

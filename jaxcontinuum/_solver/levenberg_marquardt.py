@@ -107,8 +107,7 @@ def lm_accept(cost_trial, cost):
     return jnp.isfinite(cost_trial) & (cost_trial < cost)
 
 
-def lm_damping(accepted, lam, *, down: float = 3.0, up: float = 4.0, lam_min: float = 1e-9,
-               lam_max: float = jnp.inf):
+def lm_damping(accepted, lam, *, down: float = 3.0, up: float = 4.0, lam_min: float = 1e-9, lam_max: float = jnp.inf):
     """The next damping: `lam / down` after an accepted trial, `lam * up` after a
     rejected one, clipped to `[lam_min, lam_max]`."""
     return jnp.clip(jnp.where(accepted, lam / down, lam * up), lam_min, lam_max)
@@ -190,12 +189,10 @@ def levenberg_marquardt(
     lam0 = jnp.asarray(lam0, dtype)
 
     def usable_cost(r, J, ok):
-        return jnp.where(ok & jnp.all(jnp.isfinite(r)) & jnp.all(jnp.isfinite(J)),
-                         jnp.sum(r * r), jnp.inf)
+        return jnp.where(ok & jnp.all(jnp.isfinite(r)) & jnp.all(jnp.isfinite(J)), jnp.sum(r * r), jnp.inf)
 
     def next_trial(x, r, J, lam):
-        trial = lm_step(J, r, lam, x, scaling=scaling, bounds=bounds,
-                        linear_solve=linear_solve, wide=wide)
+        trial = lm_step(J, r, lam, x, scaling=scaling, bounds=bounds, linear_solve=linear_solve, wide=wide)
         if stall_step is None:
             tiny = jnp.array(False)
         else:
@@ -204,15 +201,23 @@ def levenberg_marquardt(
         return trial, tiny
 
     if evaluate_start_in_loop:
-        init = (x0, aux0, jnp.zeros(num_residuals, dtype), jnp.zeros((num_residuals, n), dtype),
-                jnp.array(False), jnp.asarray(jnp.inf, dtype), lam0, jnp.array(0),
-                jnp.array(False), x0)
+        init = (
+            x0,
+            aux0,
+            jnp.zeros(num_residuals, dtype),
+            jnp.zeros((num_residuals, n), dtype),
+            jnp.array(False),
+            jnp.asarray(jnp.inf, dtype),
+            lam0,
+            jnp.array(0),
+            jnp.array(False),
+            x0,
+        )
     else:
         r0, J0, aux0, ok0 = evaluate(x0, aux0)
         cost0 = usable_cost(r0, J0, ok0)
         trial0, tiny0 = next_trial(x0, r0, J0, lam0)
-        init = (x0, aux0, r0, J0, ok0, cost0, lam0, jnp.array(0),
-                tiny0 | ~jnp.isfinite(cost0), trial0)
+        init = (x0, aux0, r0, J0, ok0, cost0, lam0, jnp.array(0), tiny0 | ~jnp.isfinite(cost0), trial0)
 
     def cond(c):
         cost, it, stalled = c[5], c[7], c[8]
@@ -233,9 +238,18 @@ def levenberg_marquardt(
 
     x, aux, r, J, ok, cost, lam, it, stalled, _ = lax.while_loop(cond, body, init)
     converged = jnp.sqrt(cost) <= tol
-    return LevenbergMarquardtResult(x=x, residual=r, jacobian=J, aux=aux, ok=ok, cost=cost,
-                                    damping=lam, iterations=it, converged=converged,
-                                    stalled=stalled & ~converged)
+    return LevenbergMarquardtResult(
+        x=x,
+        residual=r,
+        jacobian=J,
+        aux=aux,
+        ok=ok,
+        cost=cost,
+        damping=lam,
+        iterations=it,
+        converged=converged,
+        stalled=stalled & ~converged,
+    )
 
 
 __all__ = [

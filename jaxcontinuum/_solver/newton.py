@@ -59,8 +59,7 @@ def _newton(model, phi, y0, f0, solver, max_steps):
         return solver.norm(jnp.abs(f) / solver.atol) < 1
 
     def step_from(jac, y, f):
-        diff = lx.linear_solve(lx.MatrixLinearOperator(jac), f, solver.linear_solver,
-                               throw=False).value
+        diff = lx.linear_solve(lx.MatrixLinearOperator(jac), f, solver.linear_solver, throw=False).value
         y_new = y - diff
         return y_new, model.residual(y_new, phi)
 
@@ -91,9 +90,7 @@ def _newton(model, phi, y0, f0, solver, max_steps):
         jac0 = _dw_dv(model, y0, phi)
     y, f, jac, steps = lax.while_loop(cond, body, (y0, f0, jac0, jnp.array(0)))
     y_chord, f_chord = step_from(jac, y, f)
-    better = (steps > 0) & jnp.all(jnp.isfinite(f_chord)) & (
-        jnp.max(jnp.abs(f_chord)) < jnp.max(jnp.abs(f))
-    )
+    better = (steps > 0) & jnp.all(jnp.isfinite(f_chord)) & (jnp.max(jnp.abs(f_chord)) < jnp.max(jnp.abs(f)))
     y = jnp.where(better, y_chord, y)
     f = jnp.where(better, f_chord, f)
     return y, f, steps

@@ -83,8 +83,7 @@ def tip_position_components(u_flat, lengths):
     for k in range(1, n):
         Rk, pk = arc_components(u_flat[2 * k], u_flat[2 * k + 1], lengths[k])
         p = tuple(p[i] + sum(R[i][j] * pk[j] for j in range(3)) for i in range(3))
-        R = tuple(tuple(sum(R[i][m] * Rk[m][j] for m in range(3)) for j in range(3))
-                  for i in range(3))
+        R = tuple(tuple(sum(R[i][m] * Rk[m][j] for m in range(3)) for j in range(3)) for i in range(3))
     return jnp.stack(p)
 
 
@@ -147,9 +146,7 @@ def peripheral_length_change(u: Float[Array, "segments 2"], lengths, radius, ang
     (positive = pulled).
     """
     angles = jnp.asarray(angles)
-    per_segment = lengths[:, None] * radius * (
-        u[:, 1:2] * jnp.cos(angles) - u[:, 0:1] * jnp.sin(angles)
-    )
+    per_segment = lengths[:, None] * radius * (u[:, 1:2] * jnp.cos(angles) - u[:, 0:1] * jnp.sin(angles))
     return jnp.cumsum(per_segment, axis=0)
 
 

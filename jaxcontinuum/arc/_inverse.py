@@ -63,9 +63,19 @@ def _lm_single(fk, target, x0, scale, iterations, tol, excess):
     # `-J^T (J J^T + lam I)^-1 r` where the robot is redundant, solved by an unrolled
     # Cholesky factorisation (elementwise under `vmap`).
     out = levenberg_marquardt(
-        evaluate, x0, None, num_residuals=m, tol=0.1 * tol / scale,
-        max_iterations=iterations, lam0=1e-3, down=3.0, up=2.0, lam_min=1e-12, lam_max=1e6,
-        linear_solve=cholesky_solve_unrolled, wide="auto",
+        evaluate,
+        x0,
+        None,
+        num_residuals=m,
+        tol=0.1 * tol / scale,
+        max_iterations=iterations,
+        lam0=1e-3,
+        down=3.0,
+        up=2.0,
+        lam_min=1e-12,
+        lam_max=1e6,
+        linear_solve=cholesky_solve_unrolled,
+        wide="auto",
     )
     return out.x
 
@@ -147,8 +157,17 @@ def default_starts(num_segments: int, bend: float = 0.6, num: int = 8):
     return np.stack(rows)
 
 
-def solve_ik(kin, targets, *, scale=None, tol: float = 1e-6, iterations: int = 40,
-             first_iterations: int = 8, starts=None, chunk: int = 8192) -> IKSolution:
+def solve_ik(
+    kin,
+    targets,
+    *,
+    scale=None,
+    tol: float = 1e-6,
+    iterations: int = 40,
+    first_iterations: int = 8,
+    starts=None,
+    chunk: int = 8192,
+) -> IKSolution:
     """Batched Levenberg-Marquardt from tip targets to configurations.
 
     **Arguments:**
@@ -193,22 +212,27 @@ def solve_ik(kin, targets, *, scale=None, tol: float = 1e-6, iterations: int = 4
         if todo.size == 0:
             break
         for lo in range(0, todo.size, chunk):
-            idx = todo[lo:lo + chunk]
+            idx = todo[lo : lo + chunk]
             size = chunk if idx.size == chunk else max(64, 1 << (idx.size - 1).bit_length())
             size = min(size, chunk)
             fill = np.concatenate([idx, np.repeat(idx[-1:], size - idx.size)])
             x0 = x[fill] if warm else np.broadcast_to(starts[i], (size, n))
             # Budgets and tolerances as arrays: one compilation serves every pass.
-            xi, ei = _attempt(kin, jnp.asarray(targets[fill]), jnp.asarray(x0),
-                              jnp.asarray(scale, float), jnp.asarray(tol, float), jnp.asarray(its))
+            xi, ei = _attempt(
+                kin,
+                jnp.asarray(targets[fill]),
+                jnp.asarray(x0),
+                jnp.asarray(scale, float),
+                jnp.asarray(tol, float),
+                jnp.asarray(its),
+            )
             xi, ei = np.asarray(xi)[: idx.size], np.asarray(ei)[: idx.size]
             better = ei < err[idx]
             x[idx[better]] = xi[better]
             err[idx[better]] = ei[better]
         todo = todo[err[todo] > tol]
     ok = np.ones(num, bool)
-    return IKSolution(x=x, error=err, within_limits=ok, success=err <= tol,
-                      iterations=iterations)
+    return IKSolution(x=x, error=err, within_limits=ok, success=err <= tol, iterations=iterations)
 
 
 def cc_inverse_kinematics(targets, lengths, max_bend=np.pi, **kwargs):

@@ -52,8 +52,8 @@ def spring_flexural_rigidity(length, youngs_modulus, second_moment, poisson, coi
     length [m], `E` [Pa], `I` wire second moment [m^4], `R` mean coil radius [m], `n`
     number of coils."""
     G = youngs_modulus / (2.0 * (1.0 + poisson))
-    return 2.0 * length * youngs_modulus * second_moment * G / (
-        np.pi * coils * coil_radius * (2.0 * G + youngs_modulus)
+    return (
+        2.0 * length * youngs_modulus * second_moment * G / (np.pi * coils * coil_radius * (2.0 * G + youngs_modulus))
     )
 
 
@@ -154,9 +154,7 @@ class MinirII(AbstractEquilibriumModel):
         active = jnp.where(pos, plus, minus)
         sign = jnp.where(pos, 1.0, -1.0)
         # Scaled by r1 + r2, the slope of the chord in alpha at 0: an O(1) Jacobian.
-        w_taut = (chord_length(sign * alpha, S, self.r1, self.r2) - (l0 - active)) / (
-            self.r1 + self.r2
-        )
+        w_taut = (chord_length(sign * alpha, S, self.r1, self.r2) - (l0 - active)) / (self.r1 + self.r2)
         # `>= 0`: a tendon at exactly zero displacement is (just) taut, so derivatives at
         # the straight robot are those of pulling it (one-sided: releasing does nothing).
         return jnp.where(active >= 0, w_taut, alpha).reshape(-1)
@@ -187,8 +185,7 @@ class MinirII(AbstractEquilibriumModel):
             bending_planes=jnp.arctan2(alpha[:, 1], alpha[:, 0]),
             joints=self.joints(alpha),
             tendon_slack=slack,
-            feasible=jnp.all(slack >= -SLACK_TOL)
-            & jnp.all(jnp.hypot(alpha[:, 0], alpha[:, 1]) <= self.max_arc_angle),
+            feasible=jnp.all(slack >= -SLACK_TOL) & jnp.all(jnp.hypot(alpha[:, 0], alpha[:, 1]) <= self.max_arc_angle),
         )
 
     def displacements(self, alpha: Float[Array, "segments 2"]) -> Float[Array, " tendons"]:
@@ -229,7 +226,5 @@ def blocked_force_ratio(theta, length, r1, r2) -> Float[Array, "*b"]:
 
     theta = jnp.asarray(theta, dtype=float)
     dl = jnp.vectorize(jax.grad(chord))(theta)
-    d3 = arc_transform(jnp.stack([jnp.zeros_like(theta), 2 * theta / length], -1), length)[
-        ..., :3, 3
-    ]
+    d3 = arc_transform(jnp.stack([jnp.zeros_like(theta), 2 * theta / length], -1), length)[..., :3, 3]
     return -dl / jnp.linalg.norm(d3, axis=-1)

@@ -168,9 +168,9 @@ def spatial_jacobian(psi: Float[Array, "segments 3"]) -> Float[Array, "6 dofs"]:
         cols.append(adjoint(g) @ xis[i])
         g = g @ twist_exp(xis[i, 3:], xis[i, :3], values[i])
     cols = jnp.stack(cols, axis=1).reshape(6, -1, 5)
-    return jnp.stack(
-        [cols[:, :, 0] + cols[:, :, 3], cols[:, :, 1] + cols[:, :, 4], cols[:, :, 2]], axis=2
-    ).reshape(6, -1)
+    return jnp.stack([cols[:, :, 0] + cols[:, :, 3], cols[:, :, 1] + cols[:, :, 4], cols[:, :, 2]], axis=2).reshape(
+        6, -1
+    )
 
 
 def bending_angle_sq(psi_k: Float[Array, "3"]) -> Float[Array, ""]:

@@ -33,10 +33,7 @@ def positive_float(text: str) -> float:
     return value
 
 
-ROBOT_HELP = (
-    "a preset robot (see `jaxcontinuum presets`) or a robot file, .toml or .json (see "
-    "`jaxcontinuum robot`)"
-)
+ROBOT_HELP = "a preset robot (see `jaxcontinuum presets`) or a robot file, .toml or .json (see `jaxcontinuum robot`)"
 
 UNITS = """\
 caches: $JAXCONTINUUM_CACHE_DIR (default ~/.cache/jaxcontinuum; "" = off)

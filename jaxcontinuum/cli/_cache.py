@@ -142,8 +142,14 @@ def _key(name: str, args, static: tuple) -> tuple[str, list, list, Any, list]:
     placeholder = iter([("array", tuple(a.shape), str(a.dtype)) for a in arrays])
     skeleton = jtu.tree_unflatten(treedef, [next(placeholder) if a else x for x, a in zip(leaves, mask)])
     description = (
-        name, static, _versions(), _source_hash(), jax.default_backend(),
-        bool(jax.config.jax_enable_x64), on_error, skeleton,
+        name,
+        static,
+        _versions(),
+        _source_hash(),
+        jax.default_backend(),
+        bool(jax.config.jax_enable_x64),
+        on_error,
+        skeleton,
     )
     key = hashlib.sha256(_canonical_pickle(description)).hexdigest()
     return key, arrays, mask, treedef, statics

@@ -27,13 +27,10 @@ def robot(name: str):
         except ValueError as e:
             raise UsageError(str(e)) from None
         if kind not in ADAPTERS:
-            raise UsageError(
-                f"{name!r}: kind = {kind!r} is not a preset; known: {', '.join(sorted(ADAPTERS))}."
-            )
+            raise UsageError(f"{name!r}: kind = {kind!r} is not a preset; known: {', '.join(sorted(ADAPTERS))}.")
         return model, ADAPTERS[kind], path.name
     raise UsageError(
-        f"Unknown preset {name!r}; known presets: {', '.join(sorted(ADAPTERS))} "
-        "(or give a robot file, .toml or .json)."
+        f"Unknown preset {name!r}; known presets: {', '.join(sorted(ADAPTERS))} (or give a robot file, .toml or .json)."
     )
 
 
@@ -104,9 +101,7 @@ def read_cases(path, robot, preset, label):
         # A misspelt key ("tip_forces") would otherwise silently mean "no tip force".
         unknown = sorted(set(case) - set(keys))
         if unknown:
-            errors.append(
-                f"cases[{i}] has unknown key(s) {', '.join(map(repr, unknown))}; allowed: {names}."
-            )
+            errors.append(f"cases[{i}] has unknown key(s) {', '.join(map(repr, unknown))}; allowed: {names}.")
         for name, key in keys.items():
             size = key.length(robot)
             what = f"({key.help}) [{key.unit}]"

@@ -98,15 +98,16 @@ def calibrate_command(
     if select not in ("even", "spread"):
         raise ValueError(f"select must be 'even' or 'spread', got {select!r}.")
     if robot not in _calibratable():
-        raise ValueError(f"no calibration description for {robot!r}; calibratable robots: {', '.join(_calibratable())}.")
+        raise ValueError(
+            f"no calibration description for {robot!r}; calibratable robots: {', '.join(_calibratable())}."
+        )
     cal = ADAPTERS[robot].calibration
     describe, to_loads, num_inputs, length = cal.describe, cal.loads, cal.num_inputs, cal.length
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     tr = load_motion_csv(train, num_inputs=num_inputs)
     va = load_motion_csv(val, num_inputs=num_inputs) if val is not None else None
-    system, params, bounds, scales = describe(friction=friction, gravity=gravity,
-                                              internal_friction=internal_friction)
+    system, params, bounds, scales = describe(friction=friction, gravity=gravity, internal_friction=internal_friction)
     take = lambda phi, i: jax.tree_util.tree_map(lambda x: jnp.asarray(x)[i], phi)
     itr = _subsample(tr, max_samples, select)
     loads_tr = to_loads(tr, friction)
@@ -120,17 +121,32 @@ def calibrate_command(
         errors = {}
         for name, perm in cands.items():
             r = calibrate(
-                system, take(permute(loads_tr, perm), ims), tr.points[ims], params,
-                bounds=bounds, scales=scales, max_iterations=mapping_iterations, verbose=False,
+                system,
+                take(permute(loads_tr, perm), ims),
+                tr.points[ims],
+                params,
+                bounds=bounds,
+                scales=scales,
+                max_iterations=mapping_iterations,
+                verbose=False,
             )
-            errors[name] = {"permutation": perm.tolist(), "train_rmse_mm": r.train_rmse_mm,
-                            "converged": int(np.sum(r.converged_train)), "samples": int(len(ims))}
+            errors[name] = {
+                "permutation": perm.tolist(),
+                "train_rmse_mm": r.train_rmse_mm,
+                "converged": int(np.sum(r.converged_train)),
+                "samples": int(len(ims)),
+            }
             if verbose:
-                print(f"mapping {name!r} {perm.tolist()}: train RMSE {r.train_rmse_mm:.2f} mm after "
-                      f"{r.num_iterations} iterations on {len(ims)} samples")
+                print(
+                    f"mapping {name!r} {perm.tolist()}: train RMSE {r.train_rmse_mm:.2f} mm after "
+                    f"{r.num_iterations} iterations on {len(ims)} samples"
+                )
         chosen = min(errors, key=lambda k: errors[k]["train_rmse_mm"])
-        mapping_report = {"chosen": chosen, "candidates": errors,
-                          "note": f"{mapping_iterations} LM iterations on {len(ims)} samples each"}
+        mapping_report = {
+            "chosen": chosen,
+            "candidates": errors,
+            "note": f"{mapping_iterations} LM iterations on {len(ims)} samples each",
+        }
         perm = cands[chosen]
     elif mapping in every:
         perm = every[mapping]
@@ -143,10 +159,19 @@ def calibrate_command(
     if va is not None:
         val_pair = (permute(loads_va, perm), va.points)
     res = calibrate(
-        system, phi_tr, tr.points[itr], params, bounds=bounds, scales=scales,
-        val=val_pair, patterns=[pattern_family(p) for p in tr.patterns[itr]],
+        system,
+        phi_tr,
+        tr.points[itr],
+        params,
+        bounds=bounds,
+        scales=scales,
+        val=val_pair,
+        patterns=[pattern_family(p) for p in tr.patterns[itr]],
         val_patterns=None if va is None else [pattern_family(p) for p in va.patterns],
-        max_iterations=max_iterations, time_limit=time_limit, loss=loss, verbose=verbose,
+        max_iterations=max_iterations,
+        time_limit=time_limit,
+        loss=loss,
+        verbose=verbose,
     )
     io.save_robot(res.system.model, out / "robot.toml", kind=robot)
     lm = 1e3 * float(length)
@@ -224,16 +249,13 @@ def run(args) -> int:
     calibratable = _calibratable()
     if args.robot not in calibratable:
         raise UsageError(
-            f"no calibration description for {args.robot!r}; calibratable robots: "
-            f"{', '.join(calibratable)}."
+            f"no calibration description for {args.robot!r}; calibratable robots: {', '.join(calibratable)}."
         )
     # Every input is read and checked before the (long) fit: a bad file fails in a second.
     num_inputs = ADAPTERS[args.robot].calibration.num_inputs
     mappings = mapping_names(args.robot)
     if args.mapping not in mappings:
-        raise UsageError(
-            f"--mapping must be one of {', '.join(mappings)} for {args.robot}, got {args.mapping!r}."
-        )
+        raise UsageError(f"--mapping must be one of {', '.join(mappings)} for {args.robot}, got {args.mapping!r}.")
     for path in (args.train, args.val):
         if path is None:
             continue
@@ -256,10 +278,20 @@ def run(args) -> int:
     try:
         try:
             report = calibrate_command(
-                args.robot, args.train, tmp, args.val, friction=not args.no_friction,
-                gravity=args.gravity, internal_friction=args.internal_friction,
-                max_samples=args.samples, select=args.select, max_iterations=args.iterations,
-                time_limit=args.time_limit, loss=args.loss, verbose=True, mapping=args.mapping,
+                args.robot,
+                args.train,
+                tmp,
+                args.val,
+                friction=not args.no_friction,
+                gravity=args.gravity,
+                internal_friction=args.internal_friction,
+                max_samples=args.samples,
+                select=args.select,
+                max_iterations=args.iterations,
+                time_limit=args.time_limit,
+                loss=args.loss,
+                verbose=True,
+                mapping=args.mapping,
             )
         except ValueError as e:
             raise UsageError(str(e)) from None
@@ -304,39 +336,73 @@ CSV formats (the format is told by the header):
 Rows with NaN are skipped and reported; missing or extra columns and positions that look
 1000 times off (a unit mistake) are refused.
 
-""" + UNITS,
+"""
+        + UNITS,
         formatter_class=fmt,
     )
     p.add_argument("robot", metavar="ROBOT", help="a calibratable preset (see below)")
     p.add_argument("--train", required=True, metavar="TRAIN.csv", help="the recording to fit")
     p.add_argument("--val", default=None, metavar="VAL.csv", help="a recording to evaluate on (optional)")
     p.add_argument("--out", "-o", required=True, metavar="DIR", help="output directory (created if missing)")
-    p.add_argument("--samples", type=positive_int, default=None, metavar="N",
-                   help="fit on at most N training samples, chosen by --select (default: all)")
-    p.add_argument("--select", choices=("even", "spread"), default="even",
-                   help="which N: evenly spaced along the recording, or half of them evenly "
-                        "spaced and half spread over the measured workspace, out to its "
-                        "largest deflections (default: %(default)s)")
-    p.add_argument("--iterations", type=positive_int, default=65, metavar="K",
-                   help="Levenberg-Marquardt iterations at most (default: %(default)s; a "
-                        "96-sample ftdcr_v4 fit takes about 5 min for them on 2 cores, and "
-                        "--time-limit stops a longer one)")
-    p.add_argument("--time-limit", type=positive_float, default=540.0, metavar="SECONDS",
-                   help="stop the fit after this wall time [s] (default: %(default)s)")
-    p.add_argument("--loss", choices=("linear", "huber", "cauchy"), default="linear",
-                   help="least-squares loss; huber and cauchy down-weight outliers (default: %(default)s)")
-    p.add_argument("--no-friction", action="store_true",
-                   help="fit without the tendon friction-hysteresis model (friction 0)")
-    p.add_argument("--internal-friction", action="store_true",
-                   help="also fit capstan friction at the disks inside the robot, per radian "
-                        "of bend (needs the friction model)")
-    p.add_argument("--gravity", action="store_true",
-                   help="give the backbone its weight (ftdcr_v4: the source's effective density) "
-                        "and fit the gravity vector [m/s^2, base frame], starting at 0")
-    p.add_argument("--mapping", default="given", metavar="MAPPING",
-                   help="how the recording's servo columns drive the model's tendons: 'given' "
-                        "(column order as recorded), another numbering of the robot's (for "
-                        "ftdcr_v4: 'mirrored', or 'mirrored_0' .. per segment), or 'search' / "
-                        "'search_segments' (fit each candidate briefly and keep the best; the "
-                        "report's 'mapping' lists their errors) (default: %(default)s)")
+    p.add_argument(
+        "--samples",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="fit on at most N training samples, chosen by --select (default: all)",
+    )
+    p.add_argument(
+        "--select",
+        choices=("even", "spread"),
+        default="even",
+        help="which N: evenly spaced along the recording, or half of them evenly "
+        "spaced and half spread over the measured workspace, out to its "
+        "largest deflections (default: %(default)s)",
+    )
+    p.add_argument(
+        "--iterations",
+        type=positive_int,
+        default=65,
+        metavar="K",
+        help="Levenberg-Marquardt iterations at most (default: %(default)s; a "
+        "96-sample ftdcr_v4 fit takes about 5 min for them on 2 cores, and "
+        "--time-limit stops a longer one)",
+    )
+    p.add_argument(
+        "--time-limit",
+        type=positive_float,
+        default=540.0,
+        metavar="SECONDS",
+        help="stop the fit after this wall time [s] (default: %(default)s)",
+    )
+    p.add_argument(
+        "--loss",
+        choices=("linear", "huber", "cauchy"),
+        default="linear",
+        help="least-squares loss; huber and cauchy down-weight outliers (default: %(default)s)",
+    )
+    p.add_argument(
+        "--no-friction", action="store_true", help="fit without the tendon friction-hysteresis model (friction 0)"
+    )
+    p.add_argument(
+        "--internal-friction",
+        action="store_true",
+        help="also fit capstan friction at the disks inside the robot, per radian of bend (needs the friction model)",
+    )
+    p.add_argument(
+        "--gravity",
+        action="store_true",
+        help="give the backbone its weight (ftdcr_v4: the source's effective density) "
+        "and fit the gravity vector [m/s^2, base frame], starting at 0",
+    )
+    p.add_argument(
+        "--mapping",
+        default="given",
+        metavar="MAPPING",
+        help="how the recording's servo columns drive the model's tendons: 'given' "
+        "(column order as recorded), another numbering of the robot's (for "
+        "ftdcr_v4: 'mirrored', or 'mirrored_0' .. per segment), or 'search' / "
+        "'search_segments' (fit each candidate briefly and keep the best; the "
+        "report's 'mapping' lists their errors) (default: %(default)s)",
+    )
     p.set_defaults(run=run)

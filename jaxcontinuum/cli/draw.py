@@ -39,7 +39,10 @@ def run(args) -> int:
             raise UsageError("no case converged; nothing to draw.")
         draw_robots(shapes, png, title=args.title or f"{label}: {len(shapes)} of {num} case(s)")
     skipped = num - len(shapes)
-    print(f"drew {len(shapes)} shape(s) of {label} to {args.output}" + (f" ({skipped} not converged, left out)" if skipped else ""))
+    print(
+        f"drew {len(shapes)} shape(s) of {label} to {args.output}"
+        + (f" ({skipped} not converged, left out)" if skipped else "")
+    )
     return 0
 
 

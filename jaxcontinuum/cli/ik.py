@@ -68,8 +68,7 @@ def _run_targets(args, targets, what):
     key = keys[preset.jacobian_key]
     size = key.length(robot)
     lower, upper = preset.ik_bounds(robot)
-    others = {k.name: np.full((1, k.length(robot)), k.default) for k in preset.case_keys
-              if k.name != key.name}
+    others = {k.name: np.full((1, k.length(robot)), k.default) for k in preset.case_keys if k.name != key.name}
     for name, k in keys.items():
         if name != key.name and k.default is None:
             raise UsageError(f"{label}: case key {name!r} has no default; {what} cannot fill it.")
@@ -81,11 +80,22 @@ def _run_targets(args, targets, what):
     make_actuation = CaseActuation(preset.name, key.name, robot, others)
     output = TipOutput(preset.name, m)
 
-    print(f"{what}: {targets.shape[0]} target(s) for {label} ({key.name}, {size} values "
-          f"[{key.unit}]); compiles first...", flush=True)
+    print(
+        f"{what}: {targets.shape[0]} target(s) for {label} ({key.name}, {size} values [{key.unit}]); compiles first...",
+        flush=True,
+    )
     with AtomicFile(args.output) as out:
-        res = optimise_trajectory(robot, targets, make_actuation, output, num_actuators=size,
-                                  lower=lower, upper=upper, pairs=preset.ik_pairs, tol=args.tol)
+        res = optimise_trajectory(
+            robot,
+            targets,
+            make_actuation,
+            output,
+            num_actuators=size,
+            lower=lower,
+            upper=upper,
+            pairs=preset.ik_pairs,
+            tol=args.tol,
+        )
         doc = {
             "robot": label,
             "actuation_key": key.name,
@@ -106,11 +116,16 @@ def _run_targets(args, targets, what):
         json.dump(doc, out, indent=2, allow_nan=False)
         out.write("\n")
     reached = int(np.sum(res.reachable))
-    print(f"{label}: {reached}/{targets.shape[0]} target(s) reached within {args.tol:g} m "
-          f"(max error {np.max(res.error):.3g} m); wrote {args.output}")
+    print(
+        f"{label}: {reached}/{targets.shape[0]} target(s) reached within {args.tol:g} m "
+        f"(max error {np.max(res.error):.3g} m); wrote {args.output}"
+    )
     if reached < targets.shape[0]:
-        print(f"{PROG} {args.command}: warning: {targets.shape[0] - reached} target(s) not reached; "
-              '"achieved" is the closest point found.', file=sys.stderr)
+        print(
+            f"{PROG} {args.command}: warning: {targets.shape[0] - reached} target(s) not reached; "
+            '"achieved" is the closest point found.',
+            file=sys.stderr,
+        )
     return 0
 
 
@@ -131,27 +146,48 @@ def add_parser(sub, fmt) -> None:
         "constrain the tip's x and y only. Unreachable targets are reported with the "
         "closest point found, never silently."
     )
-    targets_epilog = """\
+    targets_epilog = (
+        """\
 OUT.json: {"robot", "actuation_key", "unit", "tol_m",
            "results": [{<actuation_key>: [...] [unit], "target": [m], "achieved": [m],
                         "error": [m], "reachable": bool, "converged": bool}, ...]}
 
-""" + UNITS
+"""
+        + UNITS
+    )
     for name, short, what, flag, metavar, file_help, run in (
-        ("ik", "inverse kinematics: tip targets in, actuations out",
-         "Find the actuation that puts the tip at each target of TARGETS.json "
-         '({"targets": [[x, y, z], ...]} [m], in order). ',
-         "--targets", "TARGETS.json", "tip targets [m]", run_ik),
-        ("optimise-trajectory", "actuations along a tip trajectory from a CSV file",
-         "Optimise the actuation at every point of a tip trajectory (TRAJ.csv with header "
-         "x_m,y_m or x_m,y_m,z_m, one point per row, in order) [m]. ",
-         "--trajectory", "TRAJ.csv", "tip trajectory [m]", run_trajectory),
+        (
+            "ik",
+            "inverse kinematics: tip targets in, actuations out",
+            "Find the actuation that puts the tip at each target of TARGETS.json "
+            '({"targets": [[x, y, z], ...]} [m], in order). ',
+            "--targets",
+            "TARGETS.json",
+            "tip targets [m]",
+            run_ik,
+        ),
+        (
+            "optimise-trajectory",
+            "actuations along a tip trajectory from a CSV file",
+            "Optimise the actuation at every point of a tip trajectory (TRAJ.csv with header "
+            "x_m,y_m or x_m,y_m,z_m, one point per row, in order) [m]. ",
+            "--trajectory",
+            "TRAJ.csv",
+            "tip trajectory [m]",
+            run_trajectory,
+        ),
     ):
-        p = sub.add_parser(name, help=short, description=fill(what + targets_help),
-                           epilog=targets_epilog, formatter_class=fmt)
+        p = sub.add_parser(
+            name, help=short, description=fill(what + targets_help), epilog=targets_epilog, formatter_class=fmt
+        )
         p.add_argument("robot", metavar="ROBOT", help=ROBOT_HELP)
         p.add_argument(flag, "-t", required=True, metavar=metavar, help=file_help)
         p.add_argument("--output", "-o", required=True, metavar="OUT.json", help="where to write the actuations")
-        p.add_argument("--tol", type=float, default=1e-6, metavar="M",
-                       help="tip error counted as reached [m] (default: %(default)s)")
+        p.add_argument(
+            "--tol",
+            type=float,
+            default=1e-6,
+            metavar="M",
+            help="tip error counted as reached [m] (default: %(default)s)",
+        )
         p.set_defaults(run=run)

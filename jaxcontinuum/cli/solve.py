@@ -66,8 +66,7 @@ def run(args) -> int:
         if num:
             size = compiled_chunk_size(num, args.chunk_size, _check_workers(args.workers))
             print(
-                f"Solving {num} case(s) of {label} (batches of {size}; the first "
-                "compiles, which takes a while)...",
+                f"Solving {num} case(s) of {label} (batches of {size}; the first compiles, which takes a while)...",
                 flush=True,
             )
             sol = solve_batch(robot, phi, chunk_size=args.chunk_size, workers=args.workers)
@@ -93,10 +92,7 @@ def run(args) -> int:
         print(f"{label}: no cases; wrote {args.output}")
         return 0
     failed = [i for i, r in enumerate(results) if not r["converged"]]
-    print(
-        f"{label}: {num - len(failed)}/{num} case(s) converged in "
-        f"{format_seconds(elapsed)}; wrote {args.output}"
-    )
+    print(f"{label}: {num - len(failed)}/{num} case(s) converged in {format_seconds(elapsed)}; wrote {args.output}")
     if failed:
         listed = ", ".join(map(str, failed[:MAX_ERRORS])) + (", ..." if len(failed) > MAX_ERRORS else "")
         print(
@@ -165,16 +161,22 @@ def add_parser(sub, fmt) -> None:
     p.add_argument("--input", "-i", required=True, metavar="CASES.json", help="the load cases")
     p.add_argument("--output", "-o", required=True, metavar="RESULTS.json", help="where to write the results")
     p.add_argument(
-        "--chunk-size", type=positive_int, default=256, metavar="C",
+        "--chunk-size",
+        type=positive_int,
+        default=256,
+        metavar="C",
         help="cases per compiled batch (default: %(default)s)",
     )
     p.add_argument(
-        "--workers", type=positive_int, default=None, metavar="W",
+        "--workers",
+        type=positive_int,
+        default=None,
+        metavar="W",
         help=WORKERS_HELP,
     )
     p.add_argument(
-        "--jacobian", action="store_true",
-        help="add each case's actuation Jacobian d tip_position / d actuation [m per unit] "
-        "(implicit function theorem)",
+        "--jacobian",
+        action="store_true",
+        help="add each case's actuation Jacobian d tip_position / d actuation [m per unit] (implicit function theorem)",
     )
     p.set_defaults(run=run)

@@ -96,10 +96,13 @@ def run(args) -> int:
 
 
 def _epilog() -> str:
-    lines = [f"  {name}: {ADAPTERS[name].sample_help}" for name in sorted(ADAPTERS)
-             if ADAPTERS[name].sample is not None]
+    lines = [
+        f"  {name}: {ADAPTERS[name].sample_help}" for name in sorted(ADAPTERS) if ADAPTERS[name].sample is not None
+    ]
     return (
-        "Sampling, per robot:\n" + "\n".join(lines) + """
+        "Sampling, per robot:\n"
+        + "\n".join(lines)
+        + """
 
 Writes, in DIR:
   workspace.npz  tip_positions (N, 3) [m], actuations (N, size) [unit of actuation_key],
@@ -123,17 +126,41 @@ def add_parser(sub, fmt) -> None:
         formatter_class=fmt,
     )
     p.add_argument("robot", metavar="ROBOT", help=ROBOT_HELP)
-    p.add_argument("--samples", "-n", type=positive_int, default=1000, metavar="N",
-                   help="number of sampled actuations (default: %(default)s)")
-    p.add_argument("--seed", type=seed, default=0, metavar="S",
-                   help="random seed; the same seed gives the same samples (default: %(default)s)")
-    p.add_argument("--out", "-o", required=True, metavar="DIR", help="output directory (created if missing)")
-    p.add_argument("--chunk-size", type=positive_int, default=128, metavar="C",
-                   help="solves per compiled batch, one progress line each (default: %(default)s)")
     p.add_argument(
-        "--workers", type=positive_int, default=None, metavar="W",
+        "--samples",
+        "-n",
+        type=positive_int,
+        default=1000,
+        metavar="N",
+        help="number of sampled actuations (default: %(default)s)",
+    )
+    p.add_argument(
+        "--seed",
+        type=seed,
+        default=0,
+        metavar="S",
+        help="random seed; the same seed gives the same samples (default: %(default)s)",
+    )
+    p.add_argument("--out", "-o", required=True, metavar="DIR", help="output directory (created if missing)")
+    p.add_argument(
+        "--chunk-size",
+        type=positive_int,
+        default=128,
+        metavar="C",
+        help="solves per compiled batch, one progress line each (default: %(default)s)",
+    )
+    p.add_argument(
+        "--workers",
+        type=positive_int,
+        default=None,
+        metavar="W",
         help=WORKERS_HELP,
     )
-    p.add_argument("--shapes", type=positive_int, default=5, metavar="K",
-                   help="robot shapes drawn in the picture (default: %(default)s)")
+    p.add_argument(
+        "--shapes",
+        type=positive_int,
+        default=5,
+        metavar="K",
+        help="robot shapes drawn in the picture (default: %(default)s)",
+    )
     p.set_defaults(run=run)

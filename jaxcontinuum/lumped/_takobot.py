@@ -149,12 +149,8 @@ STATUS_MESSAGES = {
         "length (the motor paid out more wire than the pretension holds); reduce that "
         "motor angle or raise `pretension_compression`"
     ),
-    STATUS_SPRING_SOLID: (
-        "a spring is compressed below its solid length; reduce the motor angles"
-    ),
-    STATUS_DISC_PAST_ROD_END: (
-        "a disc slid past the end of its rod (outside [slide_min, slide_max])"
-    ),
+    STATUS_SPRING_SOLID: ("a spring is compressed below its solid length; reduce the motor angles"),
+    STATUS_DISC_PAST_ROD_END: ("a disc slid past the end of its rod (outside [slide_min, slide_max])"),
 }
 
 
@@ -271,10 +267,7 @@ class TakoBot(AbstractEquilibriumModel):
 
     def __check_init__(self):
         if not isinstance(self.num_units, int) or self.num_units < 2:
-            raise ValueError(
-                f"TakoBot needs num_units >= 2 (one unit per section at least), got "
-                f"{self.num_units!r}."
-            )
+            raise ValueError(f"TakoBot needs num_units >= 2 (one unit per section at least), got {self.num_units!r}.")
         if not 1 <= self.num_proximal <= self.num_units - 1:
             raise ValueError(
                 f"num_proximal must be in [1, num_units - 1] = [1, {self.num_units - 1}] "
@@ -357,7 +350,8 @@ class TakoBot(AbstractEquilibriumModel):
         twists = jnp.asarray(self._selection(self._twist_free), v.dtype) @ tw
         fixed = jnp.where(np.arange(n) == n - 1, self.tip_offset, self.reference_slide)
         slides = fixed.astype(v.dtype) + self.segment_length * (
-            jnp.asarray(self._selection(self._slide_free), v.dtype) @ sl)
+            jnp.asarray(self._selection(self._slide_free), v.dtype) @ sl
+        )
         return tx, ty, twists, slides
 
     def _state(self, v) -> _State:
@@ -420,9 +414,11 @@ class TakoBot(AbstractEquilibriumModel):
         _, compression, _, _ = self._wire_forces(st, phi)
         e_wire = 0.5 * self.pretension_stiffness * jnp.sum(compression**2)
         mids = st.joints + 0.5 * self.segment_length * st.rods[:, :, 2]
-        height = -(self.disc_mass * jnp.sum(st.centres[1:] @ self.gravity)
-                   + self.rod_mass * jnp.sum(mids @ self.gravity)
-                   + self.payload * (st.centres[-1] @ self.gravity))
+        height = -(
+            self.disc_mass * jnp.sum(st.centres[1:] @ self.gravity)
+            + self.rod_mass * jnp.sum(mids @ self.gravity)
+            + self.payload * (st.centres[-1] @ self.gravity)
+        )
         e_twist = 0.5 * self.twist_stiffness * jnp.sum(jnp.diff(st.twists, prepend=0.0) ** 2)
         return e_spring + e_wire + height + e_twist
 
@@ -476,8 +472,11 @@ class TakoBot(AbstractEquilibriumModel):
         axis_y = st.prev[:, :, 1]
         axis_x = (st.prev @ rot_y(st.theta_y))[:, :, 0]
         rel = jnp.diff(st.twists, prepend=0.0)
-        q_twist = (jnp.sum(twist_moment * st.rods[:, :, 2], -1) - self.twist_stiffness * rel
-                   + self.twist_stiffness * jnp.append(rel[1:], 0.0))
+        q_twist = (
+            jnp.sum(twist_moment * st.rods[:, :, 2], -1)
+            - self.twist_stiffness * rel
+            + self.twist_stiffness * jnp.append(rel[1:], 0.0)
+        )
         return jnp.sum(moment * axis_x, -1), jnp.sum(moment * axis_y, -1), q_twist
 
     @property
@@ -514,8 +513,9 @@ class TakoBot(AbstractEquilibriumModel):
         beyond[:, -1] = 0.0
         count = jnp.asarray(beyond.sum(1), v.dtype)
         centres = st.centres[1:]
-        lever = (self.payload * (centres[-1] - st.joints)
-                 + m_p * (jnp.asarray(beyond, v.dtype) @ centres - count[:, None] * st.joints))
+        lever = self.payload * (centres[-1] - st.joints) + m_p * (
+            jnp.asarray(beyond, v.dtype) @ centres - count[:, None] * st.joints
+        )
         moment = m_load + jnp.cross(lever, jnp.broadcast_to(self.gravity, lever.shape))
         q_x, q_y, q_twist = self._on_joint_axes(st, moment, moment)
         # Eq. 11: the spring (and ending-wire) forces on disc i plus (n - i) m_p g along
@@ -567,9 +567,11 @@ class TakoBot(AbstractEquilibriumModel):
         torque = jnp.zeros(4, v.dtype).at[WIRE_MOTOR].add(WIRE_SIGN * tension) * self.lead / (2 * jnp.pi)
         free = jnp.asarray(self._slide_free)
         past = jnp.any(free & ((st.slides < self.slide_min) | (st.slides > self.slide_max)))
-        status = (STATUS_WIRE_SLACK * jnp.any(tension < 0)
-                  + STATUS_SPRING_SOLID * jnp.any(sg < self.spring_solid_length)
-                  + STATUS_DISC_PAST_ROD_END * past).astype(jnp.int32)
+        status = (
+            STATUS_WIRE_SLACK * jnp.any(tension < 0)
+            + STATUS_SPRING_SOLID * jnp.any(sg < self.spring_solid_length)
+            + STATUS_DISC_PAST_ROD_END * past
+        ).astype(jnp.int32)
         frames = jnp.zeros((self.num_units + 1, 4, 4), v.dtype)
         frames = frames.at[:, :3, :3].set(st.frames).at[:, :3, 3].set(st.centres).at[:, 3, 3].set(1.0)
         return TakoBotOutputs(

@@ -63,20 +63,17 @@ def _scales(model, dtype):
     n = model.num_units
     nt = int(model._twist_free.sum())
     ns = int(model._slide_free.sum())
-    return jnp.concatenate([jnp.ones(2 * n + nt, dtype),
-                            jnp.full(ns, model.segment_length, dtype)])
+    return jnp.concatenate([jnp.ones(2 * n + nt, dtype), jnp.full(ns, model.segment_length, dtype)])
 
 
 def _local_lengths(z, model):
     """(8,) eyelet-to-eyelet lengths of one gap from its local variables z (6,)."""
     tx, ty, l_prev, l, psi_prev, psi = z
     dtype = z.dtype
-    r = model.eyelet_radius * jnp.stack(
-        [jnp.cos(WIRE_ANGLES), jnp.sin(WIRE_ANGLES), jnp.zeros(8)], -1).astype(dtype)
+    r = model.eyelet_radius * jnp.stack([jnp.cos(WIRE_ANGLES), jnp.sin(WIRE_ANGLES), jnp.zeros(8)], -1).astype(dtype)
     q = rot_y(ty) @ rot_x(tx)
     ez = jnp.array([0.0, 0.0, 1.0], dtype)
-    chords = ((model.segment_length - l_prev) * ez + l * q[:, 2]
-              + r @ (q @ rot_z(psi)).T - r @ rot_z(psi_prev).T)
+    chords = (model.segment_length - l_prev) * ez + l * q[:, 2] + r @ (q @ rot_z(psi)).T - r @ rot_z(psi_prev).T
     return jnp.sqrt(jnp.sum(chords**2, -1))
 
 
@@ -96,8 +93,17 @@ def residual_jacobian(model, v, phi):
     tension, _, _, _ = model._wire_forces(st, phi)
     tx, ty, twists, slides = model._unpack(v)
     first_prev = (model.segment_length - model.base_offset).astype(dtype)
-    z = jnp.stack([tx, ty, jnp.concatenate([first_prev[None], slides[:-1]]), slides,
-                   jnp.concatenate([jnp.zeros(1, dtype), twists[:-1]]), twists], -1)
+    z = jnp.stack(
+        [
+            tx,
+            ty,
+            jnp.concatenate([first_prev[None], slides[:-1]]),
+            slides,
+            jnp.concatenate([jnp.zeros(1, dtype), twists[:-1]]),
+            twists,
+        ],
+        -1,
+    )
     present = jnp.asarray(model._wire_present)
     spring = jnp.asarray(model._spring_mask)
     weight = jnp.where(present, tension[None, :], 0.0)  # (n, 8)
@@ -107,9 +113,11 @@ def residual_jacobian(model, v, phi):
     dlen = jax.vmap(jax.jacfwd(_local_lengths), (0, None))(z, model)  # (n, 8, 6)
     idx = _local_indices(model)
     hess = jnp.zeros((big, big), dtype).at[idx[:, :, None], idx[:, None, :]].add(blocks, mode="drop")
-    grads = jnp.zeros((8, big), dtype).at[
-        np.arange(8)[None, :, None], idx[:, None, :]].add(
-        jnp.where(present[..., None], dlen, 0.0), mode="drop")
+    grads = (
+        jnp.zeros((8, big), dtype)
+        .at[np.arange(8)[None, :, None], idx[:, None, :]]
+        .add(jnp.where(present[..., None], dlen, 0.0), mode="drop")
+    )
     hess = hess + 0.25 * model.pretension_stiffness * grads.T @ grads
 
     # Part 3 (gravity): revolute axes in chain order y_1, x_1, y_2, x_2, ...
@@ -131,17 +139,15 @@ def residual_jacobian(model, v, phi):
     h_ang = h_ang + jnp.triu(h_ang, 1).T
     # Slides: H[alpha, l_j] = -m_d (g x w_alpha) . z_j for the axes of joints 1..j.
     joint_of = chain // 2
-    h_slide = jnp.where(joint_of[:, None] <= np.arange(n)[None, :],
-                        -model.disc_mass * (a @ z_axes.T), 0.0)  # (2n, n)
+    h_slide = jnp.where(joint_of[:, None] <= np.arange(n)[None, :], -model.disc_mass * (a @ z_axes.T), 0.0)  # (2n, n)
     # From chain order to the unknowns' order (theta_x block, then theta_y block).
     perm = np.concatenate([2 * np.arange(n) + 1, 2 * np.arange(n)])
     h_ang = h_ang[perm][:, perm]
     h_slide = h_slide[perm] @ jnp.asarray(model._selection(model._slide_free), dtype)
     nt = int(model._twist_free.sum())
     grav = jnp.zeros((big, big), dtype).at[: 2 * n, : 2 * n].set(h_ang)
-    grav = grav.at[: 2 * n, 2 * n + nt:].set(h_slide).at[2 * n + nt:, : 2 * n].set(h_slide.T)
+    grav = grav.at[: 2 * n, 2 * n + nt :].set(h_slide).at[2 * n + nt :, : 2 * n].set(h_slide.T)
     hess = hess + grav
 
     scale = _scales(model, dtype)
-    return -(scale[:, None] * hess * scale[None, :]) / (
-        model.spring_stiffness * model.segment_length**2)
+    return -(scale[:, None] * hess * scale[None, :]) / (model.spring_stiffness * model.segment_length**2)

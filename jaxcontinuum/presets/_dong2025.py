@@ -53,7 +53,6 @@ Assumptions for what the seed omits (each a keyword of `dong2025`):
   with which the section-4.4 drives bend each segment by several radians.
 """
 
-
 import jax.numpy as jnp
 import numpy as np
 
@@ -84,14 +83,24 @@ SHAFT_ANGLES_DEG = np.array([-30.0, 90.0, 210.0, 30.0, 270.0, 150.0])
 def dong2025_wrist(mass: float = 5e-3) -> RigidWrist:
     """The rigid wrist of seed 001 in SI units (section 3.1.3, eqs. 5-11)."""
     return RigidWrist(
-        a0=13.63 * MM, a1=14.7 * MM, a2=7.36 * MM,  # 3.1.3
-        pitch_ratio=1.0, roll_ratio=1.0, grip_ratio=1.0,  # teeth not given: assumption
+        a0=13.63 * MM,
+        a1=14.7 * MM,
+        a2=7.36 * MM,  # 3.1.3
+        pitch_ratio=1.0,
+        roll_ratio=1.0,
+        grip_ratio=1.0,  # teeth not given: assumption
         lead=0.25 * MM,  # eq. 8
-        a3=13.2 * MM, a4=5.1 * MM, a5=3.0 * MM, a6=3.4 * MM,  # 3.1.3
-        theta3_closed=np.deg2rad(154.4), theta5_closed=np.deg2rad(54.4),  # 3.1.3
+        a3=13.2 * MM,
+        a4=5.1 * MM,
+        a5=3.0 * MM,
+        a6=3.4 * MM,  # 3.1.3
+        theta3_closed=np.deg2rad(154.4),
+        theta5_closed=np.deg2rad(54.4),  # 3.1.3
         pivot_offset=0.5 * MM,  # J_g1 at x = 0.5 mm (3.1.3)
-        z_max=3.3 * MM, z_min=2.1 * MM,  # z_max - d_screw in [2.1, 3.3] mm (3.1.3)
-        pitch_min=np.deg2rad(-40.0), pitch_max=np.deg2rad(45.0),  # 4.5
+        z_max=3.3 * MM,
+        z_min=2.1 * MM,  # z_max - d_screw in [2.1, 3.3] mm (3.1.3)
+        pitch_min=np.deg2rad(-40.0),
+        pitch_max=np.deg2rad(45.0),  # 4.5
         mass=mass,  # assumption
         center_of_mass=np.zeros(3),  # at DH frame 14: assumption
     )
@@ -178,5 +187,3 @@ def dong2025(
         max_tension=jnp.full(6, 10.0),
     )
     return ShaftDrivenRobot(rod=rod, tubes=dong2025_tubes(), wrist=dong2025_wrist(wrist_mass))
-
-

@@ -114,7 +114,9 @@ def ftdcr_v4(
 
 
 def ftdcr_v4_calibration(
-    friction: bool = True, steps_per_segment: int = 4, gravity: bool = False,
+    friction: bool = True,
+    steps_per_segment: int = 4,
+    gravity: bool = False,
     internal_friction: bool = False,
 ):
     """`(system, params, bounds, scales)` for `jaxcontinuum.calibrate` on FTDCR v4 data:
@@ -139,10 +141,11 @@ def ftdcr_v4_calibration(
     from .._calibrate import MountedModel
 
     if internal_friction and not friction:
-        raise ValueError("ftdcr_v4_calibration: internal_friction=True needs friction=True "
-                         "(both are direction-dependent friction; without friction there is none).")
-    model = ftdcr_v4(steps_per_segment, density=DENSITY if gravity else 0.0,
-                     internal_friction=internal_friction)
+        raise ValueError(
+            "ftdcr_v4_calibration: internal_friction=True needs friction=True "
+            "(both are direction-dependent friction; without friction there is none)."
+        )
+    model = ftdcr_v4(steps_per_segment, density=DENSITY if gravity else 0.0, internal_friction=internal_friction)
     if not friction:
         model = eqx.tree_at(lambda m: m.friction, model, jnp.zeros(9))
     system = MountedModel(model, marker_offset=np.array([0.0, 0.0, MARKER]))
@@ -156,8 +159,7 @@ def ftdcr_v4_calibration(
         "marker_offset": lambda s: s.marker_offset,
     }
     bounds = {"stiffness": "positive"}
-    scales = {"offset": 1e-3, "twist": 0.1, "base_rotation": 0.05, "base_translation": 1e-3,
-              "marker_offset": 1e-3}
+    scales = {"offset": 1e-3, "twist": 0.1, "base_rotation": 0.05, "base_translation": 1e-3, "marker_offset": 1e-3}
     if friction:
         params["friction"] = lambda s: s.model.friction
         bounds["friction"] = (0.0, 1.0)
@@ -198,6 +200,7 @@ def ftdcr_v4_mappings(per_segment: bool = False) -> dict:
     rotation or twist can produce); with `per_segment`, every combination of the three
     segments' senses (8 candidates, named by the mirrored segments, e.g. `"mirrored_0_2"`).
     """
+
     def perm(mirror):
         return np.array([3 * g + ((-j) % 3 if mirror[g] else j) for g in range(3) for j in range(3)])
 
@@ -218,6 +221,9 @@ def permute_loads(loads: DisplacementLoads, perm) -> DisplacementLoads:
     if sorted(perm.tolist()) != list(range(loads.displacements.shape[-1])):
         raise ValueError(f"perm must be a permutation of the {loads.displacements.shape[-1]} tendons, got {perm}.")
     return DisplacementLoads(
-        loads.displacements[..., perm], loads.tensions[..., perm], loads.direction[..., perm],
-        loads.tip_force, loads.tip_moment,
+        loads.displacements[..., perm],
+        loads.tensions[..., perm],
+        loads.direction[..., perm],
+        loads.tip_force,
+        loads.tip_moment,
     )

@@ -29,15 +29,13 @@ R1 = 1.5e-3  # assumption, see the module docstring
 R2 = 2.7e-3  # assumption, see the module docstring
 RIGIDITY = 3.7e-5  # N m^2, one segment (section II)
 # Section V: E = 300 MPa, I = 1.02e-13 m^4, nu = 0.3, R = 2.1 mm, n = 5.
-SPRING = dict(youngs_modulus=300e6, second_moment=1.02e-13, poisson=0.3,
-              coil_radius=2.1e-3, coils=5)
+SPRING = dict(youngs_modulus=300e6, second_moment=1.02e-13, poisson=0.3, coil_radius=2.1e-3, coils=5)
 # Workspace sampling: each segment bent up to 45 deg (the design requirement of
 # section II, "each segment should achieve a bending angle of at least 45 deg").
 MAX_SAMPLE_BEND = np.pi / 4
 
 
-def minir2(flexural_rigidity: str | float = "seed", kinematics: str = "poe", r1: float = R1,
-           r2: float = R2) -> MinirII:
+def minir2(flexural_rigidity: str | float = "seed", kinematics: str = "poe", r1: float = R1, r2: float = R2) -> MinirII:
     """MINIR-II: three 20 mm segments (60 mm), centrally routed tendons.
 
     **Arguments:**
@@ -67,5 +65,4 @@ def minir2(flexural_rigidity: str | float = "seed", kinematics: str = "poe", r1:
 def max_displacement(model, bend: float = MAX_SAMPLE_BEND) -> float:
     """Pull [m] that bends a segment by the seed's `theta = bend` towards the tendon."""
     S = float(model.lengths[0])
-    return float(straight_chord_length(S, model.r1, model.r2)
-                 - chord_length(2 * bend, S, model.r1, model.r2))
+    return float(straight_chord_length(S, model.r1, model.r2) - chord_length(2 * bend, S, model.r1, model.r2))

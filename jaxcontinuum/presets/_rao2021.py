@@ -13,15 +13,12 @@ from ..rod import FlexibleSegment, straight, TendonRobot
 _ANGLES = np.array([np.pi / 2, -np.pi / 6, 7 * np.pi / 6])
 
 
-def _robot(lengths, youngs_modulus, pitch_radii, backbone_radius, disks, max_tension, steps,
-           pass_through_loads):
+def _robot(lengths, youngs_modulus, pitch_radii, backbone_radius, disks, max_tension, steps, pass_through_loads):
     # G = E / (2 (1 + 0.3)) = E / 2.6 (c++/src/cosseratrodmodel.cpp, setRobotParameters).
     shear_modulus = youngs_modulus / 2.6
     # Each tendon keeps one offset along the whole robot: tendons 1-3 at the pitch radius
     # of segment 1, tendons 4-6 at that of segment 2 (m_routing in the C++ code).
-    offsets = jnp.concatenate(
-        [straight(pitch_radii[0], _ANGLES).offsets_, straight(pitch_radii[1], _ANGLES).offsets_]
-    )
+    offsets = jnp.concatenate([straight(pitch_radii[0], _ANGLES).offsets_, straight(pitch_radii[1], _ANGLES).offsets_])
     routing = straight(1.0, jnp.zeros(6))
     routing = type(routing)(offsets)
     segments = tuple(

@@ -101,9 +101,7 @@ def snake(
     from ..vertebra import VertebraRobot
 
     if environment not in ENVIRONMENTS:
-        raise ValueError(
-            f"snake: environment must be one of {sorted(ENVIRONMENTS)}, got {environment!r}."
-        )
+        raise ValueError(f"snake: environment must be one of {sorted(ENVIRONMENTS)}, got {environment!r}.")
     gravity, rho = ENVIRONMENTS[environment]
     stiffness = np.stack(
         [_torsion_stiffness(DORSAL_BEAM_DIAMETERS), _torsion_stiffness(LATERAL_BEAM_DIAMETERS)],

@@ -84,12 +84,8 @@ class DisplacementLoads(eqx.Module):
     displacements: Float[Array, " tendons"] = eqx.field(converter=jnp.asarray)
     tensions: Float[Array, " tendons"] | None = None
     direction: Float[Array, " tendons"] | None = None
-    tip_force: Float[Array, "3"] = eqx.field(
-        default_factory=lambda: jnp.zeros(3), converter=jnp.asarray
-    )
-    tip_moment: Float[Array, "3"] = eqx.field(
-        default_factory=lambda: jnp.zeros(3), converter=jnp.asarray
-    )
+    tip_force: Float[Array, "3"] = eqx.field(default_factory=lambda: jnp.zeros(3), converter=jnp.asarray)
+    tip_moment: Float[Array, "3"] = eqx.field(default_factory=lambda: jnp.zeros(3), converter=jnp.asarray)
 
     def __post_init__(self):
         zeros = jnp.zeros_like(self.displacements)
@@ -189,8 +185,7 @@ class DisplacementControlledRobot(AbstractEquilibriumModel):
         num = self.robot.num_tendons
         if len(self.controlled) != num:
             raise ValueError(
-                f"DisplacementControlledRobot.controlled has {len(self.controlled)} entries "
-                f"for {num} tendons."
+                f"DisplacementControlledRobot.controlled has {len(self.controlled)} entries for {num} tendons."
             )
         if not any(self.controlled):
             raise ValueError(
@@ -203,12 +198,10 @@ class DisplacementControlledRobot(AbstractEquilibriumModel):
         for name in names:
             if getattr(self, name).shape != (num,):
                 raise ValueError(
-                    f"DisplacementControlledRobot.{name} must have shape ({num},), got "
-                    f"{getattr(self, name).shape}."
+                    f"DisplacementControlledRobot.{name} must have shape ({num},), got {getattr(self, name).shape}."
                 )
         # Where traced (under vmap/grad), checked in check_actuation.
-        check_values("DisplacementControlledRobot", "positive", lambda k: k > 0,
-                     stiffness=self.stiffness)
+        check_values("DisplacementControlledRobot", "positive", lambda k: k > 0, stiffness=self.stiffness)
 
     # ---- structure ---------------------------------------------------------------------
 
@@ -239,17 +232,14 @@ class DisplacementControlledRobot(AbstractEquilibriumModel):
         for name in ("displacements", "tensions", "direction"):
             if getattr(phi, name).shape != (num,):
                 raise ValueError(
-                    f"DisplacementLoads.{name} must have shape ({num},) for this robot, got "
-                    f"{getattr(phi, name).shape}."
+                    f"DisplacementLoads.{name} must have shape ({num},) for this robot, got {getattr(phi, name).shape}."
                 )
         d = eqx.error_if(
             phi.displacements,
             ~jnp.all(jnp.isfinite(phi.displacements)),
             "DisplacementLoads.displacements must be finite.",
         )
-        d = eqx.error_if(
-            d, ~jnp.all(self.stiffness > 0), "DisplacementControlledRobot.stiffness must be > 0."
-        )
+        d = eqx.error_if(d, ~jnp.all(self.stiffness > 0), "DisplacementControlledRobot.stiffness must be > 0.")
         free = jnp.asarray(~np.asarray(self.controlled))
         tensions = eqx.error_if(
             phi.tensions,

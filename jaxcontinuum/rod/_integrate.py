@@ -96,9 +96,7 @@ def scales(robot, loads):
     return f_unknown, length, f_res
 
 
-def integrate_segment(
-    seg, s0, y, tensions, present, f_dist, length, num_steps, record, solver, vector_field
-):
+def integrate_segment(seg, s0, y, tensions, present, f_dist, length, num_steps, record, solver, vector_field):
     """Integrate `seg` over local arc length `[s0, s0 + length]` in `num_steps` fixed
     Runge-Kutta steps. Also integrates the deformed and reference path lengths of the
     tendons `present` in the segment."""
@@ -107,9 +105,7 @@ def integrate_segment(
         p, h, strain, u, _, _ = state
         s = s0 + sigma * length
         if vector_field == "components":
-            dp, dh, dv, du, q = rod_derivatives_components(
-                seg, s, p, h, strain, u, tensions, f_dist, flag
-            )
+            dp, dh, dv, du, q = rod_derivatives_components(seg, s, p, h, strain, u, tensions, f_dist, flag)
         else:
             dp, dh, dv, du, q = rod_derivatives(seg, s, p, h, strain, u, tensions, f_dist)
         if not record:
@@ -172,9 +168,7 @@ def integrate_segment(
     return last, (ys if record else None)
 
 
-def interface(
-    robot, y, seg_a, s_a, tens_before, tens_after, after, rigid, seg_b, s_b, tip_loads, weight
-):
+def interface(robot, y, seg_a, s_a, tens_before, tens_after, after, rigid, seg_b, s_b, tip_loads, weight):
     """Apply the point loads at an interface after segment `seg_a` (at its local arc
     length `s_a`), through the rigid segments `rigid` (possibly none), into `seg_b`
     at its local arc length `s_b` (or the tip if `seg_b is None`). Returns the new state, or the tip residual
@@ -242,12 +236,7 @@ def interface(
     def wrench_after(t_plus):
         f_b = pass_through[:, None] * (t_plus - e)
         n_plus = n_minus - force - jnp.sum(f_b, axis=0)
-        m_plus = (
-            m_minus
-            - moment
-            - jnp.sum(jnp.cross(x_b, f_b), axis=0)
-            - jnp.cross(dp, n_plus)
-        )
+        m_plus = m_minus - moment - jnp.sum(jnp.cross(x_b, f_b), axis=0) - jnp.cross(dp, n_plus)
         return n_plus, m_plus
 
     if seg_b is None:
@@ -321,9 +310,7 @@ def shoot_rod(robot, v0, phi, record, wrap_friction=None):
     tensions = phi.tensions
     tip_loads = (phi.tip_force, phi.tip_moment)
 
-    nodes_s, nodes_p, nodes_h, disks = [jnp.zeros(1, dtype)], [y[0][None]], [y[1][None]], [
-        (y[0], y[1])
-    ]
+    nodes_s, nodes_p, nodes_h, disks = [jnp.zeros(1, dtype)], [y[0][None]], [y[1][None]], [(y[0], y[1])]
     s_offset = jnp.zeros((), dtype)
     wrap = jnp.zeros((), dtype)  # bend angle of the flexible segments so far [rad]
     segs = robot.segments
@@ -354,21 +341,37 @@ def shoot_rod(robot, v0, phi, record, wrap_friction=None):
 
         if robot.disk_gravity == "averaged":
             y, ys = integrate_segment(
-                seg, 0.0, y, tens, before, f_dist, seg.length, seg.num_steps, record,
-                robot.solver, robot.vector_field,
+                seg,
+                0.0,
+                y,
+                tens,
+                before,
+                f_dist,
+                seg.length,
+                seg.num_steps,
+                record,
+                robot.solver,
+                robot.vector_field,
             )
         else:
 
             def piece(y, i, seg=seg, tens=tens, before=before, f_dist=f_dist, w=disk_weight):
                 h_len = seg.length / seg.num_disks
                 y, ys = integrate_segment(
-                    seg, i * h_len, y, tens, before, f_dist, h_len, seg.steps_per_disk, record,
-                    robot.solver, robot.vector_field,
+                    seg,
+                    i * h_len,
+                    y,
+                    tens,
+                    before,
+                    f_dist,
+                    h_len,
+                    seg.steps_per_disk,
+                    record,
+                    robot.solver,
+                    robot.vector_field,
                 )
                 # The disk at the end of this piece: its weight, tendons pass through.
-                y = interface(
-                    robot, y, seg, (i + 1) * h_len, tens, tens, before, (), seg, (i + 1) * h_len, None, w * g
-                )
+                y = interface(robot, y, seg, (i + 1) * h_len, tens, tens, before, (), seg, (i + 1) * h_len, None, w * g)
                 return y, ys
 
             y, ys = lax.scan(piece, y, jnp.arange(seg.num_disks, dtype=dtype))
@@ -391,7 +394,17 @@ def shoot_rod(robot, v0, phi, record, wrap_friction=None):
             wrap = wrap + _bend_angle(h_start, y[1])
             tens_after = tens_after * jnp.exp(-wrap_friction * wrap)
         res = interface(
-            robot, y, seg, seg.length, tens, tens_after, after, rigid, seg_b, 0.0, tip_loads,
+            robot,
+            y,
+            seg,
+            seg.length,
+            tens,
+            tens_after,
+            after,
+            rigid,
+            seg_b,
+            0.0,
+            tip_loads,
             jnp.zeros(3, dtype),
         )
         chain = sum((rs.length for rs in rigid), jnp.zeros((), dtype))

@@ -16,12 +16,8 @@ class RodLoads(eqx.Module):
     """
 
     tensions: Float[Array, " tendons"] = eqx.field(converter=jnp.asarray)
-    tip_force: Float[Array, "3"] = eqx.field(
-        default_factory=lambda: jnp.zeros(3), converter=jnp.asarray
-    )
-    tip_moment: Float[Array, "3"] = eqx.field(
-        default_factory=lambda: jnp.zeros(3), converter=jnp.asarray
-    )
+    tip_force: Float[Array, "3"] = eqx.field(default_factory=lambda: jnp.zeros(3), converter=jnp.asarray)
+    tip_moment: Float[Array, "3"] = eqx.field(default_factory=lambda: jnp.zeros(3), converter=jnp.asarray)
 
 
 class RodOutputs(eqx.Module):

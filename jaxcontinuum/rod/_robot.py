@@ -60,13 +60,9 @@ class TendonRobot(AbstractEquilibriumModel):
 
     segments: tuple
     termination: tuple[int, ...] = eqx.field(static=True)
-    gravity: Float[Array, "3"] = eqx.field(
-        default_factory=lambda: jnp.zeros(3), converter=jnp.asarray
-    )
+    gravity: Float[Array, "3"] = eqx.field(default_factory=lambda: jnp.zeros(3), converter=jnp.asarray)
     tip_mass: Float[Array, ""] = eqx.field(default=0.0, converter=jnp.asarray)
-    tip_center_of_mass: Float[Array, "3"] = eqx.field(
-        default_factory=lambda: jnp.zeros(3), converter=jnp.asarray
-    )
+    tip_center_of_mass: Float[Array, "3"] = eqx.field(default_factory=lambda: jnp.zeros(3), converter=jnp.asarray)
     max_tension: Float[Array, " tendons"] | None = eqx.field(default=None)
     disk_gravity: str = eqx.field(default="discrete", static=True)
     solver: eqx.Module = eqx.field(default_factory=RK4, static=True)
@@ -84,8 +80,7 @@ class TendonRobot(AbstractEquilibriumModel):
         for j, seg in enumerate(segs):
             if not isinstance(seg, (FlexibleSegment, RigidSegment)):
                 raise ValueError(
-                    f"TendonRobot.segments[{j}] is a {type(seg).__name__}; expected "
-                    "FlexibleSegment or RigidSegment."
+                    f"TendonRobot.segments[{j}] is a {type(seg).__name__}; expected FlexibleSegment or RigidSegment."
                 )
         flex = [s for s in segs if isinstance(s, FlexibleSegment)]
         counts = {s.routing.num_tendons for s in flex}
@@ -96,18 +91,13 @@ class TendonRobot(AbstractEquilibriumModel):
             )
         (num,) = counts
         if len(self.termination) != num:
-            raise ValueError(
-                f"TendonRobot.termination has {len(self.termination)} entries for {num} tendons."
-            )
+            raise ValueError(f"TendonRobot.termination has {len(self.termination)} entries for {num} tendons.")
         for i, j in enumerate(self.termination):
             if not (0 <= j < len(segs)) or not isinstance(segs[j], FlexibleSegment):
-                raise ValueError(
-                    f"TendonRobot.termination[{i}] = {j} is not the index of a FlexibleSegment."
-                )
+                raise ValueError(f"TendonRobot.termination[{i}] = {j} is not the index of a FlexibleSegment.")
         if self.vector_field not in (None, "matrix", "components"):
             raise ValueError(
-                "TendonRobot.vector_field must be None, 'matrix' or 'components', got "
-                f"{self.vector_field!r}."
+                f"TendonRobot.vector_field must be None, 'matrix' or 'components', got {self.vector_field!r}."
             )
         if self.interface_derivative not in ("implicit", "iterations"):
             raise ValueError(
@@ -116,13 +106,10 @@ class TendonRobot(AbstractEquilibriumModel):
             )
         if not isinstance(self.interface_iterations, int) or self.interface_iterations < 0:
             raise ValueError(
-                "TendonRobot.interface_iterations must be a non-negative int, got "
-                f"{self.interface_iterations!r}."
+                f"TendonRobot.interface_iterations must be a non-negative int, got {self.interface_iterations!r}."
             )
         if self.disk_gravity not in ("discrete", "averaged"):
-            raise ValueError(
-                f"TendonRobot.disk_gravity must be 'discrete' or 'averaged', got {self.disk_gravity!r}."
-            )
+            raise ValueError(f"TendonRobot.disk_gravity must be 'discrete' or 'averaged', got {self.disk_gravity!r}.")
         if self.gravity.shape != (3,):
             raise ValueError(f"TendonRobot.gravity must have shape (3,), got {self.gravity.shape}.")
         if self.tip_center_of_mass.shape != (3,):
@@ -169,11 +156,7 @@ class TendonRobot(AbstractEquilibriumModel):
         r0 = self.segments[0].routing.offsets(jnp.zeros((), dtype))
         tau = phi.tensions
         n0 = phi.tip_force - jnp.sum(tau) * e3
-        m0 = (
-            phi.tip_moment
-            + jnp.cross(length * e3, phi.tip_force)
-            - jnp.sum(tau[:, None] * jnp.cross(r0, e3), axis=0)
-        )
+        m0 = phi.tip_moment + jnp.cross(length * e3, phi.tip_force) - jnp.sum(tau[:, None] * jnp.cross(r0, e3), axis=0)
         return jnp.concatenate([n0 / f_unknown, m0 / (f_unknown * length)])
 
     def continuation_start(self, phi: RodLoads) -> RodLoads:
@@ -188,16 +171,11 @@ class TendonRobot(AbstractEquilibriumModel):
     def check_actuation(self, phi: RodLoads) -> RodLoads:
         num = self.num_tendons
         if phi.tensions.shape != (num,):
-            raise ValueError(
-                f"RodLoads.tensions must have shape ({num},) for this robot, got "
-                f"{phi.tensions.shape}."
-            )
+            raise ValueError(f"RodLoads.tensions must have shape ({num},) for this robot, got {phi.tensions.shape}.")
         for name in ("tip_force", "tip_moment"):
             if getattr(phi, name).shape != (3,):
                 raise ValueError(f"RodLoads.{name} must have shape (3,), got {getattr(phi, name).shape}.")
-        tensions = eqx.error_if(
-            phi.tensions, ~jnp.all(jnp.isfinite(phi.tensions)), "RodLoads.tensions must be finite."
-        )
+        tensions = eqx.error_if(phi.tensions, ~jnp.all(jnp.isfinite(phi.tensions)), "RodLoads.tensions must be finite.")
         tensions = eqx.error_if(
             tensions,
             jnp.any(tensions < 0),

@@ -48,10 +48,7 @@ class StraightRouting(AbstractRouting):
 
     def __check_init__(self):
         if self.offsets_.ndim != 2 or self.offsets_.shape[-1] != 3:
-            raise ValueError(
-                f"StraightRouting offsets must have shape (tendons, 3), got "
-                f"{self.offsets_.shape}."
-            )
+            raise ValueError(f"StraightRouting offsets must have shape (tendons, 3), got {self.offsets_.shape}.")
 
     @property
     def num_tendons(self):
@@ -71,9 +68,7 @@ def straight(radius, angles) -> StraightRouting:
     (angle 0 on the body x axis, pi/2 on y)."""
     angles = jnp.asarray(angles, dtype=float)
     radius = jnp.broadcast_to(jnp.asarray(radius, dtype=float), angles.shape)
-    offsets = jnp.stack(
-        [radius * jnp.cos(angles), radius * jnp.sin(angles), jnp.zeros_like(angles)], -1
-    )
+    offsets = jnp.stack([radius * jnp.cos(angles), radius * jnp.sin(angles), jnp.zeros_like(angles)], -1)
     return StraightRouting(offsets)
 
 

@@ -45,9 +45,7 @@ class FlexibleSegment(eqx.Module):
     inner_radius: Float[Array, ""] = eqx.field(default=0.0, converter=_scalar)
     density: Float[Array, ""] = eqx.field(default=0.0, converter=_scalar)
     disk_mass: Float[Array, ""] = eqx.field(default=0.0, converter=_scalar)
-    precurvature: Float[Array, "3"] = eqx.field(
-        default_factory=lambda: jnp.zeros(3), converter=jnp.asarray
-    )
+    precurvature: Float[Array, "3"] = eqx.field(default_factory=lambda: jnp.zeros(3), converter=jnp.asarray)
     num_disks: int = eqx.field(default=1, static=True)
     steps_per_disk: int = eqx.field(default=5, static=True)
     disk_radius: Float[Array, ""] | None = eqx.field(default=None)
@@ -68,9 +66,7 @@ class FlexibleSegment(eqx.Module):
         )
         inner, outer = concrete(self.inner_radius), concrete(self.outer_radius)
         if inner is not None and outer is not None and inner >= outer:
-            raise ValueError(
-                f"FlexibleSegment.inner_radius ({inner}) must be below outer_radius ({outer})."
-            )
+            raise ValueError(f"FlexibleSegment.inner_radius ({inner}) must be below outer_radius ({outer}).")
         offsets = getattr(self.routing, "offsets_", None)
         if self.disk_radius is not None and offsets is not None:
             radius, off = concrete(self.disk_radius), concrete(offsets)
@@ -84,13 +80,9 @@ class FlexibleSegment(eqx.Module):
         if self.num_disks < 1:
             raise ValueError(f"FlexibleSegment.num_disks must be >= 1, got {self.num_disks}.")
         if self.steps_per_disk < 1:
-            raise ValueError(
-                f"FlexibleSegment.steps_per_disk must be >= 1, got {self.steps_per_disk}."
-            )
+            raise ValueError(f"FlexibleSegment.steps_per_disk must be >= 1, got {self.steps_per_disk}.")
         if self.precurvature.shape != (3,):
-            raise ValueError(
-                f"FlexibleSegment.precurvature must have shape (3,), got {self.precurvature.shape}."
-            )
+            raise ValueError(f"FlexibleSegment.precurvature must have shape (3,), got {self.precurvature.shape}.")
 
     @property
     def area(self):
@@ -142,6 +134,4 @@ class RigidSegment(eqx.Module):
             center_of_mass = jnp.stack([jnp.zeros(()), jnp.zeros(()), 0.5 * self.length])
         self.center_of_mass = jnp.asarray(center_of_mass, dtype=float)
         if self.center_of_mass.shape != (3,):
-            raise ValueError(
-                f"RigidSegment.center_of_mass must have shape (3,), got {self.center_of_mass.shape}."
-            )
+            raise ValueError(f"RigidSegment.center_of_mass must have shape (3,), got {self.center_of_mass.shape}.")

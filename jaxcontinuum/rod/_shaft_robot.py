@@ -38,9 +38,7 @@ class ShaftLoads(eqx.Module):
     """
 
     shaft_forces: Float[Array, " shafts"] = eqx.field(converter=jnp.asarray)
-    shaft_angles: Float[Array, "3"] = eqx.field(
-        default_factory=lambda: jnp.zeros(3), converter=jnp.asarray
-    )
+    shaft_angles: Float[Array, "3"] = eqx.field(default_factory=lambda: jnp.zeros(3), converter=jnp.asarray)
     tip_mass: Float[Array, ""] = eqx.field(default=0.0, converter=jnp.asarray)
     releasing: Bool[Array, " shafts"] | None = None
 
@@ -89,8 +87,7 @@ class ShaftDrivenRobot(AbstractEquilibriumModel):
     def __check_init__(self):
         if self.tubes.num_shafts != self.rod.num_tendons:
             raise ValueError(
-                f"ShaftDrivenRobot: {self.tubes.num_shafts} guide tubes for "
-                f"{self.rod.num_tendons} shafts."
+                f"ShaftDrivenRobot: {self.tubes.num_shafts} guide tubes for {self.rod.num_tendons} shafts."
             )
 
     @property
@@ -139,16 +136,12 @@ class ShaftDrivenRobot(AbstractEquilibriumModel):
     def homotopy(self, phi, lam):
         # Continuation scales the motor forces and the payload; the wrist pose and the
         # pull/release branch stay (they change no load of the unloaded robot).
-        return eqx.tree_at(
-            lambda p: (p.shaft_forces, p.tip_mass), phi, (lam * phi.shaft_forces, lam * phi.tip_mass)
-        )
+        return eqx.tree_at(lambda p: (p.shaft_forces, p.tip_mass), phi, (lam * phi.shaft_forces, lam * phi.tip_mass))
 
     def check_actuation(self, phi: ShaftLoads) -> ShaftLoads:
         n = self.num_shafts
         if phi.shaft_forces.shape != (n,):
-            raise ValueError(
-                f"ShaftLoads.shaft_forces must have shape ({n},), got {phi.shaft_forces.shape}."
-            )
+            raise ValueError(f"ShaftLoads.shaft_forces must have shape ({n},), got {phi.shaft_forces.shape}.")
         if phi.shaft_angles.shape != (3,):
             raise ValueError(
                 f"ShaftLoads.shaft_angles must have shape (3,) (roll, gripper, pitch shafts), "

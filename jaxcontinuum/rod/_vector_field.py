@@ -54,9 +54,7 @@ def rod_derivatives(seg, s, p, h, strain, u, tensions, f_dist):
     qn = jnp.sqrt(qq)
     eye = jnp.eye(3, dtype=v.dtype)
     # A_i = tau_i (|q|^2 I - q q^T) / |q|^3, which is -tau_i hat(q)^2 / |q|^3.
-    A_i = (tensions / (qq * qn))[:, None, None] * (
-        qq[:, None, None] * eye - q[:, :, None] * q[:, None, :]
-    )
+    A_i = (tensions / (qq * qn))[:, None, None] * (qq[:, None, None] * eye - q[:, :, None] * q[:, None, :])
     r_hat = hat(r)
     A = jnp.sum(A_i, axis=0)
     G = -jnp.sum(A_i @ r_hat, axis=0)
@@ -98,9 +96,7 @@ def rod_derivatives(seg, s, p, h, strain, u, tensions, f_dist):
 def _materialize(flag, tree):
     """`tree`, computed into buffers: a fusion barrier for XLA on the CPU (see above).
     `flag` must be True and must not be batched under `vmap` (an iteration counter)."""
-    return lax.cond(
-        flag, lambda t: t, lambda t: jax.tree_util.tree_map(lambda x: jnp.full_like(x, jnp.nan), t), tree
-    )
+    return lax.cond(flag, lambda t: t, lambda t: jax.tree_util.tree_map(lambda x: jnp.full_like(x, jnp.nan), t), tree)
 
 
 def _cross(a, b):
@@ -208,8 +204,12 @@ def rod_derivatives_components(seg, s, p, h, strain, u, tensions, f_dist, flag):
         return G[0][j] * x[0] + G[1][j] * x[1] + G[2][j] * x[2]
 
     schur = (
-        k_bt[0] + H[0] - gt(0, pg[0]), H[1] - gt(0, pg[1]), H[2] - gt(0, pg[2]),
-        k_bt[1] + H[3] - gt(1, pg[1]), H[4] - gt(1, pg[2]), k_bt[2] + H[5] - gt(2, pg[2]),
+        k_bt[0] + H[0] - gt(0, pg[0]),
+        H[1] - gt(0, pg[1]),
+        H[2] - gt(0, pg[2]),
+        k_bt[1] + H[3] - gt(1, pg[1]),
+        H[4] - gt(1, pg[2]),
+        k_bt[2] + H[5] - gt(2, pg[2]),
     )
     rhs = tuple(c[j] - gt(j, pd) for j in range(3))
     pg, pd, schur, rhs = _materialize(flag, (pg, pd, schur, rhs))

@@ -70,12 +70,15 @@ def mdh(alpha, a, theta, d):
 def _linkage_residual(y, args):
     wrist, d = args
     t3, t4 = y
-    return jnp.stack(
-        [
-            wrist.a4 * jnp.sin(t3) - wrist.a5 * jnp.sin(t4) + wrist.pivot_offset,
-            wrist.a4 * jnp.cos(t3) - wrist.a5 * jnp.cos(t4) + (wrist.z_max - d),
-        ]
-    ) / wrist.a4
+    return (
+        jnp.stack(
+            [
+                wrist.a4 * jnp.sin(t3) - wrist.a5 * jnp.sin(t4) + wrist.pivot_offset,
+                wrist.a4 * jnp.cos(t3) - wrist.a5 * jnp.cos(t4) + (wrist.z_max - d),
+            ]
+        )
+        / wrist.a4
+    )
 
 
 class RigidWrist(eqx.Module):
@@ -115,13 +118,24 @@ class RigidWrist(eqx.Module):
     pitch_min: Float[Array, ""] = eqx.field(converter=_scalar)
     pitch_max: Float[Array, ""] = eqx.field(converter=_scalar)
     mass: Float[Array, ""] = eqx.field(default=0.0, converter=_scalar)
-    center_of_mass: Float[Array, "3"] = eqx.field(
-        default_factory=lambda: jnp.zeros(3), converter=jnp.asarray
-    )
+    center_of_mass: Float[Array, "3"] = eqx.field(default_factory=lambda: jnp.zeros(3), converter=jnp.asarray)
 
     def __check_init__(self):
-        lengths = ("a0", "a1", "a2", "a3", "a4", "a5", "a6", "lead", "z_max", "z_min",
-                   "pitch_ratio", "roll_ratio", "grip_ratio")
+        lengths = (
+            "a0",
+            "a1",
+            "a2",
+            "a3",
+            "a4",
+            "a5",
+            "a6",
+            "lead",
+            "z_max",
+            "z_min",
+            "pitch_ratio",
+            "roll_ratio",
+            "grip_ratio",
+        )
         check_positive("RigidWrist", **{name: getattr(self, name) for name in lengths})
         check_nonnegative("RigidWrist", mass=self.mass)
         if is_concrete(self.z_min, self.z_max) and not self.z_min < self.z_max:
@@ -160,8 +174,7 @@ class RigidWrist(eqx.Module):
         """The inverse of `joints` with rigid springs: shaft twists [rad] for a pitch,
         roll [rad] and nut travel [m]."""
         return jnp.stack(
-            [roll * self.roll_ratio, 2 * jnp.pi * travel / self.lead * self.grip_ratio,
-             pitch * self.pitch_ratio]
+            [roll * self.roll_ratio, 2 * jnp.pi * travel / self.lead * self.grip_ratio, pitch * self.pitch_ratio]
         )
 
     # ---- the DH chain -------------------------------------------------------------------

@@ -34,9 +34,7 @@ from .._lie import (
 )
 
 
-def arc_transform(
-    u: Float[Array, " k"], length: Float[Array, ""]
-) -> tuple[Float[Array, "3 3"], Float[Array, "3"]]:
+def arc_transform(u: Float[Array, " k"], length: Float[Array, ""]) -> tuple[Float[Array, "3 3"], Float[Array, "3"]]:
     """Rotation and position of the distal disk of one vertebra in its proximal frame.
 
     **Arguments:**
@@ -82,11 +80,13 @@ def arc_jacobians(u: Float[Array, " k"], length: Float[Array, ""]):
     Jl = jnp.eye(3, dtype=u.dtype) + b * W + c * (W @ W)
     # d = l (b uy, -b ux, a); d(theta^2)/du = 2 (ux, uy).
     g = 2.0 * jnp.stack([ux, uy])
-    dd = length * jnp.stack([
-        db * uy * g + jnp.stack([jnp.zeros_like(b), b]),
-        -db * ux * g - jnp.stack([b, jnp.zeros_like(b)]),
-        da * g,
-    ])  # (3, 2)
+    dd = length * jnp.stack(
+        [
+            db * uy * g + jnp.stack([jnp.zeros_like(b), b]),
+            -db * ux * g - jnp.stack([b, jnp.zeros_like(b)]),
+            da * g,
+        ]
+    )  # (3, 2)
     jw = Jl[:, :2]
     if u.shape[0] == 3:
         R, _ = arc_frame(u[:2], length)

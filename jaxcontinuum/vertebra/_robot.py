@@ -86,10 +86,7 @@ class VertebraLoads(eqx.Module):
             )
         s = concrete(self.friction_sign)
         if s is not None and np.any(np.abs(s) > 1):
-            raise ValueError(
-                f"VertebraLoads: friction_sign must be in [-1, 1] (+1 pulled, -1 released), "
-                f"got {s}."
-            )
+            raise ValueError(f"VertebraLoads: friction_sign must be in [-1, 1] (+1 pulled, -1 released), got {s}.")
 
 
 class VertebraOutputs(eqx.Module):
@@ -237,29 +234,29 @@ class VertebraRobot(AbstractEquilibriumModel):
         if self.balance not in ("virtual_work", "seed"):
             raise ValueError(f"balance must be 'virtual_work' or 'seed', got {self.balance!r}.")
         if self.antagonistic not in ("allow", "project"):
-            raise ValueError(
-                f"antagonistic must be 'allow' or 'project', got {self.antagonistic!r}."
-            )
+            raise ValueError(f"antagonistic must be 'allow' or 'project', got {self.antagonistic!r}.")
         n = self.tendon_angles.shape[0]
         for p in self.antagonistic_pairs:
             if len(p) != 2 or p[0] == p[1] or not all(0 <= i < n for i in p):
-                raise ValueError(
-                    f"antagonistic_pairs: each pair is two distinct tendon indices in "
-                    f"[0, {n}), got {p}."
-                )
+                raise ValueError(f"antagonistic_pairs: each pair is two distinct tendon indices in [0, {n}), got {p}.")
         checks = {
             "lengths": (self.lengths, "> 0 [m]", lambda x: x > 0),
             "stiffness": (self.stiffness, "> 0 [N m/rad]", lambda x: x > 0),
             "torsional_stiffness": (self.torsional_stiffness, "> 0", lambda x: x > 0),
-            "limits": (self.limits, "> 0 [rad] (np.inf for no stop); a stop of zero or "
-                       "negative width leaves the vertebra no admissible angle", lambda x: x > 0),
+            "limits": (
+                self.limits,
+                "> 0 [rad] (np.inf for no stop); a stop of zero or "
+                "negative width leaves the vertebra no admissible angle",
+                lambda x: x > 0,
+            ),
             "tendon_offset": (self.tendon_offset, ">= 0 [m]", lambda x: x >= 0),
             "masses and volumes": (
-                jnp.concatenate([self.disk_masses, self.joint_masses, self.disk_volumes,
-                                 self.joint_volumes]), ">= 0", lambda x: x >= 0),
+                jnp.concatenate([self.disk_masses, self.joint_masses, self.disk_volumes, self.joint_volumes]),
+                ">= 0",
+                lambda x: x >= 0,
+            ),
             "fluid_density": (self.fluid_density, ">= 0", lambda x: x >= 0),
-            "friction_coefficient": (self.friction_coefficient, "in [0, 1)",
-                                     lambda x: (x >= 0) & (x < 1)),
+            "friction_coefficient": (self.friction_coefficient, "in [0, 1)", lambda x: (x >= 0) & (x < 1)),
         }
         for name, (value, rule, ok) in checks.items():
             x = concrete(value)
@@ -315,8 +312,7 @@ class VertebraRobot(AbstractEquilibriumModel):
             R.append(R[-1] @ local[0][i])
         R, O, mids = jnp.stack(R), jnp.stack(O), jnp.stack(mids)
         holes_local = jnp.stack(
-            [jnp.cos(self.tendon_angles), jnp.sin(self.tendon_angles),
-             jnp.zeros_like(self.tendon_angles)], axis=-1
+            [jnp.cos(self.tendon_angles), jnp.sin(self.tendon_angles), jnp.zeros_like(self.tendon_angles)], axis=-1
         )  # (tendons, 3), unit offsets (eq. 5)
         holes_local = self.tendon_offset[:, None, None] * holes_local[None]
         P = O[:, None, :] + jnp.einsum("dij,dtj->dti", R, holes_local)  # (v+1, tendons, 3)
@@ -328,9 +324,7 @@ class VertebraRobot(AbstractEquilibriumModel):
         mus, sigmas = [], []
         for i in range(1, nv):
             n = R[i][:, 2]
-            mu, sigma = friction_coefficient(
-                e[i - 1], e[i], self.friction_coefficient, self.friction_decay
-            )
+            mu, sigma = friction_coefficient(e[i - 1], e[i], self.friction_coefficient, self.friction_decay)
             T.append(next_tension(T[-1], e[i - 1], e[i], n, mu, phi.friction_sign))
             mus.append(mu)
             sigmas.append(sigma)
@@ -344,8 +338,7 @@ class VertebraRobot(AbstractEquilibriumModel):
         w_joint = (self.joint_masses - self.fluid_density * self.joint_volumes)[:, None] * g
         mus = jnp.stack(mus) if mus else jnp.zeros((0, nt), u.dtype)
         sigmas = jnp.stack(sigmas) if sigmas else jnp.zeros((0, nt), u.dtype)
-        return dict(R=R, O=O, mids=mids, P=P, T=T, f=f, w_disk=w_disk, w_joint=w_joint,
-                    mus=mus, sigmas=sigmas)
+        return dict(R=R, O=O, mids=mids, P=P, T=T, f=f, w_disk=w_disk, w_joint=w_joint, mus=mus, sigmas=sigmas)
 
     def generalized_forces(self, u, phi):
         """`Q (v, dof)` [N m]: the generalized force of all loads on each vertebra's
@@ -365,9 +358,7 @@ class VertebraRobot(AbstractEquilibriumModel):
             else:
                 wj = s["w_joint"][i]
                 Fi = Fi + F[i + 1] + wj
-                Mi = Mi + M[i + 1] + jnp.cross(O[i + 1] - O[i], F[i + 1]) + jnp.cross(
-                    mids[i] - O[i], wj
-                )
+                Mi = Mi + M[i + 1] + jnp.cross(O[i + 1] - O[i], F[i + 1]) + jnp.cross(mids[i] - O[i], wj)
             F[i], M[i] = Fi, Mi
         F = jnp.stack(F[1:])
         M = jnp.stack(M[1:])
@@ -390,8 +381,7 @@ class VertebraRobot(AbstractEquilibriumModel):
         RF = jnp.einsum("vji,vj->vi", Rp, F)
         RM = jnp.einsum("vji,vj->vi", Rp, M)
         RW = jnp.einsum("vji,vj->vi", Rp, s["w_joint"])
-        return (jnp.einsum("vik,vi->vk", dd, RF) + jnp.einsum("vik,vi->vk", jw, RM)
-                + jnp.einsum("vik,vi->vk", dm, RW))
+        return jnp.einsum("vik,vi->vk", dd, RF) + jnp.einsum("vik,vi->vk", jw, RM) + jnp.einsum("vik,vi->vk", dm, RW)
 
     def energy(self, u, phi):
         """Potential energy [J] of the frictionless robot at angles `u` (v, dof), with
@@ -417,19 +407,16 @@ class VertebraRobot(AbstractEquilibriumModel):
         return jnp.zeros(self.num_vertebrae * self.dof, dtype=jnp.result_type(phi.tensions, float))
 
     def homotopy(self, phi, lam):
-        return VertebraLoads(lam * phi.tensions, lam * phi.tip_force, lam * phi.tip_moment,
-                             phi.friction_sign)
+        return VertebraLoads(lam * phi.tensions, lam * phi.tip_force, lam * phi.tip_moment, phi.friction_sign)
 
     def check_actuation(self, phi):
         if not isinstance(phi, VertebraLoads):
             raise ValueError(f"VertebraRobot: the actuation is a VertebraLoads, got {type(phi)}.")
         if phi.tensions.shape != (self.num_tendons,):
             raise ValueError(
-                f"VertebraRobot: tensions must have shape ({self.num_tendons},), got "
-                f"{phi.tensions.shape}."
+                f"VertebraRobot: tensions must have shape ({self.num_tendons},), got {phi.tensions.shape}."
             )
-        t = eqx.error_if(phi.tensions, phi.tensions < 0,
-                         "tendon tensions must be >= 0 (a tendon cannot push)")
+        t = eqx.error_if(phi.tensions, phi.tensions < 0, "tendon tensions must be >= 0 (a tendon cannot push)")
         return VertebraLoads(t, phi.tip_force, phi.tip_moment, phi.friction_sign)
 
     def outputs(self, v, phi):

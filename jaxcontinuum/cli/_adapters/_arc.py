@@ -92,9 +92,13 @@ MINIR2 = Adapter(
     summary="MINIR-II (Kim et al. 2017): 3 x 20 mm spring segments, central tendon routing",
     build=minir2,
     case_keys=(
-        CaseKey("tendon_displacements", 12, "m",
-                "segment by segment from the base; per segment the tendons at 0, 90, 180, "
-                "270 deg; positive = pulled, negative = paid out (slack)"),
+        CaseKey(
+            "tendon_displacements",
+            12,
+            "m",
+            "segment by segment from the base; per segment the tendons at 0, 90, 180, "
+            "270 deg; positive = pulled, negative = paid out (slack)",
+        ),
     ),
     actuation=minir2_actuation,
     report=minir2_report,
@@ -102,7 +106,8 @@ MINIR2 = Adapter(
     tip_position=lambda outputs: outputs.tip_position,
     jacobian_key="tendon_displacements",
     sample=minir2_sample,
-    sample_help=("per segment a bend theta uniform in [0, 45 deg] in a uniform direction; "
-                 "the tendons set to produce it"),
+    sample_help=(
+        "per segment a bend theta uniform in [0, 45 deg] in a uniform direction; the tendons set to produce it"
+    ),
     shape=minir2_shape,
 )

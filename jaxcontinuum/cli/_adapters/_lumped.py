@@ -38,6 +38,7 @@ _REPORT_HELP = """\
 "motor_torques":   motors a, b, c, d                             [N m]
 "status":          0 physical; bits 1 wire slack, 2 spring solid, 4 disc past rod end"""
 
+
 def takobot_sample(model, n, seed):
     if n < 0:
         raise ValueError(f"n must be >= 0, got {n}.")
@@ -56,9 +57,7 @@ TAKOBOT = Adapter(
     name="takobot",
     summary="TakoBot (seed 000): 4 + 3 units, sliding discs, pretensioned wires, 4 lead-screw motors",
     build=takobot,
-    case_keys=(
-        CaseKey("motor_angles", 4, "rad", "motors a, b, c, d (lead 6 mm per 2 pi)"),
-    ),
+    case_keys=(CaseKey("motor_angles", 4, "rad", "motors a, b, c, d (lead 6 mm per 2 pi)"),),
     actuation=takobot_actuation,
     report=takobot_report,
     report_help=_REPORT_HELP,

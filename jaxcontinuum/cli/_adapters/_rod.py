@@ -22,8 +22,9 @@ from ._base import Adapter, Calibration, CaseKey
 # ---- TendonRobot -------------------------------------------------------------------------
 
 ROD_CASE_KEYS = (
-    CaseKey("tensions", lambda robot: robot.num_tendons, "N",
-            "one per tendon, in the robot's tendon order", minimum=0.0),
+    CaseKey(
+        "tensions", lambda robot: robot.num_tendons, "N", "one per tendon, in the robot's tendon order", minimum=0.0
+    ),
     CaseKey("tip_force", 3, "N", "x, y, z in the base frame", default=0.0),
     CaseKey("tip_moment", 3, "N m", "x, y, z in the base frame", default=0.0),
 )
@@ -185,7 +186,11 @@ def dong2025_sample(robot, n, seed):
     pitch = rng.uniform(float(w.pitch_min), float(w.pitch_max), n)
     roll = rng.uniform(-np.pi, np.pi, n)
     travel = rng.uniform(0.0, float(w.stroke), n)
-    angles = np.stack([np.asarray(w.shaft_angles(p, r, d)) for p, r, d in zip(pitch, roll, travel)]) if n else np.zeros((0, 3))
+    angles = (
+        np.stack([np.asarray(w.shaft_angles(p, r, d)) for p, r, d in zip(pitch, roll, travel)])
+        if n
+        else np.zeros((0, 3))
+    )
     return {"shaft_forces": forces, "shaft_angles": angles, "tip_mass": np.zeros(n)}
 
 
@@ -201,12 +206,15 @@ DONG2025 = Adapter(
     ),
     build=dong2025,
     case_keys=(
-        CaseKey("shaft_forces", 6, "N", "shafts 1-6 as measured at the motors "
-                "(1-3 end distally, 4-6 proximally)", minimum=0.0),
-        CaseKey("shaft_angles", 3, "rad", "motor twist of the roll, gripper and pitch "
-                "shafts (1, 2, 3)", default=0.0),
-        CaseKey("tip_mass", 1, "kg", "payload held at the gripper", default=0.0,
-                minimum=0.0, scalar=True),
+        CaseKey(
+            "shaft_forces",
+            6,
+            "N",
+            "shafts 1-6 as measured at the motors (1-3 end distally, 4-6 proximally)",
+            minimum=0.0,
+        ),
+        CaseKey("shaft_angles", 3, "rad", "motor twist of the roll, gripper and pitch shafts (1, 2, 3)", default=0.0),
+        CaseKey("tip_mass", 1, "kg", "payload held at the gripper", default=0.0, minimum=0.0, scalar=True),
     ),
     actuation=dong2025_actuation,
     report=dong2025_report,
@@ -224,6 +232,7 @@ DONG2025 = Adapter(
 
 
 # ---- DisplacementControlledRobot (ftdcr_v4) -------------------------------------------------
+
 
 def ftdcr_v4_actuation(model, cases):
     d = np.asarray(cases["tendon_displacements"], float)
@@ -255,10 +264,13 @@ FTDCR_V4 = Adapter(
     summary="FTDCR v4 (opencr-mujoco data): 3 x 3 displacement-controlled tendons, 186.5 mm",
     build=ftdcr_v4,
     case_keys=(
-        CaseKey("tendon_displacements", 9, "m",
-                "tendon k of segment k // 3, positive = pulled (the data's servo column order)"),
-        CaseKey("direction", 9, "-", "last motion of each tendon: +1 pull, -1 release, 0 none",
-                default=0.0),
+        CaseKey(
+            "tendon_displacements",
+            9,
+            "m",
+            "tendon k of segment k // 3, positive = pulled (the data's servo column order)",
+        ),
+        CaseKey("direction", 9, "-", "last motion of each tendon: +1 pull, -1 release, 0 none", default=0.0),
     ),
     actuation=ftdcr_v4_actuation,
     report=ftdcr_v4_report,
@@ -270,8 +282,10 @@ FTDCR_V4 = Adapter(
     jacobian_key="tendon_displacements",
     sample=ftdcr_v4_sample,
     sample_help="tendon displacements uniform in [-2, 4] mm, no friction direction",
-    shape=lambda outputs, i: (np.asarray(outputs.rod.node_positions[i]),
-                              np.asarray(outputs.rod.disk_frames[i, :, :3, 3])),
+    shape=lambda outputs, i: (
+        np.asarray(outputs.rod.node_positions[i]),
+        np.asarray(outputs.rod.disk_frames[i, :, :3, 3]),
+    ),
     calibration=Calibration(
         describe=ftdcr_v4_calibration,
         loads=ftdcr_v4_loads,

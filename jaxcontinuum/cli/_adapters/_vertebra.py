@@ -79,14 +79,17 @@ SNAKE = Adapter(
     summary="Seed 003 snake head-neck: 8 PA12 vertebrae, 4 tendons (pairs 1-4, 2-3), friction, stops",
     build=snake,
     case_keys=(
-        CaseKey("tensions", 4, "N",
-                "tendons 1-4 as the seed numbers them (1 & 4 one antagonistic pair at +x/-x, "
-                "2 & 3 the other at +y/-y); both of a pair pulling: net pull, flagged",
-                minimum=0.0),
+        CaseKey(
+            "tensions",
+            4,
+            "N",
+            "tendons 1-4 as the seed numbers them (1 & 4 one antagonistic pair at +x/-x, "
+            "2 & 3 the other at +y/-y); both of a pair pulling: net pull, flagged",
+            minimum=0.0,
+        ),
         CaseKey("tip_force", 3, "N", "x, y, z in the base frame", default=0.0),
         CaseKey("tip_moment", 3, "N m", "x, y, z in the base frame", default=0.0),
-        CaseKey("friction_sign", 1, "-", "+1 tendons being pulled, -1 released",
-                default=1.0, scalar=True),
+        CaseKey("friction_sign", 1, "-", "+1 tendons being pulled, -1 released", default=1.0, scalar=True),
     ),
     actuation=snake_actuation,
     report=snake_report,
