@@ -1,4 +1,10 @@
 import os
+import sys
+from pathlib import Path
+
+# The shared helpers (`helpers.py`, `_closed_forms.py`, `_takobot.py`) sit here, beside the
+# test folders (engine/, models/, transforms/, cli/, project/) that import them.
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 # Before NumPy (hence OpenBLAS) is first imported: one BLAS thread per process. The
 # suite runs on 2 shared cores, where OpenBLAS's default pool of one thread per core

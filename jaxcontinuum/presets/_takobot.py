@@ -67,7 +67,7 @@ def takobot(
         # l_p moves the roller (a movable pulley, eq. 14) by l_p / 2: u_p0 = 15 mm, so
         # f_0 = k_p u_p0 / 2 = 12 N per wire. (Reading l_p as u_p0 gives 24 N, and the
         # straight robot then buckles: the Hessian of the energy has a negative
-        # eigenvalue, tested in tests/test_takobot_model.py.)
+        # eigenvalue, tested in tests/models/test_takobot_model.py.)
         pretension_compression=15e-3,
         lead=6e-3,  # sec. 2.3: lead screw, lead 6 mm
         # Assumption: the seed gives no masses (m_p of eqs. 9, 11 is not in Table 2);

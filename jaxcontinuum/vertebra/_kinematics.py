@@ -67,7 +67,7 @@ def arc_jacobians(u: Float[Array, " k"], length: Float[Array, ""]):
     `J_l(w) = I + b hat(w) + c hat(w)^2` with `b = (1 - cos t)/t^2`,
     `c = (t - sin t)/t^3 = (1 - a)/t^2`; a twist `eps` turns about the distal disk's
     axis, `Exp(w) e3`. (Hand-written because nested forward-mode Jacobians made the
-    compiled Newton solve several times larger; `tests/test_snake_model.py` checks these
+    compiled Newton solve several times larger; `tests/models/test_snake_model.py` checks these
     against `jax.jacfwd`.)
     """
     ux, uy = u[0], u[1]

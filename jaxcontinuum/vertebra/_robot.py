@@ -26,7 +26,7 @@ all loads distal to (and on) disk `i`, about `O_i`,
 
 (`d_i`, `m_i`: disk centre and joint midpoint in frame `i-1`; `J_w`: the angular-velocity
 Jacobian of `Exp(u)`; `W_j,i`: the joint's weight). It is exactly the gradient of the
-potential energy when friction is off (`tests/test_snake_model.py` checks both), and it
+potential energy when friction is off (`tests/models/test_snake_model.py` checks both), and it
 reduces to eq. 44 for small angles and pure moments. `balance="seed"` keeps eq. 44 as
 printed (moment about `O_{i-1}` in frame `i-1`), to compare with the seed.
 

@@ -1,6 +1,6 @@
 """`jaxcontinuum.sweep`: chunked, sharded, streamed to disk, resumable. A toy model
 (a nonlinear spring per coordinate, compiled in a second) exercises the machinery; the
-rod's batched solves are covered by tests/test_cli.py and the benchmarks."""
+rod's batched solves are covered by tests/cli/test_cli.py and the benchmarks."""
 
 import json
 import os
@@ -85,7 +85,7 @@ def test_auto_chunk_size_is_bounded_by_memory():
 _TWO_DEVICES = textwrap.dedent(
     """
     import os, sys
-    sys.path.insert(0, {tests!r})
+    sys.path[:0] = [{tests!r}, {helpers!r}]
     import jax
     jax.config.update("jax_enable_x64", True)
     import numpy as np
@@ -101,7 +101,7 @@ _TWO_DEVICES = textwrap.dedent(
 
 def test_two_forced_host_devices_give_the_same_results(tmp_path):
     out = tmp_path / "values.npy"
-    script = _TWO_DEVICES.format(tests=str(Path(__file__).parent), out=str(out))
+    script = _TWO_DEVICES.format(tests=str(Path(__file__).parent), helpers=str(Path(__file__).parents[1]), out=str(out))
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]

@@ -26,8 +26,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
-CALIBRATION_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "opencr-ftdcr-v4"
+BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
+CALIBRATION_DATA = Path(__file__).resolve().parents[3] / "shared" / "data" / "opencr-ftdcr-v4"
 # JAXCONTINUUM_TEST_PARALLEL overrides it (1: one at a time, e.g. under pytest-xdist).
 PARALLEL = max(1, int(os.environ.get("JAXCONTINUUM_TEST_PARALLEL", "2")))
 TIMEOUT_S = 1500

@@ -60,7 +60,7 @@ def test_preset_solves_through_the_cli(name, tmp_path):
     out = tmp_path / "results.json"
     # Without --jacobian: its compilation per robot would double this test's time; the
     # IFT Jacobian through the CLI is checked against finite differences on rao2021
-    # (tests/test_cli.py) and each model's actuation Jacobian in its own tests.
+    # (tests/cli/test_cli.py) and each model's actuation Jacobian in its own tests.
     args = ["solve", name, "-i", str(path), "-o", str(out)]
     assert main(args) == 0
     results = json.loads(out.read_text())["results"]

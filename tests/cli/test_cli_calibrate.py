@@ -16,7 +16,7 @@ import pytest
 from jaxcontinuum import io
 from jaxcontinuum.cli import main
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "opencr-ftdcr-v4"
+DATA = Path(__file__).resolve().parents[3] / "shared" / "data" / "opencr-ftdcr-v4"
 TRAIN = DATA / "tdcr_sysid_20260511-183002_train.csv"
 VAL = DATA / "tdcr_sysid_20260511-183002_val.csv"
 need_data = pytest.mark.skipif(not TRAIN.exists(), reason=f"opencr-ftdcr-v4 data not found at {DATA}")

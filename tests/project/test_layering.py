@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent / "jaxcontinuum"
+ROOT = Path(__file__).resolve().parents[2] / "jaxcontinuum"
 MODEL_FAMILIES = ("rod", "lumped", "arc", "vertebra")
 # What presets (numbers with sources, builders) must not need.
 NOT_FOR_PRESETS = ("cli", "_sweep", "_batch", "_scheduling", "_calibrate", "plot")

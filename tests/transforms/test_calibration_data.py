@@ -13,7 +13,7 @@ from jaxcontinuum.cli._adapters._rod import FTDCR_V4
 from jaxcontinuum.presets import ftdcr_v4, ftdcr_v4_calibration
 from jaxcontinuum.rod import DisplacementLoads
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "opencr-ftdcr-v4"
+DATA = Path(__file__).resolve().parents[3] / "shared" / "data" / "opencr-ftdcr-v4"
 TRAIN = DATA / "tdcr_sysid_20260511-183002_train.csv"
 VAL = DATA / "tdcr_sysid_20260511-183002_val.csv"
 needs_data = pytest.mark.skipif(not TRAIN.exists(), reason=f"opencr-ftdcr-v4 data not found at {DATA}")

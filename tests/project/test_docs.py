@@ -13,7 +13,7 @@ import types
 
 import pytest
 
-ROOT = pathlib.Path(__file__).resolve().parent.parent
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 # The public surface: the package and the subpackages/modules users import.
 PUBLIC_MODULES = (

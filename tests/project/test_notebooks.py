@@ -25,7 +25,7 @@ from pathlib import Path
 
 import pytest
 
-NOTEBOOKS = sorted((Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
+NOTEBOOKS = sorted((Path(__file__).parents[2] / "notebooks").glob("*.ipynb"))
 # Notebook processes run at once. Two: CI's machine has two cores and the compilations
 # that dominate each notebook use about one.
 # JAXCONTINUUM_TEST_PARALLEL overrides it (1: one at a time, e.g. under pytest-xdist).
