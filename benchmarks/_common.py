@@ -448,7 +448,8 @@ def output_path(bench: str, out, quick: bool, now: datetime.datetime | None = No
 
 def write_results(bench: str, result: dict, *, out=None, quick: bool, figures=(), argv=None) -> Path:
     """Writes `result` with the record's common keys (see the module docstring) and
-    returns the path. `result["machine"]` (from `machine_info`) is kept and completed."""
+    returns the path. `result["machine"]` (from `machine_info`) is kept and completed;
+    `argv` is the argument list the benchmark's `main` was given (None: the command line's)."""
     now = utc_now()
     machine = dict(result.get("machine") or machine_info())
     machine.setdefault("load_average_at_end", load_average())
@@ -456,7 +457,7 @@ def write_results(bench: str, result: dict, *, out=None, quick: bool, figures=()
         "benchmark": bench,
         "schema": SCHEMA,
         "date": now.isoformat().replace("+00:00", "Z"),
-        "command": shlex.join([sys.executable, *(sys.argv if argv is None else argv)]),
+        "command": shlex.join([sys.executable, *(sys.argv if argv is None else [sys.argv[0], *argv])]),
         "quick": bool(quick),
         "machine": machine,
         "versions": versions(),
@@ -465,7 +466,9 @@ def write_results(bench: str, result: dict, *, out=None, quick: bool, figures=()
     record.update({k: v for k, v in result.items() if k not in record})
     path = output_path(bench, out, quick, now)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(jsonable(record), indent=1) + "\n")
+    from jaxcontinuum._files import write_atomic  # never half-written
+
+    write_atomic(path, json.dumps(jsonable(record), indent=1) + "\n")
     print(f"wrote {path}")
     return path
 

@@ -28,7 +28,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 
 import _common as C
@@ -277,7 +276,7 @@ def main(argv=None):
         out=args.out,
         quick=args.quick,
         figures=figures,
-        argv=sys.argv if argv is None else [sys.argv[0], *argv],
+        argv=argv,
     )
     return result
 

@@ -302,7 +302,7 @@ def main(argv=None):
         out=args.out,
         quick=quick,
         figures=figures,
-        argv=sys.argv if argv is None else [sys.argv[0], *argv],
+        argv=argv,
     )
     return result
 

@@ -26,7 +26,6 @@ Usage::
 import argparse
 import dataclasses
 import json
-import sys
 import time
 
 import _common as C
@@ -217,7 +216,7 @@ def main(argv=None):
         out=args.out,
         quick=args.quick,
         figures=figures,
-        argv=sys.argv if argv is None else [sys.argv[0], *argv],
+        argv=argv,
     )
     return result
 

@@ -47,7 +47,6 @@ Usage::
 import argparse
 import functools
 import json
-import sys
 import time
 
 import _common as C
@@ -219,7 +218,7 @@ def main(argv=None):
         out=args.out,
         quick=args.quick,
         figures=figures,
-        argv=sys.argv if argv is None else [sys.argv[0], *argv],
+        argv=argv,
     )
     return result
 

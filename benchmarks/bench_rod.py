@@ -1071,7 +1071,7 @@ def main(argv=None) -> dict:
         out=args.out,
         quick=quick,
         figures=figures(result),
-        argv=sys.argv if argv is None else [sys.argv[0], *argv],
+        argv=argv,
     )
     print(f"({result['total_wall_s']:.0f} s)")
     return result

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import resource
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -175,7 +174,7 @@ def main(argv=None) -> dict:
         out=args.out,
         quick=args.quick,
         figures=figures,
-        argv=sys.argv if argv is None else [sys.argv[0], *argv],
+        argv=argv,
     )
     return report
 

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
 
 import _common as C
@@ -295,7 +294,7 @@ def main(argv=None):
         out=args.out,
         quick=args.quick,
         figures=figures,
-        argv=sys.argv if argv is None else [sys.argv[0], *argv],
+        argv=argv,
     )
     return results
 
