@@ -1,5 +1,6 @@
 """`TendonRobot.shoot`, the rod's public shooting pass, and `tendon_mask`."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from helpers import hybrid_robot, loads, single_rod
@@ -8,17 +9,24 @@ import jaxcontinuum as jc
 
 
 def test_shoot_is_the_models_residual_and_outputs():
+    """`shoot` is what `residual` and `outputs` evaluate, recorded or not, at any unknowns
+    (here the guess moved off the equilibrium, so the residual is far from zero)."""
     robot = hybrid_robot()
     phi = loads([1.0, 0.0, 0.5, 0.2], tip_force=(0.05, 0.0, -0.1))
-    sol = jc.solve(robot, phi)
-    residual, out = robot.shoot(sol.value, phi)
-    # At the solution the tip balance holds, and the recorded shape is the solution's.
-    assert np.max(np.abs(np.asarray(residual))) < 1e-8
-    np.testing.assert_allclose(out.tip_position, sol.outputs.tip_position, rtol=0, atol=1e-15)
-    bare, none = robot.shoot(sol.value, phi, record=False)
-    assert none is None
+    v = robot.initial_guess(phi) + 0.01 * jnp.arange(1.0, 7.0)
+
+    @jax.jit
+    def evaluate(v):
+        residual, out = robot.shoot(v, phi)
+        bare, none = robot.shoot(v, phi, record=False)
+        assert none is None
+        return residual, out.tip_position, bare, robot.residual(v, phi), robot.outputs(v, phi).tip_position
+
+    residual, tip, bare, model_residual, model_tip = evaluate(v)
+    assert np.max(np.abs(np.asarray(residual))) > 1e-3
     np.testing.assert_allclose(bare, residual, rtol=0, atol=1e-15)
-    np.testing.assert_allclose(robot.residual(sol.value, phi), residual, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(model_residual, residual, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(model_tip, tip, rtol=0, atol=1e-15)
 
 
 def test_shoot_pure_moment_is_a_circular_arc():
