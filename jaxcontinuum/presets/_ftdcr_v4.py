@@ -138,7 +138,7 @@ def ftdcr_v4_calibration(
       and magnitude absorb the unknown mounting orientation and disk masses (only the
       product density * |g| is identifiable).
     """
-    from .._calibrate import MountedModel
+    from .._mounted import MountedModel
 
     if internal_friction and not friction:
         raise ValueError(

@@ -12,9 +12,7 @@ ROOT = Path(__file__).resolve().parents[2] / "jaxcontinuum"
 MODEL_FAMILIES = ("rod", "lumped", "arc", "vertebra")
 # What presets (numbers with sources, builders) must not need.
 NOT_FOR_PRESETS = ("cli", "_sweep", "_batch", "_scheduling", "_calibrate", "plot")
-# presets/_ftdcr_v4.py builds its calibration description on `_calibrate.MountedModel`, a
-# model wrapper that lives in `_calibrate` (allowed until it has a module of its own).
-ALLOWED = {("jaxcontinuum.presets._ftdcr_v4", "jaxcontinuum._calibrate")}
+ALLOWED: set = set()
 
 
 def _module_name(path: Path) -> str:
