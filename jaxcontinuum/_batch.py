@@ -38,7 +38,7 @@ from jaxtyping import PyTree
 
 from . import _scheduling
 from ._model import AbstractEquilibriumModel, supplies
-from ._scheduling import _check_workers, _compile_once, _extend, _program_key, in_order
+from ._scheduling import _compile_once, _extend, _program_key, check_workers, in_order
 from ._solution import _inf_norm, default_tol, RESULTS, Solution
 from ._solve import batch_solver, solve
 from ._solver.newton import _attempt, default_solver
@@ -300,7 +300,7 @@ def iter_solve(
     kilobytes per solve).
     """
     num = _batch_size(phi)
-    workers = _check_workers(workers)
+    workers = check_workers(workers)
     size = compiled_chunk_size(num, chunk_size, workers) if pad_to is None else pad_to
     if pad_to is not None and pad_to < min(num, chunk_size):
         raise ValueError(f"pad_to={pad_to} is smaller than the chunks ({min(num, chunk_size)}).")

@@ -87,7 +87,9 @@ def cpu_workers(devices=None) -> int:
     return max(1, cores // len(devices))
 
 
-def _check_workers(workers):
+def check_workers(workers):
+    """The worker-thread count `workers` as an int (None: 1, threads are opt-in); a
+    ValueError naming the value for anything but an integer >= 1."""
     if workers is None:
         return 1
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:

@@ -33,7 +33,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ._batch import _batch_size, DEFAULT_CHUNK, host_arrays, iter_solve
 from ._files import AtomicFile, write_atomic
-from ._scheduling import _check_workers, in_order, Progress
+from ._scheduling import check_workers, in_order, Progress
 
 _MANIFEST = "manifest.json"
 _FORMAT = "jaxcontinuum-sweep"
@@ -103,7 +103,7 @@ def _flatten_outputs(tree, prefix="outputs") -> dict:
     return flat
 
 
-class _Sharded:
+class Sharded:
     """Puts each chunk's actuations on the devices, split along the batch axis."""
 
     def __init__(self, devices):
@@ -174,7 +174,7 @@ def sweep(
     if not devices:
         raise ValueError("sweep: no devices.")
     nd = len(devices)
-    workers = _check_workers(workers)
+    workers = check_workers(workers)
     phi = jtu.tree_map(np.asarray, phi)
     model = host_arrays(model)
     if warm_start:
@@ -218,7 +218,7 @@ def sweep(
         else:
             write_atomic(path, json.dumps(manifest, indent=1) + "\n")
 
-    shard = _Sharded(devices)
+    shard = Sharded(devices)
     results = []
     starts = range(0, total, chunk_size)
     if warm_start:

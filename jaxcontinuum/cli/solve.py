@@ -13,7 +13,7 @@ import numpy as np
 
 from .._batch import compiled_chunk_size, host_arrays, solve_batch
 from .._jacobian import actuation_jacobian
-from .._scheduling import _check_workers
+from .._scheduling import check_workers
 from ._adapters import ADAPTERS, CaseActuation
 from ._args import fill, positive_int, ROBOT_HELP, UNITS, WORKERS_HELP
 from ._errors import MAX_ERRORS, PROG, UsageError
@@ -64,7 +64,7 @@ def run(args) -> int:
     with AtomicFile(args.output) as out:
         results = []
         if num:
-            size = compiled_chunk_size(num, args.chunk_size, _check_workers(args.workers))
+            size = compiled_chunk_size(num, args.chunk_size, check_workers(args.workers))
             print(
                 f"Solving {num} case(s) of {label} (batches of {size}; the first compiles, which takes a while)...",
                 flush=True,

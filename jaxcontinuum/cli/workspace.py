@@ -8,8 +8,8 @@ import jax
 import numpy as np
 
 from .._batch import compiled_chunk_size, iter_solve
-from .._scheduling import _check_workers
-from .._sweep import _Sharded
+from .._scheduling import check_workers
+from .._sweep import Sharded
 from ._adapters import ADAPTERS
 from ._args import fill, positive_int, ROBOT_HELP, seed, UNITS, WORKERS_HELP
 from ._errors import UsageError
@@ -44,7 +44,7 @@ def run(args) -> int:
     candidates = np.unique(np.linspace(0, n - 1, min(n, 4 * args.shapes)).round().astype(int))
     shapes = {}
 
-    size = compiled_chunk_size(n, args.chunk_size, _check_workers(args.workers))
+    size = compiled_chunk_size(n, args.chunk_size, check_workers(args.workers))
     print(
         f"Sampling {n} actuations of {label} (seed {args.seed}; {preset.sample_help}), "
         f"batches of {size}; the first batch compiles, which takes a while.",
@@ -54,7 +54,7 @@ def run(args) -> int:
         start = time.perf_counter()
         progress = Progress(n)
         # Every chunk is split over all local devices (one on a plain CPU machine).
-        place = _Sharded(jax.local_devices())
+        place = Sharded(jax.local_devices())
         for lo, hi, sol in iter_solve(robot, phi, size, pad_to=size, place=place, workers=args.workers):
             tips[lo:hi] = preset.report(robot, sol.outputs)["tip_position"]
             converged[lo:hi] = np.asarray(sol.converged)

@@ -248,9 +248,9 @@ def test_cpu_workers():
         platform = "gpu"
 
     assert jc.cpu_workers([Accelerator()]) == 1
-    from jaxcontinuum._scheduling import _check_workers
+    from jaxcontinuum._scheduling import check_workers
 
-    assert _check_workers(None) == 1  # threads are opt-in
+    assert check_workers(None) == 1  # threads are opt-in
 
 
 def test_default_chunks_share_the_memory_between_workers(tmp_path, monkeypatch):
