@@ -195,6 +195,8 @@ def sweep(
     done_chunks = set()
     if out is not None:
         directory = Path(out)
+        if directory.exists() and not directory.is_dir():
+            raise ValueError(f"sweep: out={str(directory)!r} exists and is not a directory.")
         directory.mkdir(parents=True, exist_ok=True)
         manifest = {
             "format": _FORMAT,

@@ -8,7 +8,8 @@ path is always complete.
 
 Exit status: 0 on success (including solves that did not converge: they are reported per
 case), 2 for invalid arguments, input or output paths (or a failed write), 130 if
-interrupted.
+interrupted (Ctrl-C), 143 if terminated (SIGTERM); an interrupted or terminated run leaves
+no partial or temporary file.
 
 Layout: one module per command (`solve`, `workspace`, `draw`, `ik` with
 `optimise-trajectory`, `calibrate`, `robot`, `presets`), each with `add_parser` and
@@ -18,7 +19,9 @@ layer as its runner.
 """
 
 import argparse
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 
 import jax
@@ -52,8 +55,29 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that every open output is cleaned up."""
+
+
+def _terminate(signum, frame):
+    raise _Terminated
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line with `argv` (default: `sys.argv[1:]`); returns the exit status."""
+    # SIGTERM's default ends the process at once, leaving temporary files behind; as an
+    # exception it unwinds through the writers' clean-up. Python runs the handler between
+    # bytecodes, so a compilation in progress finishes first.
+    if threading.current_thread() is not threading.main_thread():
+        return _main(argv)
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        return _main(argv)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     # Before any array is made: the solver's tolerances (1e-9) need float64.
     jax.config.update("jax_enable_x64", True)
     enable_caches()
@@ -73,3 +97,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG} {args.command}: interrupted; nothing written.", file=sys.stderr)
         return 130
+    except _Terminated:
+        print(f"{PROG} {args.command}: terminated; nothing written.", file=sys.stderr)
+        return 143

@@ -25,9 +25,13 @@ import numpy as np
 from .. import io
 from .._calibrate import calibrate
 from .._data import load_motion_csv, pattern_family, select_samples
+from .._files import check_writable, WriteError
 from ._adapters import ADAPTERS
 from ._args import fill, positive_float, positive_int, UNITS
 from ._errors import UsageError
+
+# The files a calibration writes into its output directory (module docstring).
+OUTPUTS = ("robot.toml", "report.json", "tip_trajectory.png", "error_histogram.png")
 
 
 def _calibratable() -> tuple:
@@ -269,6 +273,11 @@ def run(args) -> int:
     parent = out.resolve().parent
     if not parent.is_dir():
         raise UsageError(f"cannot write to {args.out!r}: directory {str(parent)!r} does not exist.")
+    for name in OUTPUTS if out.is_dir() else ():  # refused now, not after the fit: a device, FIFO or directory there
+        try:
+            check_writable(out / name)
+        except WriteError as e:
+            raise UsageError(str(e)) from None
     # The results go to a temporary directory beside DIR and are moved into DIR only when
     # all of them are written: an interrupted or failed fit leaves nothing half-written.
     try:

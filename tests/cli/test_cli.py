@@ -178,6 +178,39 @@ def test_solve_unwritable_output(tmp_path, capsys):
     assert "is a directory" in capsys.readouterr().err
 
 
+def test_solve_refuses_outputs_that_are_not_regular_files(tmp_path, capsys):
+    cases = _write_cases(tmp_path / "cases.json", GOOD_CASES)
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    for out in (str(fifo), "/dev/full"):
+        assert main(["solve", ROBOT, "-i", str(cases), "-o", out]) == 2
+        captured = capsys.readouterr()
+        assert "not a regular file" in captured.err and "Solving" not in captured.out
+    assert fifo.is_fifo() and os.path.exists("/dev/full") and not os.path.isfile("/dev/full")
+
+
+def test_sigterm_leaves_the_earlier_output_and_no_temporary(tmp_path, capsys, monkeypatch):
+    import signal
+
+    import jaxcontinuum.cli.solve as solve_command
+
+    cases = _write_cases(tmp_path / "cases.json", GOOD_CASES)
+    out = tmp_path / "results.json"
+    out.write_text("earlier")
+
+    def terminated(*args, **kwargs):  # SIGTERM arrives while the batch is being solved
+        os.kill(os.getpid(), signal.SIGTERM)
+        raise AssertionError("SIGTERM did not interrupt the run")
+
+    monkeypatch.setattr(solve_command, "solve_batch", terminated)
+    previous = signal.getsignal(signal.SIGTERM)
+    assert main(["solve", ROBOT, "-i", str(cases), "-o", str(out)]) == 143
+    assert "terminated" in capsys.readouterr().err
+    assert out.read_text() == "earlier"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cases.json", "results.json"]
+    assert signal.getsignal(signal.SIGTERM) is previous  # main restores the handler
+
+
 def test_unknown_preset_lists_known_names(tmp_path, capsys):
     cases = _write_cases(tmp_path / "cases.json", GOOD_CASES)
     rc = main(["solve", "no_such_robot", "-i", str(cases), "-o", str(tmp_path / "r.json")])

@@ -114,6 +114,15 @@ def test_output_path_that_is_a_file(tmp_path, capsys):
     assert code == 2 and "does not exist" in err
 
 
+def test_an_output_that_is_a_fifo_is_refused_before_the_fit(tmp_path, capsys):
+    train = _synthetic_csv(tmp_path / "t.csv")
+    (tmp_path / "o").mkdir()
+    os.mkfifo(tmp_path / "o" / "report.json")
+    code, err = _run(["calibrate", "ftdcr_v4", "--train", str(train), "--out", str(tmp_path / "o")], capsys)
+    assert code == 2 and "report.json" in err and "not a regular file" in err
+    assert (tmp_path / "o" / "report.json").is_fifo()
+
+
 @pytest.mark.parametrize("flag,value", [("--time-limit", "-1"), ("--samples", "0"), ("--iterations", "x")])
 def test_bad_numbers(tmp_path, capsys, flag, value):
     train = _synthetic_csv(tmp_path / "t.csv")

@@ -72,6 +72,14 @@ def test_sweep_refuses_a_directory_of_another_sweep(tmp_path):
         jc.sweep(Springs(jnp.asarray(3.0)), FORCES[:8], out=out, chunk_size=8)
 
 
+def test_sweep_refuses_an_out_that_is_not_a_directory(tmp_path):
+    path = tmp_path / "file"
+    path.write_text("kept")
+    with pytest.raises(ValueError, match="out=.*file.*not a directory"):
+        jc.sweep(MODEL, FORCES[:8], out=path, chunk_size=8)
+    assert path.read_text() == "kept"
+
+
 def test_auto_chunk_size_is_bounded_by_memory():
     one = FORCES[0]
     assert jc.auto_chunk_size(MODEL, one) == 256  # small outputs: the CPU default
