@@ -12,23 +12,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 # average 8). An explicit setting in the environment is respected.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-# Compile the suite's programs with LLVM's cheap settings. Compilation, not solving,
-# is most of the suite's time (a rao2021 solve: 34 s to compile, 44 ms to run; with
-# these flags 18 s and 50 ms, measured together at load ~2); the numerics are the same
-# IEEE operations (the rao2021 tips agree bit for bit). Only this process's backend is
-# configured (the variable is restored once it is up): subprocesses, i.e. the console
-# script tests, benchmark smoke runs and notebooks, compile as a user's would.
+# Compile the suite's programs with LLVM's cheap settings (`_xla.py` says why). Only this
+# process's backend is configured here (the variable is restored once it is up);
+# subprocesses get them from `_xla.subprocess_env`.
+from _xla import with_flags  # noqa: E402
+
 _XLA_FLAGS = os.environ.get("XLA_FLAGS")
-os.environ["XLA_FLAGS"] = " ".join(
-    filter(
-        None,
-        [
-            _XLA_FLAGS,
-            "--xla_backend_optimization_level=0",
-            "--xla_llvm_disable_expensive_passes=true",
-        ],
-    )
-)
+os.environ["XLA_FLAGS"] = with_flags(_XLA_FLAGS)
 
 import jax  # noqa: E402
 

@@ -53,3 +53,16 @@ WORKERS_HELP = (
     "2-core CPU; the results do not depend on it; experimental: XLA deadlocked once with "
     "2 on the snake model)"
 )
+
+
+def add_robot(p: argparse.ArgumentParser, help: str = ROBOT_HELP) -> None:
+    """The positional ROBOT every command but `presets` takes."""
+    p.add_argument("robot", metavar="ROBOT", help=help)
+
+
+def add_batching(p: argparse.ArgumentParser, chunk_size: int, chunk_help: str) -> None:
+    """`--chunk-size C` (default `chunk_size`) and `--workers W`, of the batched commands."""
+    p.add_argument(
+        "--chunk-size", type=positive_int, default=chunk_size, metavar="C", help=f"{chunk_help} (default: %(default)s)"
+    )
+    p.add_argument("--workers", type=positive_int, default=None, metavar="W", help=WORKERS_HELP)

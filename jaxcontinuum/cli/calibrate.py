@@ -27,7 +27,7 @@ from .._calibrate import calibrate
 from .._data import load_motion_csv, pattern_family, select_samples
 from .._files import check_writable, WriteError
 from ._adapters import ADAPTERS
-from ._args import fill, positive_float, positive_int, UNITS
+from ._args import add_robot, fill, positive_float, positive_int, UNITS
 from ._errors import UsageError
 
 # The files a calibration writes into its output directory (module docstring).
@@ -349,7 +349,7 @@ Rows with NaN are skipped and reported; missing or extra columns and positions t
         + UNITS,
         formatter_class=fmt,
     )
-    p.add_argument("robot", metavar="ROBOT", help="a calibratable preset (see below)")
+    add_robot(p, help="a calibratable preset (see below)")
     p.add_argument("--train", required=True, metavar="TRAIN.csv", help="the recording to fit")
     p.add_argument("--val", default=None, metavar="VAL.csv", help="a recording to evaluate on (optional)")
     p.add_argument("--out", "-o", required=True, metavar="DIR", help="output directory (created if missing)")

@@ -3,7 +3,7 @@
 import numpy as np
 
 from .._batch import solve_batch
-from ._args import fill, ROBOT_HELP, UNITS
+from ._args import add_robot, fill, UNITS
 from ._errors import UsageError
 from ._io import actuation, AtomicFile, read_cases, robot as robot_of
 
@@ -58,7 +58,7 @@ def add_parser(sub, fmt) -> None:
         epilog=UNITS,
         formatter_class=fmt,
     )
-    p.add_argument("robot", metavar="ROBOT", help=ROBOT_HELP)
+    add_robot(p)
     p.add_argument("--input", "-i", required=True, metavar="CASES.json", help="the cases (at most 20)")
     p.add_argument("--output", "-o", required=True, metavar="PICTURE.png", help="the PNG to write")
     p.add_argument("--title", default=None, help="the picture's title")

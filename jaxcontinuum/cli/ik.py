@@ -9,7 +9,7 @@ import numpy as np
 
 from .._trajectory import optimise_trajectory
 from ._adapters import ADAPTERS, CaseActuation, TipOutput
-from ._args import fill, ROBOT_HELP, UNITS
+from ._args import add_robot, fill, UNITS
 from ._errors import PROG, UsageError
 from ._io import AtomicFile, json_array, json_float, robot as robot_of
 
@@ -180,7 +180,7 @@ OUT.json: {"robot", "actuation_key", "unit", "tol_m",
         p = sub.add_parser(
             name, help=short, description=fill(what + targets_help), epilog=targets_epilog, formatter_class=fmt
         )
-        p.add_argument("robot", metavar="ROBOT", help=ROBOT_HELP)
+        add_robot(p)
         p.add_argument(flag, "-t", required=True, metavar=metavar, help=file_help)
         p.add_argument("--output", "-o", required=True, metavar="OUT.json", help="where to write the actuations")
         p.add_argument(

@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from ._args import fill, ROBOT_HELP
+from ._args import add_robot, fill
 from ._errors import UsageError
 from ._io import AtomicFile, robot as robot_of
 
@@ -37,6 +37,6 @@ def add_parser(sub, fmt) -> None:
         ),
         formatter_class=fmt,
     )
-    p.add_argument("robot", metavar="ROBOT", help=ROBOT_HELP)
+    add_robot(p)
     p.add_argument("--output", "-o", required=True, metavar="FILE", help="the .toml or .json file to write")
     p.set_defaults(run=run)

@@ -15,7 +15,7 @@ from .._batch import compiled_chunk_size, host_arrays, solve_batch
 from .._jacobian import actuation_jacobian
 from .._scheduling import check_workers
 from ._adapters import ADAPTERS, CaseActuation
-from ._args import fill, positive_int, ROBOT_HELP, UNITS, WORKERS_HELP
+from ._args import add_batching, add_robot, fill, UNITS
 from ._errors import MAX_ERRORS, PROG, UsageError
 from ._io import actuation, AtomicFile, format_seconds, json_array, json_float, read_cases, robot as robot_of
 
@@ -157,23 +157,10 @@ def add_parser(sub, fmt) -> None:
         epilog=_epilog(),
         formatter_class=fmt,
     )
-    p.add_argument("robot", metavar="ROBOT", help=ROBOT_HELP)
+    add_robot(p)
     p.add_argument("--input", "-i", required=True, metavar="CASES.json", help="the load cases")
     p.add_argument("--output", "-o", required=True, metavar="RESULTS.json", help="where to write the results")
-    p.add_argument(
-        "--chunk-size",
-        type=positive_int,
-        default=256,
-        metavar="C",
-        help="cases per compiled batch (default: %(default)s)",
-    )
-    p.add_argument(
-        "--workers",
-        type=positive_int,
-        default=None,
-        metavar="W",
-        help=WORKERS_HELP,
-    )
+    add_batching(p, 256, "cases per compiled batch")
     p.add_argument(
         "--jacobian",
         action="store_true",

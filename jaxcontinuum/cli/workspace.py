@@ -11,7 +11,7 @@ from .._batch import compiled_chunk_size, iter_solve
 from .._scheduling import check_workers
 from .._sweep import Sharded
 from ._adapters import ADAPTERS
-from ._args import fill, positive_int, ROBOT_HELP, seed, UNITS, WORKERS_HELP
+from ._args import add_batching, add_robot, fill, positive_int, seed, UNITS
 from ._errors import UsageError
 from ._io import actuation, AtomicFile, format_seconds, Progress, robot as robot_of
 
@@ -125,7 +125,7 @@ def add_parser(sub, fmt) -> None:
         epilog=_epilog(),
         formatter_class=fmt,
     )
-    p.add_argument("robot", metavar="ROBOT", help=ROBOT_HELP)
+    add_robot(p)
     p.add_argument(
         "--samples",
         "-n",
@@ -142,20 +142,7 @@ def add_parser(sub, fmt) -> None:
         help="random seed; the same seed gives the same samples (default: %(default)s)",
     )
     p.add_argument("--out", "-o", required=True, metavar="DIR", help="output directory (created if missing)")
-    p.add_argument(
-        "--chunk-size",
-        type=positive_int,
-        default=128,
-        metavar="C",
-        help="solves per compiled batch, one progress line each (default: %(default)s)",
-    )
-    p.add_argument(
-        "--workers",
-        type=positive_int,
-        default=None,
-        metavar="W",
-        help=WORKERS_HELP,
-    )
+    add_batching(p, 128, "solves per compiled batch, one progress line each")
     p.add_argument(
         "--shapes",
         type=positive_int,

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _xla import subprocess_env
 
 from jaxcontinuum import io
 from jaxcontinuum.cli import main
@@ -179,7 +180,7 @@ def test_calibrate_end_to_end_console_script(tmp_path):
     train = _rows(TRAIN, tmp_path / "train.csv", 24)
     val = _rows(VAL, tmp_path / "val.csv", 6)
     out = tmp_path / "fit"
-    env = dict(os.environ, JAXCONTINUUM_CACHE_DIR="")
+    env = subprocess_env(JAXCONTINUUM_CACHE_DIR="")
     proc = subprocess.run(
         [
             exe,

@@ -6,6 +6,7 @@ import sys
 
 import numpy as np
 import pytest
+from _xla import subprocess_env
 from helpers import loads, rao
 
 import jaxcontinuum as jc
@@ -31,7 +32,11 @@ def test_float32_converges_and_agrees_with_float64():
     # The float32 process compiles while this one compiles and runs the float64 reference:
     # each compilation uses about one core, so the two overlap on CI's two cores.
     proc = subprocess.Popen(
-        [sys.executable, "-c", _SCRIPT, json.dumps(CASES)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        [sys.executable, "-c", _SCRIPT, json.dumps(CASES)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=subprocess_env(),
     )
     try:
         refs = [np.asarray(jc.solve(rao(), loads(t)).outputs.tip_position) for t in CASES]

@@ -12,6 +12,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _xla import subprocess_env
 from helpers import Springs, springs_root
 
 import jaxcontinuum as jc
@@ -110,7 +111,7 @@ _TWO_DEVICES = textwrap.dedent(
 def test_two_forced_host_devices_give_the_same_results(tmp_path):
     out = tmp_path / "values.npy"
     script = _TWO_DEVICES.format(tests=str(Path(__file__).parent), helpers=str(Path(__file__).parents[1]), out=str(out))
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
+    env = subprocess_env(XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]
     two, one = np.load(out)

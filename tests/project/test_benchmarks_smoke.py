@@ -9,9 +9,8 @@ compilation, which is mostly single-threaded, so on CI's two cores two runs take
 as long as one. Each test waits for its benchmark's process and checks its JSON; its
 reported duration is that wait (the run's own time is printed).
 
-The runs compile with the cheap LLVM settings that tests/conftest.py gives the test
-process (`XLA_FLAGS` below; same IEEE operations, about half the compile time), as they
-did when they ran inside it; bench_sweep ran in a subprocess before and now gets them too.
+The runs compile with the suite's cheap LLVM settings (tests/_xla.py: the same IEEE
+operations in about half the compile time).
 """
 
 import json
@@ -25,14 +24,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _xla import subprocess_env
 
 BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
 CALIBRATION_DATA = Path(__file__).resolve().parents[3] / "shared" / "data" / "opencr-ftdcr-v4"
 # JAXCONTINUUM_TEST_PARALLEL overrides it (1: one at a time, e.g. under pytest-xdist).
 PARALLEL = max(1, int(os.environ.get("JAXCONTINUUM_TEST_PARALLEL", "2")))
 TIMEOUT_S = 1500
-# As tests/conftest.py sets for the test process (see its comment).
-XLA_FLAGS = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
 # Longest first (slow-stage durations of the last verification), so the two workers
 # finish at about the same time.
 BENCHES = ["rod", "dong2025", "calibration", "gradient", "takobot", "integration", "sweep", "resolve", "snake", "arc"]
@@ -41,8 +39,7 @@ BENCHES = ["rod", "dong2025", "calibration", "gradient", "takobot", "integration
 def _run(name: str, workdir: Path):
     """Runs `bench_<name>.py --quick`; returns (CompletedProcess, JSON path, seconds)."""
     out = workdir / f"bench_{name}.json"
-    env = dict(os.environ, JAX_PLATFORMS="cpu", MPLBACKEND="Agg")
-    env["XLA_FLAGS"] = " ".join(filter(None, [os.environ.get("XLA_FLAGS"), XLA_FLAGS]))
+    env = subprocess_env(JAX_PLATFORMS="cpu", MPLBACKEND="Agg")
     t0 = time.perf_counter()
     proc = subprocess.run(
         [sys.executable, str(BENCHMARKS / f"bench_{name}.py"), "--quick", "--out", str(out)],

@@ -2,7 +2,7 @@
 
 The code cells are run as one script in a fresh Python process (no Jupyter needed in
 CI), with the notebook's directory as the working directory and a non-interactive
-matplotlib backend; the `assert`s in the cells check the claims each notebook
+matplotlib backend and the suite's XLA settings (tests/_xla.py); the `assert`s in the cells check the claims each notebook
 reproduces, so a notebook that raises fails the suite. A notebook that needs the
 measured data in ../shared/data prints a line "SKIPPED: <why>" and exits when it is
 absent; that is reported as a skip.
@@ -24,6 +24,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
+from _xla import subprocess_env
 
 NOTEBOOKS = sorted((Path(__file__).parents[2] / "notebooks").glob("*.ipynb"))
 # Notebook processes run at once. Two: CI's machine has two cores and the compilations
@@ -53,7 +54,7 @@ def _run(path: Path, workdir: Path):
     """Runs one notebook's code as a script; returns (CompletedProcess, seconds)."""
     script = workdir / f"{path.stem}.py"
     script.write_text(_script(path))
-    env = dict(os.environ, MPLBACKEND="Agg", JAX_PLATFORMS="cpu")
+    env = subprocess_env(MPLBACKEND="Agg", JAX_PLATFORMS="cpu")
     t0 = time.perf_counter()
     proc = subprocess.run(
         [sys.executable, str(script)],
