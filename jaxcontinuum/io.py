@@ -38,7 +38,7 @@ import jax
 import numpy as np
 import tomllib
 
-from ._files import AtomicFile, write_atomic
+from ._files import AtomicFile as _AtomicFile, write_atomic as _write_atomic
 
 FORMAT = "jaxcontinuum-robot"
 VERSION = 1
@@ -298,7 +298,7 @@ def save_robot(robot: eqx.Module, path, kind: str | None = None, format: str | N
     """
     path = Path(path)
     text = robot_text(robot, _format(path, format), kind)
-    write_atomic(path, text)
+    _write_atomic(path, text)
     return path
 
 
@@ -387,10 +387,10 @@ def save_frames(frames, path) -> Path:
         frames = np.asarray(frames, dtype=float)
         if frames.ndim != 3 or frames.shape[1:] != (4, 4):
             raise ValueError(f"frames must have shape (n, 4, 4), got {frames.shape}.")
-        with AtomicFile(path, "wb") as f:
+        with _AtomicFile(path, "wb") as f:
             np.save(f, frames)
     elif path.suffix == ".txt":
-        write_atomic(path, frames_to_text(frames))
+        _write_atomic(path, frames_to_text(frames))
     else:
         raise ValueError(f"{str(path)!r}: give a .npy or .txt file name.")
     return path
