@@ -36,3 +36,13 @@ def check_positive(owner: str, **fields) -> None:
 def check_nonnegative(owner: str, **fields) -> None:
     """`check_values` for fields that must be >= 0 and finite."""
     check_values(owner, ">= 0 and finite", lambda v: np.isfinite(v) & (v >= 0), **fields)
+
+
+def check_int(owner: str, name: str, value, minimum: int, maximum: int) -> None:
+    """`ValueError` unless `value` is an integer (not a bool) in `[minimum, maximum]`: a
+    static count that shapes the traced program, so a float, `True` or a huge value
+    would fail late or make tracing run for ever."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{owner}.{name} must be an integer in [{minimum}, {maximum}], got {value!r}.")
+    if not minimum <= value <= maximum:
+        raise ValueError(f"{owner}.{name} must be an integer in [{minimum}, {maximum}], got {value}.")

@@ -50,6 +50,30 @@ class RK4(eqx.Module):
     )
 
 
+def check_solver(where: str, solver) -> None:
+    """`ValueError` unless `solver` is an explicit Runge-Kutta method with a diffrax
+    `ButcherTableau`: the fixed steps below evaluate its lower triangle only, so an
+    implicit tableau's diagonal (e.g. `diffrax.Kvaerno5`) would silently be dropped."""
+    tableau = getattr(solver, "tableau", None)
+    name = type(solver).__name__
+    if not isinstance(tableau, dfx.ButcherTableau):
+        raise ValueError(
+            f"{where} = {name}: expected an explicit Runge-Kutta method with a diffrax "
+            "ButcherTableau `tableau` (e.g. RK4() or diffrax.Tsit5())."
+        )
+    diagonal = tableau.a_diagonal
+    if (
+        isinstance(solver, dfx.AbstractImplicitSolver)
+        or getattr(tableau, "implicit", False)
+        or (diagonal is not None and np.any(np.asarray(diagonal) != 0))
+    ):
+        raise ValueError(
+            f"{where} = {name} is an implicit method (its tableau has a nonzero diagonal); "
+            "the fixed-step integration takes explicit Runge-Kutta methods only (e.g. RK4() "
+            "or diffrax.Tsit5())."
+        )
+
+
 _WRAP_SMOOTHING = 1e-2  # rad
 
 

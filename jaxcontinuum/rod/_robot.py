@@ -11,14 +11,19 @@ import dataclasses
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
+from .._checks import check_int, check_nonnegative, check_values
 from .._model import AbstractEquilibriumModel
-from ._integrate import RK4, scales, shoot_rod
+from ._integrate import check_solver, RK4, scales, shoot_rod
 from ._loads import RodLoads, RodOutputs
 from ._segment import FlexibleSegment, RigidSegment
 
 _E3 = (0.0, 0.0, 1.0)
+# Newton steps per interface, at most: two reach rounding, and every one is unrolled in
+# the traced program (a huge count would make tracing run for ever).
+MAX_INTERFACE_ITERATIONS = 100
 
 
 class TendonRobot(AbstractEquilibriumModel):
@@ -35,7 +40,8 @@ class TendonRobot(AbstractEquilibriumModel):
       the tip (seed 001 eq. 24).
     - `disk_gravity`: `"discrete"` (disk weights as point loads, integrated piecewise) or
       `"averaged"` (smeared into the backbone's weight per length, seed 001 eq. 23).
-    - `interface_iterations`: Newton steps on the balance at each interface (static).
+    - `interface_iterations`: Newton steps on the balance at each interface (static; an
+      integer in [0, `MAX_INTERFACE_ITERATIONS`] = [0, 100], each one unrolled).
     - `interface_derivative`: how the interfaces are differentiated (static):
       `"implicit"` (default), by the implicit function theorem at each interface's
       balance (one evaluation of the balance differentiated per interface, the cheaper
@@ -48,7 +54,8 @@ class TendonRobot(AbstractEquilibriumModel):
       global equilibrium by `tau |t+ - t-|` per pass.
     - `solver`: any explicit Runge-Kutta method with a diffrax `tableau` (e.g.
       `diffrax.Tsit5()`) taking the fixed steps (static; default classical `RK4()`,
-      which needs fewer stages per step than Tsit5).
+      which needs fewer stages per step than Tsit5). Implicit methods (e.g.
+      `diffrax.Kvaerno5()`, a tableau with a nonzero diagonal) are refused.
     - `vector_field`: how the Rucker-Webster field is written (static): `"matrix"`
       (3 x 3 products, the fastest for one solve), `"components"` (explicit components,
       the fastest under `vmap`; see `rod_derivatives_components`), or `None` (default):
@@ -93,6 +100,7 @@ class TendonRobot(AbstractEquilibriumModel):
         if len(self.termination) != num:
             raise ValueError(f"TendonRobot.termination has {len(self.termination)} entries for {num} tendons.")
         for i, j in enumerate(self.termination):
+            check_int("TendonRobot", f"termination[{i}]", j, 0, len(segs) - 1)
             if not (0 <= j < len(segs)) or not isinstance(segs[j], FlexibleSegment):
                 raise ValueError(f"TendonRobot.termination[{i}] = {j} is not the index of a FlexibleSegment.")
         if self.vector_field not in (None, "matrix", "components"):
@@ -104,16 +112,22 @@ class TendonRobot(AbstractEquilibriumModel):
                 "TendonRobot.interface_derivative must be 'implicit' or 'iterations', got "
                 f"{self.interface_derivative!r}."
             )
-        if not isinstance(self.interface_iterations, int) or self.interface_iterations < 0:
-            raise ValueError(
-                f"TendonRobot.interface_iterations must be a non-negative int, got {self.interface_iterations!r}."
-            )
+        check_int("TendonRobot", "interface_iterations", self.interface_iterations, 0, MAX_INTERFACE_ITERATIONS)
+        if not isinstance(self.pass_through_loads, bool):
+            raise ValueError(f"TendonRobot.pass_through_loads must be True or False, got {self.pass_through_loads!r}.")
+        check_solver("TendonRobot.solver", self.solver)
         if self.disk_gravity not in ("discrete", "averaged"):
             raise ValueError(f"TendonRobot.disk_gravity must be 'discrete' or 'averaged', got {self.disk_gravity!r}.")
         if self.gravity.shape != (3,):
             raise ValueError(f"TendonRobot.gravity must have shape (3,), got {self.gravity.shape}.")
         if self.tip_center_of_mass.shape != (3,):
             raise ValueError("TendonRobot.tip_center_of_mass must have shape (3,).")
+        check_nonnegative("TendonRobot", tip_mass=self.tip_mass)
+        check_values(
+            "TendonRobot", "finite", np.isfinite, gravity=self.gravity, tip_center_of_mass=self.tip_center_of_mass
+        )
+        if self.max_tension is not None:
+            check_nonnegative("TendonRobot", max_tension=self.max_tension)
 
     def for_batches(self) -> "TendonRobot":
         """This robot with the vector field that is faster under `vmap` (the shared

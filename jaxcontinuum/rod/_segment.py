@@ -5,8 +5,14 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .._checks import check_nonnegative, check_positive, concrete
+from .._checks import check_int, check_nonnegative, check_positive, check_values, concrete
 from ._routing import AbstractRouting
+
+# Moduli below this are refused: no material is that soft (silicone rubbers are about
+# 1e4 Pa), and a modulus near the smallest floats makes the stiffnesses underflow to 0.
+MIN_MODULUS = 1.0  # Pa
+# Fixed integration steps of one segment, at most: the recorded backbone holds every step.
+MAX_STEPS = 1_000_000
 
 
 def _scalar(x):
@@ -19,8 +25,8 @@ class FlexibleSegment(eqx.Module):
     **Arguments:**
 
     - `length`: reference arc length [m].
-    - `youngs_modulus`: E [Pa].
-    - `shear_modulus`: G [Pa] (for an isotropic material E / (2 (1 + nu))).
+    - `youngs_modulus`: E [Pa], at least `MIN_MODULUS` (1 Pa).
+    - `shear_modulus`: G [Pa] (for an isotropic material E / (2 (1 + nu))), at least 1 Pa.
     - `outer_radius`, `inner_radius`: backbone cross-section radii [m]; `inner_radius = 0`
       for a solid rod. Stiffnesses: K_se = diag(GA, GA, EA), K_bt = diag(EI, EI, 2GI).
     - `routing`: offsets of *all* tendons of the robot in this segment's body frame
@@ -32,7 +38,8 @@ class FlexibleSegment(eqx.Module):
     - `num_disks`: number of disks (static). Also the number of pieces between which
       discrete disk weights are applied.
     - `steps_per_disk`: fixed integration steps per disk interval (static); the backbone
-      nodes of the outputs are these steps.
+      nodes of the outputs are these steps. Both are integers >= 1, with at most
+      `MAX_STEPS` (10^6) steps per segment.
     - `disk_radius`: outer radius of the disks [m], or None; tendon offsets must lie
       inside it.
     """
@@ -51,12 +58,13 @@ class FlexibleSegment(eqx.Module):
     disk_radius: Float[Array, ""] | None = eqx.field(default=None)
 
     def __check_init__(self):
-        check_positive(
+        check_positive("FlexibleSegment", length=self.length, outer_radius=self.outer_radius)
+        check_values(
             "FlexibleSegment",
-            length=self.length,
+            f"finite and at least {MIN_MODULUS:g} Pa",
+            lambda v: np.isfinite(v) & (v >= MIN_MODULUS),
             youngs_modulus=self.youngs_modulus,
             shear_modulus=self.shear_modulus,
-            outer_radius=self.outer_radius,
         )
         check_nonnegative(
             "FlexibleSegment",
@@ -77,12 +85,41 @@ class FlexibleSegment(eqx.Module):
                         f"FlexibleSegment routing offsets reach {reach.max():.6g} m, beyond "
                         f"disk_radius = {radius:.6g} m (tendons {np.nonzero(reach > radius)[0].tolist()})."
                     )
-        if self.num_disks < 1:
-            raise ValueError(f"FlexibleSegment.num_disks must be >= 1, got {self.num_disks}.")
-        if self.steps_per_disk < 1:
-            raise ValueError(f"FlexibleSegment.steps_per_disk must be >= 1, got {self.steps_per_disk}.")
+        if self.disk_radius is not None:
+            check_positive("FlexibleSegment", disk_radius=self.disk_radius)
+        check_values("FlexibleSegment", "finite", np.isfinite, precurvature=self.precurvature)
+        self._check_stiffness()
+        check_int("FlexibleSegment", "num_disks", self.num_disks, 1, MAX_STEPS)
+        check_int("FlexibleSegment", "steps_per_disk", self.steps_per_disk, 1, MAX_STEPS)
+        if self.num_disks * self.steps_per_disk > MAX_STEPS:
+            raise ValueError(
+                f"FlexibleSegment: num_disks * steps_per_disk = {self.num_disks * self.steps_per_disk} "
+                f"integration steps; at most {MAX_STEPS} per segment."
+            )
         if self.precurvature.shape != (3,):
             raise ValueError(f"FlexibleSegment.precurvature must have shape (3,), got {self.precurvature.shape}.")
+
+    def _check_stiffness(self):
+        """The stiffnesses and the solver's force scale EI / L^2 must be normal floats:
+        tiny radii (or a tiny length) make them underflow, and the unknowns divide by them."""
+        values = [concrete(x) for x in (self.length, self.youngs_modulus, self.shear_modulus)]
+        values += [concrete(self.outer_radius), concrete(self.inner_radius)]
+        if any(v is None for v in values):
+            return
+        length, e, g, outer, inner = values
+        dtype = np.result_type(*values)
+        with np.errstate(all="ignore"):
+            area = np.pi * (outer**2 - inner**2)
+            second = 0.25 * np.pi * (outer**4 - inner**4)
+            stiff = {"E A": e * area, "G A": g * area, "E I": e * second, "E I / length^2": e * second / length**2}
+        tiny = np.finfo(dtype).tiny if np.issubdtype(dtype, np.floating) else np.finfo(float).tiny
+        for name, v in stiff.items():
+            if not (np.isfinite(v) and v >= tiny):
+                raise ValueError(
+                    f"FlexibleSegment: {name} = {float(v):.6g} is not a normal positive number "
+                    f"(length {float(length):.6g} m, outer_radius {float(outer):.6g} m, "
+                    f"youngs_modulus {float(e):.6g} Pa): the segment is too thin or too soft."
+                )
 
     @property
     def area(self):
@@ -135,3 +172,4 @@ class RigidSegment(eqx.Module):
         self.center_of_mass = jnp.asarray(center_of_mass, dtype=float)
         if self.center_of_mass.shape != (3,):
             raise ValueError(f"RigidSegment.center_of_mass must have shape (3,), got {self.center_of_mass.shape}.")
+        check_values("RigidSegment", "finite", np.isfinite, center_of_mass=self.center_of_mass)

@@ -86,8 +86,42 @@ def test_implicit_interface_derivative_same_values_and_derivatives(both):
 
 @pytest.mark.parametrize(
     "field, value, match",
-    [("interface_derivative", "exact", "interface_derivative"), ("interface_iterations", -1, "interface_iterations")],
+    [
+        ("interface_derivative", "exact", "interface_derivative"),
+        ("interface_iterations", -1, "interface_iterations"),
+        # Every iteration is unrolled: a huge count made tracing run for ever.
+        ("interface_iterations", 10**12, r"interface_iterations must be an integer in \[0, 100\]"),
+        ("interface_iterations", True, "interface_iterations"),
+        # The fixed steps use the lower triangle only: an implicit tableau's diagonal
+        # would be dropped silently.
+        ("solver", dfx.Kvaerno5(), "Kvaerno5 is an implicit method"),
+        ("solver", dfx.Euler(), "explicit Runge-Kutta method"),
+        ("tip_mass", -1.0, "tip_mass must be >= 0"),
+        ("termination", (0.0,), r"termination\[0\] must be an integer"),
+    ],
 )
 def test_bad_interface_options(field, value, match):
     with pytest.raises(ValueError, match=match):
         dataclasses.replace(single_rod(), **{field: value})
+
+
+@pytest.mark.parametrize(
+    "field, value, match",
+    [
+        ("num_disks", 10.5, "num_disks must be an integer"),
+        ("num_disks", True, "num_disks must be an integer"),
+        ("steps_per_disk", 10**7, "steps_per_disk must be an integer in"),
+        ("youngs_modulus", 1e-300, "youngs_modulus must be finite and at least 1 Pa"),
+        ("shear_modulus", np.inf, "shear_modulus must be finite and at least 1 Pa"),
+        ("outer_radius", 1e-100, "E I = 0 is not a normal positive number"),
+    ],
+)
+def test_bad_segment_values(field, value, match):
+    """Non-physical or non-integer values are refused at construction (the Python API
+    and robot files alike), before anything is traced."""
+    with pytest.raises(ValueError, match=match):
+        dataclasses.replace(single_rod().segments[0], **{field: value})
+
+
+def test_explicit_diffrax_tableaus_are_accepted():
+    assert isinstance(dataclasses.replace(single_rod(), solver=dfx.Tsit5()).solver, dfx.Tsit5)
