@@ -22,7 +22,9 @@ A hand-written file may give any array as a plain number or list (`length = 0.2`
 field it omits takes the class's default. Files are read through the classes' own
 constructors, so a hand-edited file is validated like code (`FlexibleSegment(length=-1)`
 fails with the same message). Only classes of `jaxcontinuum` (and `diffrax` solvers) are
-loaded: a file cannot make the loader import anything else.
+loaded: a file cannot make the loader import anything else. Arrays are float64 or float32
+(int32, int64 and bool where a model holds indices or flags); a `kind` that names a
+preset needs a model of that preset's class (`jaxcontinuum.presets.MODEL_TYPES`).
 """
 
 import dataclasses
@@ -43,6 +45,9 @@ from ._files import AtomicFile, write_atomic
 FORMAT = "jaxcontinuum-robot"
 VERSION = 1
 _ALLOWED_MODULES = ("jaxcontinuum.", "diffrax.")
+# The dtypes of arrays in a robot file: the models compute in float64 (or float32 without
+# x64); float16 would lose the parameters' precision and complex numbers are not physical.
+ARRAY_DTYPES = ("float64", "float32", "int64", "int32", "bool")
 
 
 class RobotFileError(ValueError):
@@ -63,8 +68,10 @@ def _encode(value, where: str):
         return {"type": _class_path(cls), "fields": fields}
     if isinstance(value, (jax.Array, np.ndarray, np.generic)):
         arr = np.asarray(value)
-        if arr.dtype.kind not in "biuf":
-            raise ValueError(f"{where}: cannot write an array of dtype {arr.dtype}.")
+        if str(arr.dtype) not in ARRAY_DTYPES:
+            raise ValueError(
+                f"{where}: cannot write an array of dtype {arr.dtype} (robot files hold {', '.join(ARRAY_DTYPES)})."
+            )
         return {"array": arr.tolist(), "dtype": str(arr.dtype)}
     if isinstance(value, tuple):
         return {"tuple": [_encode(v, f"{where}[{i}]") for i, v in enumerate(value)]}
@@ -140,13 +147,15 @@ def _decode(value, where: str):
                 raise RobotFileError(f"{where}: {cls.__name__}: {e}.") from None
             try:
                 return cls(**kwargs)
-            except (ValueError, TypeError) as e:
+            except (ValueError, TypeError, OverflowError) as e:  # OverflowError: an int beyond float
                 raise RobotFileError(f"{where}: {e}") from None
         if "array" in keys and keys <= {"array", "dtype"}:
             dtype = value.get("dtype", "float64")
+            if dtype not in ARRAY_DTYPES:
+                raise RobotFileError(f"{where}.dtype = {dtype!r} is not one of {', '.join(ARRAY_DTYPES)}.")
             try:
                 return np.asarray(value["array"], dtype=np.dtype(dtype))
-            except (TypeError, ValueError) as e:
+            except (TypeError, ValueError, OverflowError) as e:
                 raise RobotFileError(f"{where}: not an array of {dtype}: {e}.") from None
         if keys == {"tuple"}:
             items = value["tuple"]
@@ -162,6 +171,11 @@ def _decode(value, where: str):
     if isinstance(value, list):
         # A plain list: a tuple of whatever it holds (array fields convert it themselves).
         return tuple(_decode(v, f"{where}[{i}]") for i, v in enumerate(value))
+    if isinstance(value, int) and not isinstance(value, bool):
+        try:
+            float(value)
+        except OverflowError:
+            raise RobotFileError(f"{where} is an integer of {len(str(abs(value)))} digits, beyond float64.") from None
     return value
 
 
@@ -315,20 +329,31 @@ def robot_text(robot: eqx.Module, format: str, kind: str | None = None) -> str:
     raise ValueError(f"format must be 'toml' or 'json', got {format!r}.")
 
 
+def read_document(path, format: str, error: type[Exception] = ValueError):
+    """The parsed content of a UTF-8 TOML or JSON file; every way it can fail to parse (an
+    unreadable file, bytes that are not UTF-8, bad syntax, integers of more than 4300
+    digits, nesting deeper than the parser recurses) raises `error` naming the file."""
+    path = Path(path)
+    name = "TOML" if format == "toml" else "JSON"
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except OSError as e:
+        raise error(f"cannot read {str(path)!r}: {e.strerror}.") from None
+    except UnicodeDecodeError as e:
+        raise error(f"{str(path)!r} is not UTF-8 text (byte {e.start}: {e.object[e.start : e.start + 1]!r}).") from None
+    try:
+        return tomllib.loads(text) if format == "toml" else json.loads(text)
+    except RecursionError:
+        raise error(f"{str(path)!r} is not valid {name}: nested too deeply.") from None
+    except ValueError as e:  # TOMLDecodeError, JSONDecodeError, over-long integers
+        raise error(f"{str(path)!r} is not valid {name}: {e}.") from None
+
+
 def read_robot_document(path, format: str | None = None) -> dict:
     """Parse a robot file into its dictionary (no model built); errors name the line."""
     path = Path(path)
     fmt = _format(path, format)
-    try:
-        text = path.read_text()
-    except OSError as e:
-        raise RobotFileError(f"cannot read {str(path)!r}: {e.strerror}.") from None
-    try:
-        doc = tomllib.loads(text) if fmt == "toml" else json.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise RobotFileError(f"{str(path)!r} is not valid TOML: {e}.") from None
-    except json.JSONDecodeError as e:
-        raise RobotFileError(f"{str(path)!r} is not valid JSON: {e}.") from None
+    doc = read_document(path, fmt, RobotFileError)
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise RobotFileError(f'{str(path)!r} is not a robot file: it needs format = "{FORMAT}".')
     if doc.get("version") != VERSION:
@@ -355,7 +380,20 @@ def load_robot(path, format: str | None = None):
         robot = _decode(model, "model")
     except RobotFileError as e:
         raise RobotFileError(f"{str(path)!r}: {e}") from None
-    return robot, doc["kind"]
+    except RecursionError:  # lists nested deeper than the decoder recurses
+        raise RobotFileError(f"{str(path)!r}: 'model' is nested too deeply.") from None
+    kind = doc["kind"]
+    if not isinstance(kind, str):
+        raise RobotFileError(f"{str(path)!r}: kind = {kind!r} must be a string (a preset's name).")
+    from . import presets
+
+    expected = presets.MODEL_TYPES.get(kind)
+    if expected is not None and not isinstance(robot, expected):
+        raise RobotFileError(
+            f"{str(path)!r}: kind = {kind!r} needs a {_class_path(expected)} model; "
+            f"model.type is {_class_path(type(robot))}."
+        )
+    return robot, kind
 
 
 # ---- exports of shapes ---------------------------------------------------------------

@@ -7,7 +7,10 @@ calibration) is `jaxcontinuum.cli._adapters`', not this package's.
 
 from collections.abc import Callable
 
-from ..rod import DisplacementControlledRobot, TendonRobot
+from ..arc import MinirII
+from ..lumped import TakoBot
+from ..rod import DisplacementControlledRobot, ShaftDrivenRobot, TendonRobot
+from ..vertebra import VertebraRobot
 from ._dong2025 import dong2025 as dong2025
 from ._ftdcr_v4 import ftdcr_v4 as ftdcr_v4, ftdcr_v4_calibration as ftdcr_v4_calibration
 from ._minir2 import minir2 as minir2
@@ -26,11 +29,16 @@ PRESETS: dict[str, Callable] = {
     "ftdcr_v4": ftdcr_v4,
 }
 
-# The kind a robot file gets by default (`io.save_robot`): the first name whose model
-# class the robot is an instance of.
+# The model class of each preset. A robot file's `kind` must name a preset of its model's
+# class (`io.load_robot`); the kind it gets by default (`io.save_robot`) is the first name
+# whose model class the robot is an instance of.
 MODEL_TYPES: dict[str, type] = {
     "rao2021": TendonRobot,
     "rao2021_small": TendonRobot,
+    "takobot": TakoBot,
+    "minir2": MinirII,
+    "dong2025": ShaftDrivenRobot,
+    "snake": VertebraRobot,
     "ftdcr_v4": DisplacementControlledRobot,
 }
 

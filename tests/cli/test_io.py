@@ -156,3 +156,86 @@ def test_backbone_csv(tmp_path):
     lines = (tmp_path / "b.csv").read_text().splitlines()
     assert lines[0] == "s_m,x_m,y_m,z_m" and len(lines) == 6
     np.testing.assert_array_equal(np.loadtxt(tmp_path / "b.csv", delimiter=",", skiprows=1)[:, 3], s)
+
+
+# ---- bad robot files (issue 31): refused with the file, the key path and the value -----
+
+_TIP_MASS = 'tip_mass = { array = 0.0, dtype = "float64" }'
+_NUM_DISKS = "num_disks = 10"
+_YOUNG = 'youngs_modulus = { array = 54000000000.0, dtype = "float64" }'
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        ('kind = "rao2021"', 'kind = "takobot"', "kind = 'takobot' needs a jaxcontinuum.lumped.TakoBot model"),
+        ('kind = "rao2021"', "kind = 3", "kind = 3 must be a string"),
+        (_TIP_MASS, 'tip_mass = { array = 0.0, dtype = "complex128" }', "tip_mass.dtype = 'complex128' is not one of"),
+        (_TIP_MASS, 'tip_mass = { array = 0.0, dtype = "float16" }', "tip_mass.dtype = 'float16' is not one of"),
+        (_TIP_MASS, "tip_mass = -1.0", "TendonRobot.tip_mass must be >= 0 and finite, got -1.0"),
+        (_TIP_MASS, "tip_mass = nan", "TendonRobot.tip_mass must be >= 0 and finite, got nan"),
+        (_TIP_MASS, "tip_mass = " + "9" * 400, "model.fields.tip_mass is an integer of 400 digits"),
+        (_TIP_MASS, "tip_mass = { array = " + "9" * 400 + " }", "model.fields.tip_mass: not an array of float64"),
+        (
+            _NUM_DISKS,
+            "num_disks = 10.5",
+            "segments[0]: FlexibleSegment.num_disks must be an integer in [1, 1000000], got 10.5",
+        ),
+        (_NUM_DISKS, "num_disks = true", "FlexibleSegment.num_disks must be an integer in [1, 1000000], got True"),
+        (_NUM_DISKS, "num_disks = 1000000000000", "num_disks must be an integer in [1, 1000000]"),
+        (
+            _YOUNG,
+            "youngs_modulus = 1e-300",
+            "FlexibleSegment.youngs_modulus must be finite and at least 1 Pa, got 1e-300",
+        ),
+        (_YOUNG, "youngs_modulus = -5.0", "FlexibleSegment.youngs_modulus must be finite and at least 1 Pa"),
+        (
+            'outer_radius = { array = 0.0007, dtype = "float64" }',
+            "outer_radius = 1e-100",
+            "FlexibleSegment: E I = 0 is not a normal positive number",
+        ),
+        (
+            "interface_iterations = 2",
+            "interface_iterations = 1000000000000",
+            "TendonRobot.interface_iterations must be an integer in [0, 100], got 1000000000000",
+        ),
+        ('type = "jaxcontinuum.rod.RK4"', 'type = "diffrax.Kvaerno5"', "TendonRobot.solver = Kvaerno5 is an implicit"),
+        ('type = "jaxcontinuum.rod.RK4"', 'type = "diffrax.Euler"', "expected an explicit Runge-Kutta method"),
+    ],
+)
+def test_bad_values_in_a_robot_file(tmp_path, old, new, message):
+    """Each edit of a valid file is refused when loading, naming the file and the key;
+    before, these failed later with a traceback, hung while tracing, or (an implicit
+    tableau) ran with the wrong integrator."""
+    path = io.save_robot(jc.presets.rao2021(), tmp_path / "robot.toml")
+    text = path.read_text()
+    assert old in text
+    path.write_text(text.replace(old, new, 1))
+    with pytest.raises(io.RobotFileError) as e:
+        io.load_robot(path)
+    assert "'" + str(path) + "'" in str(e.value) and message in str(e.value)
+
+
+def test_robot_files_that_do_not_parse(tmp_path):
+    """Bytes that are not UTF-8 and nesting deeper than the parser (or the decoder)
+    recurses are a `RobotFileError`, not a `UnicodeDecodeError` or `RecursionError`."""
+    path = tmp_path / "robot.toml"
+    path.write_bytes(b"\xff\xfe\x00format")
+    with pytest.raises(io.RobotFileError, match="is not UTF-8 text"):
+        io.load_robot(path)
+    path.write_text('format = "jaxcontinuum-robot"\nversion = 1\nkind = "x"\nmodel = ' + "[" * 100000 + "]" * 100000)
+    with pytest.raises(io.RobotFileError, match="nested too deeply"):
+        io.load_robot(path)
+    # Shallow enough for the JSON parser, too deep for the decoder's recursion.
+    deep = {"format": io.FORMAT, "version": 1, "kind": "x", "model": {"type": "jaxcontinuum.TendonRobot"}}
+    path = tmp_path / "robot.json"
+    text = json.dumps(deep)[:-2] + ', "fields": {"gravity": ' + "[" * 900 + "]" * 900 + "}}}"
+    path.write_text(text)
+    with pytest.raises(io.RobotFileError, match="nested too deeply"):
+        io.load_robot(path)
+
+
+def test_arrays_of_other_dtypes_are_not_written(tmp_path):
+    robot = eqx.tree_at(lambda r: r.gravity, jc.presets.rao2021(), np.zeros(3, np.float16))
+    with pytest.raises(ValueError, match="dtype float16"):
+        io.save_robot(robot, tmp_path / "r.toml")
