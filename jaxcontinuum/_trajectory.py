@@ -261,7 +261,8 @@ def optimise_trajectory(
     - `upper`, `lower`: bounds, scalars or `(k,)` (eq. 54: 0 and 2.5 N for the snake).
     - `pairs`: antagonistic pairs of actuator indices (eqs. 49-50); never both nonzero.
     - `weights`: `(m,)` error weights (eq. 46's `alpha_f, 1 - alpha_f`), default ones.
-    - `tol`: error below which a point is reached (output units; 1e-6 m by default).
+    - `tol`: error below which a point is reached (output units; 1e-6 m by default),
+      positive and finite.
     - `initial`: `(k,)` actuation to start the first point from; default a small pull.
     - `starts`: `(r, k)` restart actuations; default `num_starts` reproducible random ones
       in the bounds (`seed`), respecting the pairs.
@@ -279,6 +280,9 @@ def optimise_trajectory(
         raise ValueError(f"optimise_trajectory: targets must be (n, m) with n >= 1, got {targets.shape}.")
     if not bool(jnp.all(jnp.isfinite(targets))):
         raise ValueError("optimise_trajectory: targets contain NaN or inf.")
+    # Checked before compiling: a NaN tolerance would only show once every point ran.
+    if np.ndim(tol) != 0 or not (np.isfinite(tol) and tol > 0):
+        raise ValueError(f"optimise_trajectory: tol must be a positive finite number, got {tol!r}.")
     problem = _problem(num_actuators, lower, upper, pairs)
     lo, hi = (np.asarray(b) for b in problem.bounds())
     m = targets.shape[1]

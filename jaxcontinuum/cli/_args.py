@@ -6,13 +6,16 @@ import textwrap
 import numpy as np
 
 
-def int_at_least(minimum: int, what: str):
+def int_at_least(minimum: int, what: str, maximum: int | None = None):
+    """An argument type: an integer >= `minimum` (and <= `maximum`), else `what` is expected."""
+
     def parse(text: str) -> int:
         try:
             value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
-        if value < minimum:
+        except ValueError:  # also a number of more than 4300 digits
+            shown = text if len(text) <= 40 else text[:37] + "..."
+            raise argparse.ArgumentTypeError(f"expected {what}, got {shown!r}") from None
+        if value < minimum or (maximum is not None and value > maximum):
             raise argparse.ArgumentTypeError(f"expected {what}, got {value}")
         return value
 
@@ -20,16 +23,18 @@ def int_at_least(minimum: int, what: str):
 
 
 positive_int = int_at_least(1, "a positive integer")
-seed = int_at_least(0, "an integer >= 0")
+# Stored in workspace.npz as an int64, which np.load reads without pickle.
+MAX_SEED = 2**63 - 1
+seed = int_at_least(0, "an integer in [0, 2**63 - 1]", MAX_SEED)
 
 
 def positive_float(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected a positive finite number, got {text!r}") from None
     if not (value > 0 and np.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected a positive finite number, got {text!r}")
     return value
 
 

@@ -8,7 +8,7 @@ import numpy as np
 
 from .._files import AtomicFile as AtomicFile
 from .._scheduling import format_seconds as format_seconds, Progress as Progress
-from ..io import load_robot
+from ..io import load_robot, read_document
 from ._adapters import ADAPTERS
 from ._errors import MAX_ERRORS, UsageError
 
@@ -32,6 +32,39 @@ def robot(name: str):
     raise UsageError(
         f"Unknown preset {name!r}; known presets: {', '.join(sorted(ADAPTERS))} (or give a robot file, .toml or .json)."
     )
+
+
+def read_json(path):
+    """The parsed content of a UTF-8 JSON file; any failure to read or parse it (not
+    UTF-8, bad syntax, nesting too deep, a 5000-digit integer) is a usage error."""
+    try:
+        return read_document(path, "json")
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+
+
+def is_number(x) -> bool:
+    """A JSON number that a float64 holds: not a bool, not an integer beyond 1.8e308."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return False
+    try:
+        float(x)
+    except OverflowError:
+        return False
+    return True
+
+
+def not_a_number(x) -> str:
+    """Why a JSON value `x` that `is_number` refuses is not a number, for a message."""
+    if isinstance(x, int) and not isinstance(x, bool):
+        return f"is an integer of {len(str(abs(x)))} digits, beyond float64 (1.8e308)"
+    return f"= {short_json(x)} is not a number"
+
+
+def short_json(value) -> str:
+    """`value` as JSON, cut to 40 characters for a message."""
+    text = json.dumps(value)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def json_array(x) -> list:
@@ -61,9 +94,9 @@ def vector(case, key, length, index, errors, what):
     if len(value) != length:
         errors.append(f"{where} has {len(value)} entries; expected {length} {what}.")
         return None
-    bad = [j for j, x in enumerate(value) if isinstance(x, bool) or not isinstance(x, (int, float))]
+    bad = [j for j, x in enumerate(value) if not is_number(x)]
     if bad:
-        errors.append(f"{where}[{bad[0]}] = {json.dumps(value[bad[0]])} is not a number.")
+        errors.append(f"{where}[{bad[0]}] {not_a_number(value[bad[0]])}.")
         return None
     out = np.asarray(value, dtype=np.float64)
     bad = np.flatnonzero(~np.isfinite(out))
@@ -76,14 +109,7 @@ def vector(case, key, length, index, errors, what):
 def read_cases(path, robot, preset, label):
     """The cases of a CASES.json file as `(count, {key: (count, size) float64 array})`,
     checked against the preset's case keys; every problem is listed at once."""
-    try:
-        text = Path(path).read_text()
-    except OSError as e:
-        raise UsageError(f"cannot read {str(path)!r}: {e.strerror}.") from None
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise UsageError(f"{str(path)!r} is not valid JSON: {e}.") from None
+    doc = read_json(path)
     if not isinstance(doc, dict) or "cases" not in doc:
         raise UsageError(f'{str(path)!r} must hold a JSON object {{"cases": [...]}}.')
     cases = doc["cases"]
@@ -114,7 +140,11 @@ def read_cases(path, robot, preset, label):
                 continue
             if key.scalar:
                 value = case[name]
-                if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+                if not is_number(value):
+                    errors.append(f"cases[{i}].{name} {not_a_number(value)}; it must be a finite number {what}.")
+                    columns[name].append(None)
+                    continue
+                if not np.isfinite(value):
                     errors.append(f"cases[{i}].{name} = {json.dumps(value)} must be a finite number {what}.")
                     columns[name].append(None)
                     continue

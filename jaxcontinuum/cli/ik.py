@@ -9,32 +9,38 @@ import numpy as np
 
 from .._trajectory import optimise_trajectory
 from ._adapters import ADAPTERS, CaseActuation, TipOutput
-from ._args import add_robot, fill, UNITS
+from ._args import add_robot, fill, positive_float, UNITS
 from ._errors import PROG, UsageError
-from ._io import AtomicFile, json_array, json_float, robot as robot_of
+from ._io import AtomicFile, is_number, json_array, json_float, not_a_number, read_json, robot as robot_of, short_json
 
 
 def _read_targets_json(path):
-    try:
-        doc = json.loads(Path(path).read_text())
-    except OSError as e:
-        raise UsageError(f"cannot read {str(path)!r}: {e.strerror}.") from None
-    except json.JSONDecodeError as e:
-        raise UsageError(f"{str(path)!r} is not valid JSON: {e}.") from None
+    doc = read_json(path)
     if not isinstance(doc, dict) or not isinstance(doc.get("targets"), list):
         raise UsageError(f'{str(path)!r} must hold {{"targets": [[x, y, z], ...]}} [m].')
-    try:
-        targets = np.asarray(doc["targets"], dtype=np.float64)
-    except (TypeError, ValueError):
-        raise UsageError(f"{str(path)!r}: targets must be a list of [x, y, z] (or [x, y]) numbers [m].") from None
-    return targets
+    targets = doc["targets"]
+    # Each entry checked here: NumPy would turn "0.1" into 0.1 and true into 1.0.
+    for i, target in enumerate(targets):
+        if not isinstance(target, list):
+            raise UsageError(
+                f"{str(path)!r}: targets[{i}] = {short_json(target)} must be a list [x, y, z] (or [x, y]) of numbers [m]."
+            )
+        for j, x in enumerate(target):
+            if not is_number(x):
+                raise UsageError(f"{str(path)!r}: targets[{i}][{j}] {not_a_number(x)} [m].")
+    lengths = {len(t) for t in targets}
+    if len(lengths) > 1:
+        raise UsageError(f"{str(path)!r}: targets have {sorted(lengths)} components; give all [x, y, z] or all [x, y].")
+    return np.asarray(targets, dtype=np.float64)
 
 
 def _read_targets_csv(path):
     try:
-        lines = Path(path).read_text().splitlines()
+        lines = Path(path).read_bytes().decode("utf-8").splitlines()
     except OSError as e:
         raise UsageError(f"cannot read {str(path)!r}: {e.strerror}.") from None
+    except UnicodeDecodeError as e:
+        raise UsageError(f"{str(path)!r} is not UTF-8 text (byte {e.start}).") from None
     if not lines:
         raise UsageError(f"{str(path)!r} is empty.")
     header = [h.strip() for h in lines[0].split(",")]
@@ -185,9 +191,9 @@ OUT.json: {"robot", "actuation_key", "unit", "tol_m",
         p.add_argument("--output", "-o", required=True, metavar="OUT.json", help="where to write the actuations")
         p.add_argument(
             "--tol",
-            type=float,
+            type=positive_float,
             default=1e-6,
             metavar="M",
-            help="tip error counted as reached [m] (default: %(default)s)",
+            help="tip error counted as reached [m], positive and finite (default: %(default)s)",
         )
         p.set_defaults(run=run)

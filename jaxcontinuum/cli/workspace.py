@@ -11,9 +11,28 @@ from .._batch import compiled_chunk_size, iter_solve
 from .._scheduling import check_workers
 from .._sweep import Sharded
 from ._adapters import ADAPTERS
-from ._args import add_batching, add_robot, fill, positive_int, seed, UNITS
+from ._args import add_batching, add_robot, fill, int_at_least, positive_int, seed, UNITS
 from ._errors import UsageError
 from ._io import actuation, AtomicFile, format_seconds, Progress, robot as robot_of
+
+# Samples per run, at most: every sample's actuation and tip are held in memory and
+# written to workspace.npz, about 100 bytes per sample of a 6-tendon robot (1 GB here).
+MAX_SAMPLES = 10_000_000
+
+
+def npz_arrays(tips, actuations, key, converged, residual, iterations, label, seed) -> dict:
+    """The arrays of workspace.npz, each of a plain dtype (no object arrays), so that
+    `np.load` reads them without `allow_pickle`."""
+    return {
+        "tip_positions": np.asarray(tips, dtype=np.float64),
+        "actuations": np.asarray(actuations, dtype=np.float64),
+        "actuation_key": np.array(str(key)),
+        "converged": np.asarray(converged, dtype=bool),
+        "residual": np.asarray(residual, dtype=np.float64),
+        "iterations": np.asarray(iterations, dtype=np.int64),
+        "robot": np.array(str(label)),
+        "seed": np.array(seed, dtype=np.int64),  # 0 <= seed < 2**63 (`_args.seed`)
+    }
 
 
 def run(args) -> int:
@@ -68,14 +87,7 @@ def run(args) -> int:
 
         np.savez(
             npz,
-            tip_positions=tips,
-            actuations=np.asarray(cases[main_key]),
-            actuation_key=np.array(main_key),
-            converged=converged,
-            residual=residual,
-            iterations=iterations,
-            robot=np.array(label),
-            seed=np.array(args.seed),
+            **npz_arrays(tips, cases[main_key], main_key, converged, residual, iterations, label, args.seed),
         )
         drawn = [shapes[i] for i in sorted(shapes) if converged[i]][: args.shapes]
         count = int(converged.sum())
@@ -129,17 +141,19 @@ def add_parser(sub, fmt) -> None:
     p.add_argument(
         "--samples",
         "-n",
-        type=positive_int,
+        type=int_at_least(1, f"an integer in [1, {MAX_SAMPLES}]", MAX_SAMPLES),
         default=1000,
         metavar="N",
-        help="number of sampled actuations (default: %(default)s)",
+        help=f"number of sampled actuations, at most {MAX_SAMPLES:,} (all held in memory and "
+        "written to workspace.npz, about 100 bytes each) (default: %(default)s)",
     )
     p.add_argument(
         "--seed",
         type=seed,
         default=0,
         metavar="S",
-        help="random seed; the same seed gives the same samples (default: %(default)s)",
+        help="random seed in [0, 2**63 - 1] (stored as int64); the same seed gives the same "
+        "samples (default: %(default)s)",
     )
     p.add_argument("--out", "-o", required=True, metavar="DIR", help="output directory (created if missing)")
     add_batching(p, 128, "solves per compiled batch, one progress line each")

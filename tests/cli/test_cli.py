@@ -221,6 +221,50 @@ def test_unknown_preset_lists_known_names(tmp_path, capsys):
         assert name in err
 
 
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        (
+            b'{"cases": [{"tensions": [' + b"9" * 400 + b", 0, 0, 0, 0, 0]}]}",
+            "cases[0].tensions[0] is an integer of 400 digits",
+        ),
+        (b'{"cases": [{"tensions": [' + b"9" * 5000 + b", 0, 0, 0, 0, 0]}]}", "is not valid JSON: Exceeds the limit"),
+        (b"\xff\xfe\x00{\x00", "is not UTF-8 text (byte 0"),
+        (b"[" * 100000 + b"]" * 100000, "is not valid JSON: nested too deeply"),
+    ],
+    ids=["400-digit integer", "5000-digit integer", "not UTF-8", "nested 100000 deep"],
+)
+def test_solve_refuses_case_files_that_do_not_parse(tmp_path, capsys, content, message):
+    """Exit 2 with a message naming the file (before: a traceback and exit 1)."""
+    cases = tmp_path / "cases.json"
+    cases.write_bytes(content)
+    out = tmp_path / "results.json"
+    assert main(["solve", ROBOT, "-i", str(cases), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cases.json"]
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        ('kind = "rao2021"', 'kind = "takobot"', "kind = 'takobot' needs a jaxcontinuum.lumped.TakoBot model"),
+        ("num_disks = 10", "num_disks = 10.5", "FlexibleSegment.num_disks must be an integer"),
+        ("interface_iterations = 2", "interface_iterations = 1000000000000", "interface_iterations must be an integer"),
+        ('type = "jaxcontinuum.rod.RK4"', 'type = "diffrax.Kvaerno5"', "Kvaerno5 is an implicit method"),
+    ],
+)
+def test_bad_robot_file_values_are_usage_errors(tmp_path, capsys, old, new, message):
+    path = jc.io.save_robot(jc.presets.rao2021(), tmp_path / "robot.toml")
+    path.write_text(path.read_text().replace(old, new, 1))
+    cases = _write_cases(tmp_path / "cases.json", GOOD_CASES)
+    out = tmp_path / "results.json"
+    assert main(["solve", str(path), "-i", str(cases), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "robot.toml" in err and message in err
+    assert not out.exists()
+
+
 # ---- workspace -----------------------------------------------------------------------
 
 
@@ -237,6 +281,7 @@ def test_workspace(tmp_path, robot, capsys):
         assert data["actuations"].shape == (8, robot.num_tendons)
         assert data["converged"].shape == (8,) and data["converged"].dtype == bool
         np.testing.assert_array_equal(data["actuations"], jc.sample_tensions(robot, 8, 3))
+        assert data["seed"] == 3 and data["seed"].dtype == np.int64  # read without allow_pickle
         assert data["converged"].all()
         tips = data["tip_positions"]
     # Inextensible-ish robot of 0.4 m: every tip within its length of the base.
@@ -244,6 +289,38 @@ def test_workspace(tmp_path, robot, capsys):
     png = (out / "workspace.png").read_bytes()
     assert len(png) > 1000 and png.startswith(b"\x89PNG\r\n\x1a\n")
     assert sorted(p.name for p in out.iterdir()) == ["workspace.npz", "workspace.png"]
+
+
+@pytest.mark.parametrize(
+    "option, value, message",
+    [
+        ("--samples", "1000000000000", "--samples/-n: expected an integer in [1, 10000000], got 1000000000000"),
+        ("--samples", "0", "--samples/-n: expected an integer in [1, 10000000], got 0"),
+        ("--seed", str(2**64), f"--seed: expected an integer in [0, 2**63 - 1], got {2**64}"),
+        ("--seed", str(2**63), "--seed: expected an integer in [0, 2**63 - 1]"),
+        ("--seed", "-1", "--seed: expected an integer in [0, 2**63 - 1], got -1"),
+    ],
+)
+def test_workspace_bounds_samples_and_seed(tmp_path, capsys, option, value, message):
+    """Refused while parsing the arguments: a trillion samples ran out of memory, and a
+    seed beyond int64 was stored as a pickled object."""
+    assert main(["workspace", ROBOT, option, value, "--out", str(tmp_path / "ws")]) == 2
+    assert message in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
+
+
+def test_workspace_npz_reads_without_pickle(tmp_path):
+    from jaxcontinuum.cli.workspace import npz_arrays
+
+    seed = 2**63 - 1  # the largest seed the command takes
+    arrays = npz_arrays(np.zeros((2, 3)), np.ones((2, 6)), "tensions", [True, False], [0.0, 1.0], [3, 4], ROBOT, seed)
+    np.savez(tmp_path / "workspace.npz", **arrays)
+    with np.load(tmp_path / "workspace.npz") as data:  # allow_pickle=False
+        assert int(data["seed"]) == seed and data["seed"].dtype == np.int64
+        assert str(data["robot"]) == ROBOT and str(data["actuation_key"]) == "tensions"
+        assert all(data[k].dtype != object for k in data.files)
+    with pytest.raises(OverflowError):
+        npz_arrays(np.zeros((2, 3)), np.ones((2, 6)), "tensions", [True, False], [0.0, 1.0], [3, 4], ROBOT, 2**64)
 
 
 def test_sample_tensions(robot):

@@ -59,3 +59,60 @@ def test_ik_bad_input(tmp_path, capsys):
     assert main(["optimise-trajectory", "snake", "-t", str(csv), "-o", str(tmp_path / "o.json")]) == 2
     assert "header must be x_m,y_m" in capsys.readouterr().err
     assert not (tmp_path / "o.json").exists()
+
+
+@pytest.mark.parametrize("command", ["ik", "optimise-trajectory"])
+@pytest.mark.parametrize("tol", ["nan", "-1", "0", "inf"])
+def test_tol_must_be_positive_and_finite(tmp_path, capsys, command, tol):
+    """Refused while parsing the arguments (before: a NaN tolerance showed only after
+    the optimisation had run)."""
+    out = tmp_path / "o.json"
+    assert main([command, "snake", "-t", str(tmp_path / "t"), "-o", str(out), "--tol", tol]) == 2
+    assert f"--tol: expected a positive finite number, got '{tol}'" in capsys.readouterr().err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("tol", [float("nan"), -1.0, 0.0, float("inf")])
+def test_library_tol_is_checked_before_compiling(tol):
+    from jaxcontinuum._trajectory import optimise_trajectory
+
+    with pytest.raises(ValueError, match="tol must be a positive finite number"):
+        optimise_trajectory(None, np.zeros((1, 2)), None, None, num_actuators=4, upper=1.0, tol=tol)
+
+
+@pytest.mark.parametrize(
+    "targets, message",
+    [
+        ([[0.0, 0.0, 0.1], ["0.1", "0", "0"]], 'targets[1][0] = "0.1" is not a number'),
+        ([[0.0, True, 0.1]], "targets[0][1] = true is not a number"),
+        (["abc"], 'targets[0] = "abc" must be a list [x, y, z] (or [x, y]) of numbers'),
+        ([[0.0, 0.0, 0.1], [0.0, 0.1]], "targets have [2, 3] components"),
+    ],
+)
+def test_ik_refuses_targets_that_are_not_numbers(tmp_path, capsys, targets, message):
+    """NumPy would have read "0.1" as 0.1 and true as 1.0; each entry is checked, named
+    by its index."""
+    path = tmp_path / "t.json"
+    path.write_text(json.dumps({"targets": targets}))
+    out = tmp_path / "o.json"
+    assert main(["ik", "snake", "-t", str(path), "-o", str(out)]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_ik_refuses_files_that_do_not_parse(tmp_path, capsys):
+    out = tmp_path / "o.json"
+    path = tmp_path / "t.json"
+    for content, message in [
+        (b'{"targets": [[' + b"9" * 400 + b", 0, 0]]}", "targets[0][0] is an integer of 400 digits"),
+        (b"\xff\xfe\x00", "is not UTF-8 text"),
+        (b"[" * 100000 + b"]" * 100000, "nested too deeply"),
+    ]:
+        path.write_bytes(content)
+        assert main(["ik", "snake", "-t", str(path), "-o", str(out)]) == 2
+        assert message in capsys.readouterr().err
+    csv = tmp_path / "t.csv"
+    csv.write_bytes(b"x_m,y_m\n\xff,0\n")
+    assert main(["optimise-trajectory", "snake", "-t", str(csv), "-o", str(out)]) == 2
+    assert "is not UTF-8 text" in capsys.readouterr().err
+    assert not out.exists()
