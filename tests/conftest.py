@@ -42,20 +42,36 @@ import gc  # noqa: E402
 
 import pytest  # noqa: E402
 
+# A worker drops its compiled executables once it holds more than this much memory.
+_MAX_RESIDENT_BYTES = 3 * 2**30
+
+
+def _resident_bytes() -> int | None:
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        return None
+
 
 @pytest.fixture(autouse=True, scope="module")
 def _free_compiled_code():
-    """Drop every compiled executable after each test module.
+    """Drop every compiled executable after a test module once the process holds more
+    than `_MAX_RESIDENT_BYTES` (or always, where that cannot be read).
 
     One pytest process compiles a few hundred solver programs across the suite; kept
     alive together they grew the process past 6 GB and twice crashed XLA's compiler
-    (a segmentation fault late in the run, in a different test each time). Tests share
-    compilations within their module (fixtures, module-level jitted functions), never
-    across modules, so clearing here costs nothing.
+    (a segmentation fault late in the run, in a different test each time). Below the
+    bound they stay: the library's own jitted functions (`jc.solve` on the preset robots
+    of `helpers.py`) are then compiled once for the modules that share them. No test
+    depends on what was compiled before it (trace counts are asserted on functions a
+    test defines itself).
     """
     yield
-    jax.clear_caches()
-    gc.collect()
+    resident = _resident_bytes()
+    if resident is None or resident > _MAX_RESIDENT_BYTES:
+        jax.clear_caches()
+        gc.collect()
 
 
 # The test files that take longest, longest first: the slow stage's, then the fast
