@@ -5,6 +5,7 @@ from ._cc import (
     arc_points as arc_points,
     arc_transform as arc_transform,
     arc_transform_kappa_phi as arc_transform_kappa_phi,
+    chord_angles as chord_angles,
     compose as compose,
     curvature_vector as curvature_vector,
     peripheral_curvature as peripheral_curvature,

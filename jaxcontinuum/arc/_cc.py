@@ -108,6 +108,38 @@ def compose(u: Float[Array, "segments 2"], lengths: Float[Array, " segments"]):
     return jnp.stack(frames)
 
 
+def chord_angles(frames: Float[Array, "*b n 4 4"]) -> Float[Array, "*b n-1"]:
+    """The angle [rad] between consecutive segments' chords: the bending angle as seed
+    002 measures it (Figs. 8-10, "the relative angle of a vector formed by a robot
+    segment with respect to the vector formed by its proximal segment").
+
+    **Arguments:**
+
+    - `frames`: `(..., segments + 1, 4, 4)` frames of the base and of every segment's end
+      (`compose`, `MinirOutputs.disk_frames`); only their positions and the base frame's
+      z axis are used.
+
+    **Returns:**
+
+    `(..., segments)`: for segment `k` the angle in `[0, pi]` between its chord
+    `c_k = p_{k+1} - p_k` and `c_{k-1}`; for the base segment, between `c_1` and the base
+    frame's z axis (the chord of a straight proximal segment). For planar arcs of arc
+    angles `alpha_k` (a chord lies at half its arc's angle to the arc's start tangent) it
+    is `|alpha_{k-1} + alpha_k| / 2` (`|alpha_1| / 2 = |theta_1|` for the base): a
+    straight segment distal to a bent one reads half its neighbour's arc angle, the
+    same as the bent one. Evaluated as `atan2(|c_{k-1} x c_k|, c_{k-1} . c_k)`; the
+    derivative at a zero angle (a cone point) is taken as 0.
+    """
+    frames = jnp.asarray(frames)
+    p = frames[..., :3, 3]
+    chords = p[..., 1:, :] - p[..., :-1, :]
+    prev = jnp.concatenate([frames[..., :1, :3, 2], chords[..., :-1, :]], axis=-2)
+    cross2 = jnp.sum(jnp.cross(prev, chords) ** 2, axis=-1)
+    positive = cross2 > 0
+    sin = jnp.where(positive, jnp.sqrt(jnp.where(positive, cross2, 1.0)), 0.0)
+    return jnp.arctan2(sin, jnp.sum(prev * chords, axis=-1))
+
+
 def arc_points(u: Float[Array, "segments 2"], lengths, num: int = 20):
     """`(segments * num + 1, 3)` backbone points [m], for drawing."""
     s = jnp.linspace(0.0, 1.0, num + 1)[1:]

@@ -205,26 +205,53 @@ class MinirII(AbstractEquilibriumModel):
         )
 
 
-def blocked_force_ratio(theta, length, r1, r2) -> Float[Array, "*b"]:
+BLOCKED_FORCE_COMPONENTS = ("lateral", "perpendicular")
+
+
+def blocked_force_ratio(theta, length, r1, r2, component: str = "lateral") -> Float[Array, "*b"]:
     """Tip force per unit tendon tension, `dF_k / dF_T`, of one segment held (blocked)
-    at the bending angle `theta` [rad] in the plane of its pulled tendon (Fig. 11).
+    at the bending angle `theta` [rad] (half the arc angle, `alpha = 2 theta`) in the
+    plane of its pulled tendon (Fig. 11, eq. 24).
 
-    Virtual work at fixed arc length: a virtual bend `d theta` lets the tension `F_T` do
-    `F_T (-dl/d theta) d theta` (`l` the chord of eq. 1 at `alpha = 2 theta`), the tip
-    force perpendicular to the chord `d_3` absorbs `F_k d_3 d theta` and the spring
-    `(4 beta theta / S) d theta`, so
+    Virtual work at fixed arc length `S`: a virtual bend `d theta` lets the tension do
+    `F_T (-dl/d theta) d theta` (`l` the chord of eq. 1 at `alpha = 2 theta`), the spring
+    absorbs `(4 beta theta / S) d theta`, and the tip force absorbs `F_k . dp` with `dp`
+    the tip's virtual displacement. The tip of the arc is at `p = d_3 (sin theta, cos
+    theta)` (lateral, axial) with the chord `d_3 = S sin(theta) / theta` (eq. 7), so
 
-        F_T (-dl/d theta) = F_k d_3 + 4 beta theta / S        (eq. 24)
+        F_T (-dl/d theta) = F_k (dp_k / d theta) + 4 beta theta / S        (eq. 24)
 
-    with the tendon's moment arm `-dl/d theta` in place of the seed's `F_Tx H + F_Ty W`
-    (the two agree where the seed's approximation "tendon angle = theta_1" holds). The
-    spring term is independent of the tension, so the slope is `(-dl/d theta) / d_3`.
+    where `dp_k / d theta` is the displacement component conjugate to the force:
+
+    - `component="lateral"` (default): the force `F_kx` across the robot's base axis,
+      the component the seed's force sensor 3 measured. Conjugate: the lateral tip
+      coordinate `x = S (1 - cos alpha) / alpha = S sin^2(theta) / theta`,
+      `dx/d theta = d_3 cos theta + d_3' sin theta = S (sin 2theta / theta -
+      sin^2 theta / theta^2)` (`-> S` at 0). The seed's `d_3 C_1 F_kx` is the first
+      term only (the chord held at fixed length `d_3`).
+    - `component="perpendicular"`: the force perpendicular to the chord `d_3`;
+      conjugate `d_3` (the chord turns by `d theta`, and its change of length is along
+      itself).
+
+    The spring term is independent of the tension, so the slope is
+    `(-dl/d theta) / (dp_k/d theta)`; both components give `(r1 + r2) / l_0` at
+    `theta = 0`. The tendon's moment arm `-dl/d theta` stands in place of the seed's
+    `F_Tx H + F_Ty W` (the two agree where the seed's approximation "tendon angle =
+    theta_1" holds). Derivatives by autodiff of `chord_length` and `arc_transform`
+    (exact at `theta = 0`).
     """
+    if component not in BLOCKED_FORCE_COMPONENTS:
+        raise ValueError(f"component must be 'lateral' or 'perpendicular', got {component!r}.")
 
     def chord(t):
         return chord_length(2.0 * t, length, r1, r2)
 
+    def tip(t):
+        return arc_transform(jnp.stack([jnp.zeros_like(t), 2 * t / length], -1), length)[..., :3, 3]
+
     theta = jnp.asarray(theta, dtype=float)
     dl = jnp.vectorize(jax.grad(chord))(theta)
-    d3 = arc_transform(jnp.stack([jnp.zeros_like(theta), 2 * theta / length], -1), length)[..., :3, 3]
-    return -dl / jnp.linalg.norm(d3, axis=-1)
+    if component == "perpendicular":
+        return -dl / jnp.linalg.norm(tip(theta), axis=-1)
+    dx = jnp.vectorize(jax.grad(lambda t: tip(t)[0]))(theta)
+    return -dl / dx

@@ -129,6 +129,41 @@ def test_compose_planar_equals_single_arc():
     np.testing.assert_allclose(R @ np.swapaxes(R, 1, 2), np.broadcast_to(np.eye(3), R.shape), atol=1e-14)
 
 
+@pytest.mark.parametrize("phi", [0.0, 0.7, -2.5])
+def test_chord_angles_planar_closed_form(phi):
+    # Planar arcs of signed arc angles alpha_k in the plane phi: chord k lies at
+    # alpha_1 + ... + alpha_{k-1} + alpha_k / 2 from the base axis, so the angle between
+    # consecutive chords is |alpha_{k-1} + alpha_k| / 2 (|alpha_1| / 2 for the base).
+    lengths = jnp.array([0.02, 0.03, 0.025, 0.02])
+    alphas = np.array([0.4, -0.9, 1.3, 0.0])
+    u = (jnp.asarray(alphas) / lengths)[:, None] * jnp.array([-np.sin(phi), np.cos(phi)])
+    got = np.asarray(arc.chord_angles(arc.compose(u, lengths)))
+    expected = np.abs(np.concatenate([[0.0], alphas[:-1]]) + alphas) / 2
+    np.testing.assert_allclose(got, expected, atol=1e-14)
+
+
+def test_chord_angles_3d_batched_and_differentiable():
+    lengths = jnp.array([0.02, 0.03, 0.025])
+    u = jnp.array([[[3.0, -4.0], [10.0, 2.0], [-6.0, 8.0]], [[0.0, 0.0], [0.0, 0.0], [0.0, 0.0]]])
+    frames = jax.vmap(arc.compose, in_axes=(0, None))(u, lengths)
+    got = np.asarray(arc.chord_angles(frames))
+    assert got.shape == (2, 3)
+    # An independent evaluation: arccos of the normalised dot product, in NumPy.
+    p = np.asarray(frames[0, :, :3, 3])
+    c = np.diff(p, axis=0)
+    prev = np.vstack([[0.0, 0.0, 1.0], c[:-1]])
+    cos = np.sum(prev * c, 1) / np.linalg.norm(prev, axis=1) / np.linalg.norm(c, axis=1)
+    np.testing.assert_allclose(got[0], np.arccos(cos), rtol=1e-10)
+    np.testing.assert_array_equal(got[1], 0.0)  # straight robot
+    # Gradients: against central differences where the angles are positive; finite (0)
+    # at the straight robot.
+    f = lambda x: arc.chord_angles(arc.compose(x.reshape(3, 2), lengths))  # noqa: E731
+    x0 = u[0].reshape(-1)
+    jac = np.asarray(jax.jacfwd(f)(x0))
+    np.testing.assert_allclose(jac, central_difference(f, np.asarray(x0), 1e-6), rtol=1e-6, atol=1e-9)
+    assert np.all(np.isfinite(np.asarray(jax.jacrev(f)(jnp.zeros(6)))))
+
+
 def test_arc_parameters_roundtrip_and_straight():
     kappa, phi = arc.arc_parameters(arc.curvature_vector(3.0, -2.0))
     np.testing.assert_allclose([kappa, phi], [3.0, -2.0], atol=1e-15)

@@ -200,14 +200,147 @@ def test_wahl_flexural_rigidity():
 
 
 def test_blocked_force_ratio_closed_form_at_straight():
-    # At theta = 0: -dl/dtheta = S (r1 + r2) / l0 and d3 = S, so the ratio is (r1+r2)/l0.
-    r = float(arc.blocked_force_ratio(0.0, S, R1, R2))
-    np.testing.assert_allclose(r, (R1 + R2) / np.hypot(S, R1 - R2), rtol=1e-12)
-    # Against a central difference of the chord (h = 1e-6 rad: error ~ h^2 l''' ~ 1e-15).
+    # At theta = 0: -dl/dtheta = S (r1 + r2) / l0, and both conjugate displacements (the
+    # chord d3, the lateral dx/dtheta) are S, so either ratio is (r1 + r2) / l0.
+    for component in ("lateral", "perpendicular"):
+        r = float(arc.blocked_force_ratio(0.0, S, R1, R2, component=component))
+        np.testing.assert_allclose(r, (R1 + R2) / np.hypot(S, R1 - R2), rtol=1e-12)
+    # The perpendicular component against a central difference of the chord (h = 1e-6
+    # rad: error ~ h^2 l^(3) ~ 1e-15) over the chord d3 = S sin(theta) / theta.
     for theta in (np.radians(15), np.radians(30)):
         dl = central_difference(lambda t: arc.chord_length(2 * t[0], S, R1, R2), [theta], 1e-6)[0]
         d3 = S * np.sin(theta) / theta
-        np.testing.assert_allclose(float(arc.blocked_force_ratio(theta, S, R1, R2)), -dl / d3, rtol=1e-7)
+        r = float(arc.blocked_force_ratio(theta, S, R1, R2, component="perpendicular"))
+        np.testing.assert_allclose(r, -dl / d3, rtol=1e-7)
+
+
+# `blocked_force_ratio` before the `component` argument (it computed the perpendicular
+# component only), at theta = 0, 5, 15, 30, 45 deg, S = 20 mm: the regression values.
+_PERPENDICULAR_BEFORE = {
+    (1.5e-3, 2.7e-3): [
+        0.2096230175478135,
+        0.2384467516200227,
+        0.2932587455862406,
+        0.3694882316641608,
+        0.4401321800429556,
+    ],
+    (0.0, 6.17e-3): [
+        0.2947908184830807,
+        0.32926239668322155,
+        0.39488333964480254,
+        0.48518816592631964,
+        0.5648385878772813,
+    ],
+    (1e-3, 4e-3): [
+        0.24723408821707443,
+        0.2772464321430343,
+        0.33400619163403583,
+        0.4118126636739356,
+        0.48171082566249684,
+    ],
+}
+
+
+@pytest.mark.parametrize("radii", list(_PERPENDICULAR_BEFORE))
+def test_blocked_force_ratio_perpendicular_is_unchanged(radii):
+    thetas = np.radians([0.0, 5.0, 15.0, 30.0, 45.0])
+    r = arc.blocked_force_ratio(thetas, S, *radii, component="perpendicular")
+    np.testing.assert_allclose(r, _PERPENDICULAR_BEFORE[radii], rtol=1e-13)
+
+
+def _virtual_work_ratio_numpy(theta, r1, r2, h=1e-6):
+    """`F_kx / F_T` from the virtual-work balance `F_T dl + F_kx dx = 0` at fixed arc
+    length, in NumPy only: the chord `l` by eq. 1 verbatim (R = S / (2 theta)) and the
+    tip's lateral coordinate `x = R (1 - cos(S / R))` of the arc, both differentiated by
+    central differences in theta."""
+
+    def chord(t):
+        R = S / (2 * t)
+        return np.sqrt((R - r1) ** 2 + (R - r2) ** 2 - 2 * (R - r1) * (R - r2) * np.cos(S / R))
+
+    def lateral(t):
+        R = S / (2 * t)
+        return R * (1 - np.cos(S / R))
+
+    dl = (chord(theta + h) - chord(theta - h)) / (2 * h)
+    dx = (lateral(theta + h) - lateral(theta - h)) / (2 * h)
+    return -dl / dx, dx
+
+
+@pytest.mark.parametrize("radii", [(R1, R2), (0.0, 5.1e-3), (3e-3, 1e-3)])
+def test_blocked_force_ratio_lateral_against_virtual_work(radii):
+    thetas = np.radians([5.0, 15.0, 30.0, 45.0, 60.0])
+    lat = np.asarray(arc.blocked_force_ratio(thetas, S, *radii))  # the default: lateral
+    np.testing.assert_array_equal(lat, arc.blocked_force_ratio(thetas, S, *radii, component="lateral"))
+    for theta, r in zip(thetas, lat, strict=True):
+        expected, dx = _virtual_work_ratio_numpy(theta, *radii)
+        # Eq. 1 verbatim loses ~R^2 eps / l^2 relative; the differences h^2 ~ 1e-12.
+        np.testing.assert_allclose(r, expected, rtol=1e-7)
+        # The conjugate displacement in closed form: dx/dtheta = S (sin 2t / t - sin^2 t / t^2).
+        np.testing.assert_allclose(dx, S * (np.sin(2 * theta) / theta - np.sin(theta) ** 2 / theta**2), rtol=1e-8)
+    # dx/dtheta < d3 for theta > 0 (the chord shortens as it turns): the lateral ratio is
+    # the larger one.
+    perp = np.asarray(arc.blocked_force_ratio(thetas, S, *radii, component="perpendicular"))
+    assert np.all(lat > perp)
+    # Smooth through the straight segment (where eq. 1 verbatim cancels): the slope at 0
+    # by autodiff is finite and that of the function itself.
+    slope = float(jax.grad(lambda t: arc.blocked_force_ratio(t, S, *radii))(0.0))
+    h = 1e-4
+    fd = (arc.blocked_force_ratio(h, S, *radii) - arc.blocked_force_ratio(-h, S, *radii)) / (2 * h)
+    np.testing.assert_allclose(slope, float(fd), rtol=1e-6)
+
+
+def test_blocked_force_ratio_component_is_validated():
+    with pytest.raises(ValueError, match="'normal'"):
+        arc.blocked_force_ratio(0.1, S, R1, R2, component="normal")
+
+
+def test_blocked_force_refit_of_the_hole_radii():
+    # Fig. 11: 0.19 / 0.37 / 0.59 at 0 / 15 / 30 deg. Least squares over r1, r2 within the
+    # disk (0 to 6.3 mm, the robot's radius), from several starts: the lateral component
+    # fits at r1 = 0 (the bound; eq. 1 is symmetric in r1, r2, so equally r2 = 0),
+    # r2 = 5.13 mm, rms 0.039; the perpendicular one only to rms 0.087 (the notebook).
+    from scipy.optimize import least_squares
+
+    measured = np.array([0.19, 0.37, 0.59])
+    thetas = jnp.radians(jnp.array([0.0, 15.0, 30.0]))
+    fits = {}
+    for component in ("lateral", "perpendicular"):
+        f = jax.jit(lambda p, c=component: arc.blocked_force_ratio(thetas, S, p[0] * 1e-3, p[1] * 1e-3, component=c))
+        best = None
+        for x0 in ([1.5, 2.7], [0.5, 5.0], [3.0, 3.0]):
+            res = least_squares(lambda p: np.asarray(f(p)) - measured, x0, bounds=([0, 0], [6.3, 6.3]), xtol=1e-12)
+            if best is None or res.cost < best.cost:
+                best = res
+        fits[component] = (np.sort(best.x), np.sqrt(np.mean(best.fun**2)))
+    (lo, hi), rms = fits["lateral"]
+    np.testing.assert_allclose([lo, hi], [0.0, 5.1255], atol=2e-3)
+    np.testing.assert_allclose(rms, 0.03948, atol=1e-4)
+    (lo, hi), rms = fits["perpendicular"]
+    np.testing.assert_allclose([lo, hi], [0.0, 6.119], atol=2e-3)
+    np.testing.assert_allclose(rms, 0.0867, atol=1e-4)
+    # With the preset's design radii: rms 0.075 (lateral) and 0.135 (perpendicular).
+    for component, expected in (("lateral", 0.0752), ("perpendicular", 0.1353)):
+        r = np.asarray(arc.blocked_force_ratio(thetas, S, R1, R2, component=component))
+        np.testing.assert_allclose(np.sqrt(np.mean((r - measured) ** 2)), expected, atol=1e-4)
+
+
+def test_chord_angles_actuated_segment_and_distal_neighbour_read_alike():
+    # Section IV, Figs. 8-10: the angle between consecutive chords. Pulling one segment's
+    # tendon bends it by theta (its chord turns by theta from the proximal chord) and
+    # leaves the distal segments straight, tangent to its end: the next chord turns by
+    # 2 theta - theta = theta as well, the one after by 0.
+    for seg in (0, 1):
+        sol = _solve(MODEL, jnp.zeros(12).at[4 * seg].set(2e-3))
+        theta = float(sol.outputs.bending_angles[seg])
+        assert theta > 0.1
+        measured = np.asarray(arc.chord_angles(sol.outputs.disk_frames))
+        expected = np.zeros(3)
+        expected[seg : seg + 2] = theta
+        np.testing.assert_allclose(measured, expected, atol=1e-12)
+        # The model's own bending angle (half the arc angle) is theta for the pulled
+        # segment only.
+        np.testing.assert_allclose(sol.outputs.bending_angles, np.eye(3)[seg] * theta, atol=1e-12)
 
 
 # ---- the equilibrium model --------------------------------------------------------------
