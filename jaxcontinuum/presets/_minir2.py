@@ -8,7 +8,9 @@ Every number below cites the seed. Assumptions (the seed does not state them):
 - `r2 = 2.7 mm`: it ends on disk b just outside the inner spring, whose coil has a mean
   diameter of 4.2 mm and a wire of 1.2 mm (section II, Fig. 1d): 2.1 + 0.6 mm. With
   these, the straight blocked-force ratio `(r1 + r2) / l_0` is 0.21 (Fig. 11: 0.19); the
-  notebook shows how the three Fig. 11 ratios move with `r1`, `r2`.
+  notebook shows how the three Fig. 11 ratios move with `r1`, `r2` and refits them to the
+  lateral tip force the seed measured (`r1 = 0`, `r2 = 5.13 mm`, rms 0.039 against 0.075
+  here). These design values stay: the fit trades the straight ratio for the bent ones.
 - Flexural rigidity 3.7e-5 N m^2 per segment, the seed's value for one segment (section
   II). Section V's Wahl formula with section V's numbers and `S = 20 mm` gives 8.1e-6 N
   m^2 instead (`flexural_rigidity="formula"`); the seed does not say which it used. The
