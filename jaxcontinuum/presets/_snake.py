@@ -10,6 +10,17 @@ all are chosen so that the robot behaves as the seed describes it (large bending
 Tendons are numbered as in the seed's eqs. 49-50: 1 and 4 are one antagonistic pair,
 2 and 3 the other. Tendon 1 is at +x, 4 at -x (the lateral pair, bending in x0-z0),
 2 at +y, 3 at -y (the dorsal/ventral pair, bending in y0-z0).
+
+Tension bounds: the seed prints two upper bounds for the same design variables, `F in [0,
+2.5] N` with eq. 45 and `u_k,max = 25 N` in eq. 54. We use 2.5 N (`MAX_TENSION`; the CLI's
+and the notebook's trajectory optimisation use it as `upper`): eq. 45 states it in words
+next to the design vector, 25 N is most likely the same number with its decimal point lost
+(the OCR'd eq. 54 repeats eq. 45's design vector verbatim), and 2.5 N agrees with the rest
+of the seed, where 0-1.2 N already scans the whole workspace into the stops (section 2.3);
+25 N would be ten times the force that bends the neck to its limits.
+
+Pulley radius: the seed turns tendon lengths into "the two pulley angles" (one pulley per
+antagonistic pair, section 3.2) but gives no pulley radius; `PULLEY_RADIUS` is ours.
 """
 
 import numpy as np
@@ -51,7 +62,11 @@ FRICTION_COEFFICIENT = 0.689  # eq. 22
 FRICTION_DECAY = 0.027  # 1/deg, eq. 22
 GRAVITY = 9.81  # m/s^2
 WORKSPACE_TENSION = 1.2  # N: "tendon forces from 0 to 1.2 N" (seed 2.3)
-MAX_TENSION = 2.5  # N: optimisation bounds F in [0, 2.5] N (seed eq. 45)
+MAX_TENSION = 2.5  # N: optimisation bounds F in [0, 2.5] N (seed eq. 45; eq. 54's 25 N is read as an OCR slip)
+# Pulley radius [m]: not given (seed 3.2 only says the pulley angles follow from the tendon
+# lengths); a 10 mm pulley turns the 16 mm pull of the full lateral bend (every joint on
+# its stop) into 1.6 rad, a quarter turn or so per side (assumption).
+PULLEY_RADIUS = 10e-3
 # Tendon hole angles for tendons 1, 2, 3, 4 (eq. 5 lists 0, pi/2, pi, 3pi/2; eqs. 49-50
 # pair 1 with 4 and 2 with 3, so 4 is opposite 1 and 3 opposite 2).
 TENDON_ANGLES = np.array([0.0, np.pi / 2, 3 * np.pi / 2, np.pi])

@@ -8,6 +8,7 @@ from ._kinematics import (
     arc_transform as arc_transform,
 )
 from ._robot import (
+    pulley_angles as pulley_angles,
     VertebraLoads as VertebraLoads,
     VertebraOutputs as VertebraOutputs,
     VertebraRobot as VertebraRobot,

@@ -106,6 +106,12 @@ class VertebraOutputs(eqx.Module):
       reaction `K (z - u)` (zero off the stops).
     - `applied_tensions` (tendons,) [N]: tensions after the antagonistic projection;
       `antagonistic_projected` bool: whether the projection changed the request.
+    - `tendon_lengths` (tendons,) [m]: each tendon's path from its hole on the base disk
+      to its hole on the tip disk, straight from hole to hole (eq. 5, the chords of eqs.
+      14-16), `sum_i |P_{i,c} - P_{i-1,c}|` (`VertebraRobot.tendon_lengths`).
+    - `tendon_displacements` (tendons,) [m]: length at the straight configuration minus
+      the current length, positive when the tendon is pulled in (`pulley_angles` turns
+      it into a pulley angle).
     """
 
     tip_position: Float[Array, "3"]
@@ -123,6 +129,29 @@ class VertebraOutputs(eqx.Module):
     contact_moments: Float[Array, "vertebrae 2"]
     applied_tensions: Float[Array, " tendons"]
     antagonistic_projected: Bool[Array, ""]
+    tendon_lengths: Float[Array, " tendons"]
+    tendon_displacements: Float[Array, " tendons"]
+
+
+def pulley_angles(displacements, pulley_radius) -> Float[Array, "..."]:
+    """Pulley angles [rad] that pull in the tendon `displacements` [m] (any shape).
+
+    The seed drives each antagonistic pair with one pulley and gets "the two pulley angles
+    gamma_(1,2),j" from the tendon lengths (section 3.2, after eq. 54) without printing the
+    formula or the radius; a tendon wound on a pulley of radius `R` without slip is pulled
+    in by `R gamma`, so `gamma = displacement / R`, positive winding the tendon in (its
+    antagonist on the same pulley then unwinds, `gamma < 0` for it).
+
+    **Arguments:**
+
+    - `displacements`: `VertebraOutputs.tendon_displacements` [m], positive pulled in.
+    - `pulley_radius`: pulley radius [m], positive and finite (scalar, or broadcasting
+      against `displacements`, e.g. one radius per tendon).
+    """
+    r = concrete(pulley_radius, float)
+    if r is not None and not np.all(np.isfinite(r) & (r > 0)):
+        raise ValueError(f"pulley_angles: pulley_radius must be positive and finite [m], got {r}.")
+    return jnp.asarray(displacements, dtype=float) / jnp.asarray(pulley_radius, dtype=float)
 
 
 def _broadcast(x, shape, name):
@@ -298,9 +327,10 @@ class VertebraRobot(AbstractEquilibriumModel):
                 t = t.at[a].set(jnp.maximum(net, 0.0)).at[b].set(jnp.maximum(-net, 0.0))
         return t
 
-    def _state(self, u, phi):
-        """Frames, tendon tensions and loads at the angles `u` (v, dof)."""
-        nv, nt = self.num_vertebrae, self.num_tendons
+    def _geometry(self, u):
+        """Disk frames `R, O` (v+1), joint midpoints (v) and tendon holes `P` (v+1,
+        tendons, 3) at the angles `u` (v, dof)."""
+        nv = self.num_vertebrae
         local = jax.vmap(arc_transform)(u, self.lengths)
         mids_local = jax.vmap(lambda uu, ll: arc_point(uu, ll, 0.5))(u, self.lengths)
         R = [jnp.eye(3, dtype=u.dtype)]
@@ -316,6 +346,21 @@ class VertebraRobot(AbstractEquilibriumModel):
         )  # (tendons, 3), unit offsets (eq. 5)
         holes_local = self.tendon_offset[:, None, None] * holes_local[None]
         P = O[:, None, :] + jnp.einsum("dij,dtj->dti", R, holes_local)  # (v+1, tendons, 3)
+        return R, O, mids, P
+
+    def tendon_lengths(self, u) -> Float[Array, " tendons"]:
+        """Each tendon's path length [m] at the angles `u` (v, dof) [rad]: the sum of the
+        straight chords from its hole on disk `i-1` to its hole on disk `i`, base disk to
+        tip disk (the tendon runs straight from hole to hole, eqs. 5 and 14-16). Its
+        gradient is the tendon's moment arm: with tension `T` (no friction) the tendon's
+        generalized force is `-T dl/du` (virtual work)."""
+        P = self._geometry(jnp.asarray(u, dtype=float))[3]
+        return jnp.sum(jnp.linalg.norm(P[1:] - P[:-1], axis=-1), axis=0)
+
+    def _state(self, u, phi):
+        """Frames, tendon tensions and loads at the angles `u` (v, dof)."""
+        nv, nt = self.num_vertebrae, self.num_tendons
+        R, O, mids, P = self._geometry(u)
         chord = P[1:] - P[:-1]
         e = chord / jnp.linalg.norm(chord, axis=-1, keepdims=True)  # (v, tendons, 3)
 
@@ -434,6 +479,7 @@ class VertebraRobot(AbstractEquilibriumModel):
         ub = u[:, :2]
         tw = u[:, 2] if self.twist else jnp.zeros(self.num_vertebrae, u.dtype)
         t = self.applied_tensions(phi)
+        lengths = self.tendon_lengths(u)
         return VertebraOutputs(
             tip_position=O[-1],
             tip_rotation=R[-1],
@@ -450,4 +496,6 @@ class VertebraRobot(AbstractEquilibriumModel):
             contact_moments=self.stiffness * (z[:, :2] - ub),
             applied_tensions=t,
             antagonistic_projected=jnp.any(t != phi.tensions),
+            tendon_lengths=lengths,
+            tendon_displacements=self.tendon_lengths(jnp.zeros_like(u)) - lengths,
         )

@@ -165,3 +165,79 @@ def test_bad_optimiser_inputs():
             upper=2.5,
             pairs=((0, 3), (3, 2)),
         )
+
+
+# ---- tendon lengths and pulley angles (issue 28) ------------------------------------
+
+
+def _chords_closed_form(u, lengths, r, a):
+    """Chord of a tendon at angle `a`, offset `r` across each joint bent by `u = (ux, uy)`:
+    the arc of angle `theta = |u|` and radius `l / theta` towards `phi`,
+    `(cos phi, sin phi) = (uy, -ux) / theta`; the hole sits `r cos(a - phi)` towards the
+    centre of curvature, so the chord is `2 sin(theta / 2) (l / theta - r cos(a - phi))`."""
+    theta = np.hypot(u[:, 0], u[:, 1])
+    phi = np.arctan2(-u[:, 0], u[:, 1])
+    return 2 * np.sin(theta / 2) * (lengths / theta - r * np.cos(a - phi))
+
+
+def test_tendon_lengths_straight_and_closed_form_bends():
+    from jaxcontinuum.presets._snake import LENGTHS, TENDON_ANGLES, TENDON_OFFSET
+
+    robot = jc.presets.snake(stops=False)  # outputs would clip the angles to the stops
+    v = robot.num_vertebrae
+    straight = np.asarray(robot.tendon_lengths(jnp.zeros((v, 2))))
+    np.testing.assert_allclose(straight, LENGTHS.sum(), rtol=0, atol=1e-15)
+    phi = VertebraLoads(np.zeros(4))
+    out = robot.outputs(jnp.zeros(2 * v), phi)
+    np.testing.assert_allclose(out.tendon_lengths, LENGTHS.sum(), atol=1e-15)
+    np.testing.assert_array_equal(out.tendon_displacements, 0.0)
+    # Planar bend, every joint by the same angle q towards +x (u = (0, q)).
+    for q in (1e-3, 0.1, 0.5):
+        u = np.tile([0.0, q], (v, 1))
+        expected = [np.sum(_chords_closed_form(u, LENGTHS, TENDON_OFFSET, a)) for a in TENDON_ANGLES]
+        np.testing.assert_allclose(robot.tendon_lengths(jnp.asarray(u)), expected, rtol=0, atol=1e-15)
+        # The pair's displacements differ by sum 2 sin(q/2) (2 r) (holes at +-r from the
+        # backbone chord), whatever the backbone's own chord.
+        d = LENGTHS.sum() - np.asarray(expected)
+        np.testing.assert_allclose(d[0] - d[3], 4 * v * TENDON_OFFSET * np.sin(q / 2), rtol=1e-12)
+        out = robot.outputs(jnp.asarray(u.reshape(-1)), phi)
+        np.testing.assert_allclose(out.tendon_displacements, d, rtol=0, atol=1e-15)
+        assert out.tendon_displacements[0] > 0 > out.tendon_displacements[3]  # inside pulled in
+    # A general bend (each joint its own direction) against the per-joint closed form.
+    u = np.random.default_rng(0).uniform(-0.3, 0.3, (v, 2))
+    expected = [np.sum(_chords_closed_form(u, LENGTHS, TENDON_OFFSET, a)) for a in TENDON_ANGLES]
+    np.testing.assert_allclose(robot.tendon_lengths(jnp.asarray(u)), expected, rtol=0, atol=1e-15)
+    # Holes at different offsets on neighbouring disks: the straight chord is slanted.
+    r = np.linspace(12e-3, 9e-3, v + 1)
+    tapered = VertebraRobot(LENGTHS, 1.0, tendon_offset=r)
+    np.testing.assert_allclose(
+        tapered.tendon_lengths(jnp.zeros((v, 2))), np.sum(np.hypot(LENGTHS, np.diff(r))), rtol=1e-14
+    )
+
+
+@pytest.mark.parametrize("twist", [False, True])
+def test_tendon_length_gradient_is_the_virtual_work_moment_arm(twist):
+    """Second formulation: `generalized_forces` sums the tendon's forces on the disks
+    (eqs. 14-16) through the arc Jacobians; for one frictionless tendon of unit tension
+    that is `-dl/du` of our length, by autodiff (gravity cancels in the difference)."""
+    robot = jc.presets.snake("air", friction=False, twist=twist)
+    dof = robot.dof
+    u = jnp.asarray(np.random.default_rng(1).uniform(-0.25, 0.25, (robot.num_vertebrae, dof)))
+    grad = jax.jacfwd(robot.tendon_lengths)(u)  # (tendons, v, dof)
+    q0 = robot.generalized_forces(u, VertebraLoads(np.zeros(4)))
+    for c in range(4):
+        q = robot.generalized_forces(u, VertebraLoads(np.eye(4)[c]))
+        np.testing.assert_allclose(q - q0, -grad[c], rtol=0, atol=1e-12)
+        assert np.abs(grad[c]).max() > 1e-3  # a moment arm of about r_c = 12 mm
+
+
+def test_pulley_angles():
+    from jaxcontinuum.vertebra import pulley_angles
+
+    d = np.array([1e-3, -2e-3, 0.0])
+    np.testing.assert_allclose(pulley_angles(d, 5e-3), [0.2, -0.4, 0.0], rtol=1e-15)
+    np.testing.assert_allclose(pulley_angles(d, np.array([5e-3, 1e-2, 1.0])), [0.2, -0.2, 0.0], rtol=1e-15)
+    np.testing.assert_allclose(jax.jit(pulley_angles)(d, 5e-3), [0.2, -0.4, 0.0], rtol=1e-15)
+    for bad in (0.0, -1e-3, np.nan, np.inf):
+        with pytest.raises(ValueError, match=f"pulley_radius must be positive and finite.*{bad}"):
+            pulley_angles(d, bad)
