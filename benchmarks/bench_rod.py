@@ -533,11 +533,11 @@ def figures(r) -> list[dict]:
         C.figure("single solve, converged", s["fraction_converged"], "fraction"),
         C.figure("warm-started solve, median", r["warm"]["median_ms"], "ms", slowest=_slowest(r["warm"]["per_case"])),
         C.figure(
-            "published C++ (tdcr-modeling, quoted), median",
-            PUBLISHED["median_solve_ms"],
+            "single solve, median, against the published C++",
+            s["median_ms"],
             "ms",
-            baseline="this run's single solve",
-            ratio=r["published_reference"]["jax_median_over_published"],
+            baseline=f"tdcr-modeling C++, quoted median {PUBLISHED['median_solve_ms']:g} ms (another machine)",
+            ratio=1.0 / r["published_reference"]["jax_median_over_published"],
         ),
     ]
     rows = [row for row in r["batched"] if not row["skipped"]]

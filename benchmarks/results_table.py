@@ -122,7 +122,7 @@ def render(runs: dict[str, dict]) -> str:
     ]
     if not runs:
         head.append("No runs are recorded yet.\n")
-    return "\n".join(head) + "\n".join(table(run) for run in runs.values())
+    return "\n".join(head) + "\n" + "\n".join(table(run) for run in runs.values())
 
 
 def main(argv=None) -> int:
