@@ -61,7 +61,7 @@ class FlexibleSegment(eqx.Module):
         check_positive("FlexibleSegment", length=self.length, outer_radius=self.outer_radius)
         check_values(
             "FlexibleSegment",
-            f"finite and at least {MIN_MODULUS:g} Pa",
+            f"positive (at least {MIN_MODULUS:g} Pa) and finite",
             lambda v: np.isfinite(v) & (v >= MIN_MODULUS),
             youngs_modulus=self.youngs_modulus,
             shear_modulus=self.shear_modulus,

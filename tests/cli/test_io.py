@@ -186,9 +186,9 @@ _YOUNG = 'youngs_modulus = { array = 54000000000.0, dtype = "float64" }'
         (
             _YOUNG,
             "youngs_modulus = 1e-300",
-            "FlexibleSegment.youngs_modulus must be finite and at least 1 Pa, got 1e-300",
+            "FlexibleSegment.youngs_modulus must be positive (at least 1 Pa) and finite, got 1e-300",
         ),
-        (_YOUNG, "youngs_modulus = -5.0", "FlexibleSegment.youngs_modulus must be finite and at least 1 Pa"),
+        (_YOUNG, "youngs_modulus = -5.0", "FlexibleSegment.youngs_modulus must be positive (at least 1 Pa) and finite"),
         (
             'outer_radius = { array = 0.0007, dtype = "float64" }',
             "outer_radius = 1e-100",

@@ -111,8 +111,8 @@ def test_bad_interface_options(field, value, match):
         ("num_disks", 10.5, "num_disks must be an integer"),
         ("num_disks", True, "num_disks must be an integer"),
         ("steps_per_disk", 10**7, "steps_per_disk must be an integer in"),
-        ("youngs_modulus", 1e-300, "youngs_modulus must be finite and at least 1 Pa"),
-        ("shear_modulus", np.inf, "shear_modulus must be finite and at least 1 Pa"),
+        ("youngs_modulus", 1e-300, "youngs_modulus must be positive \\(at least 1 Pa\\) and finite"),
+        ("shear_modulus", np.inf, "shear_modulus must be positive \\(at least 1 Pa\\) and finite"),
         ("outer_radius", 1e-100, "E I = 0 is not a normal positive number"),
     ],
 )
