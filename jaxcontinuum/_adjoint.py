@@ -5,8 +5,12 @@
 for tangents `dx` of the model's parameters and of the actuation; the solver's iterations
 are never differentiated, and the guess and the continuation start carry no tangent (the
 root does not depend on them). Three routes, chosen by `solve` from the model's hooks: the
-supplied `residual_jacobian`, the joint `residual_and_outputs`, else optimistix's
-implicit adjoint.
+supplied `residual_jacobian`, the joint `residual_and_outputs`, else forward mode of the
+residual (what optimistix's implicit adjoint does).
+
+A solve that did not converge returned no root, so the theorem says nothing there: its
+tangents (forward mode) and cotangents (reverse mode) are NaN, never a finite number that
+looks like a derivative. See `_unless_failed`.
 """
 
 import equinox as eqx
@@ -14,20 +18,30 @@ import jax
 import jax.numpy as jnp
 import jax.tree_util as jtu
 import lineax as lx
-import optimistix as optx
 
 from ._continuation import _primal
 
 
-def _rewrite(value, _, inputs):
-    model, phi, _, _, _ = inputs
-    return model.residual(value, phi)
+def _unless_failed(converged, jac, rhs):
+    """`-(dw/dv)^-1 rhs` where the solve converged, NaN where it did not.
 
+    At a failed solve `dw/dv` may be singular or non-finite (a diverged iterate), and
+    lineax raises on a singular system or a non-finite right-hand side; it always does so
+    in reverse mode, whatever `throw` says, since its transposed solve has nowhere to
+    report a result. So the system is replaced by the identity and its right-hand side by
+    zeros there, and the NaN is put on both sides of the solve (`nan * keep(...)`), where
+    the forward tangent leaves it and where the reverse cotangent does. On a converged
+    solve each mask is the identity (a select and a product with 1), so tangents and
+    cotangents are unchanged to the bit.
+    """
+    nan = jnp.where(converged, 1.0, jnp.nan).astype(rhs.dtype)
 
-def _solve_implicit(inputs):
-    """`_primal` with optimistix's implicit adjoint (`dw/dv` by forward mode of the
-    residual), for models that supply neither of the two hooks below."""
-    return optx.ImplicitAdjoint(linear_solver=lx.LU()).apply(_primal, _rewrite, inputs, frozenset())
+    def keep(x):
+        return jnp.where(converged, x, jnp.zeros((), x.dtype))
+
+    jac = jnp.where(converged, jac, jnp.eye(jac.shape[0], dtype=jac.dtype))
+    solved = lx.linear_solve(lx.MatrixLinearOperator(jac), keep(nan * rhs), lx.LU()).value
+    return -(nan * keep(solved))
 
 
 def _jvp_in_model_and_actuation(fn, inputs, t_inputs):
@@ -41,12 +55,38 @@ def _jvp_in_model_and_actuation(fn, inputs, t_inputs):
     return jax.jvp(lambda d: fn(*eqx.combine(d, nondiff)), (diff,), ((t_model, t_phi),))[1]
 
 
+def _residual_at(v, args):
+    model, phi = args
+    return model.residual(v, phi)
+
+
+# For models with neither hook: `dw/dv` by forward mode of the residual, materialised as
+# optimistix's `ImplicitAdjoint(linear_solver=lx.LU())` materialises it (the same
+# operations, so the same tangents to the bit); written out so that a failed solve's
+# tangent is NaN (`_unless_failed`) and not a lineax error in the backward pass.
+@eqx.filter_custom_jvp
+def _solve_implicit(inputs):
+    model, phi, start, static = inputs
+    return _primal((model, phi, start, static, None))
+
+
+@_solve_implicit.def_jvp
+def _solve_implicit_jvp(primals, tangents):
+    (inputs,) = primals
+    (t_inputs,) = tangents
+    value, aux = _solve_implicit(inputs)
+    model, phi, _, _ = inputs
+    dw = _jvp_in_model_and_actuation(lambda m, p: m.residual(value, p), inputs, t_inputs)
+    jac = lx.JacobianLinearOperator(_residual_at, value, (model, phi)).as_matrix()
+    t_value = _unless_failed(aux[0], jac, dw)
+    return (value, aux), (t_value, jtu.tree_map(lambda _: None, aux))
+
+
 # For models with `residual_jacobian`: the implicit function theorem with the supplied
-# `dw/dv`. `optx.ImplicitAdjoint` would materialise `dw/dv` by `jacfwd` of the rewrite
-# (one JVP per unknown, or, through a supplied JVP, an n^3 product with the identity),
-# so this one rule is written out: the same tangent, `-(dw/dv)^-1 (dw/dx) dx`, with
-# `dw/dx dx` by one JVP of the residual in the model's parameters and the actuation
-# (the guess has no tangent: the root does not depend on it).
+# `dw/dv`. Forward mode would materialise `dw/dv` by `jacfwd` of the residual (one JVP
+# per unknown, or, through a supplied JVP, an n^3 product with the identity), so the
+# supplied matrix is used: the same tangent, `-(dw/dv)^-1 (dw/dx) dx`, with `dw/dx dx`
+# by one JVP of the residual in the model's parameters and the actuation.
 @eqx.filter_custom_jvp
 def _solve_supplied(inputs):
     model, phi, start, static = inputs
@@ -60,8 +100,7 @@ def _solve_supplied_jvp(primals, tangents):
     value, aux = _solve_supplied(inputs)
     model, phi, _, _ = inputs
     dw = _jvp_in_model_and_actuation(lambda m, p: m.residual(value, p), inputs, t_inputs)
-    jac = lx.MatrixLinearOperator(model.residual_jacobian(value, phi))
-    t_value = -lx.linear_solve(jac, dw, lx.LU()).value
+    t_value = _unless_failed(aux[0], model.residual_jacobian(value, phi), dw)
     return (value, aux), (t_value, jtu.tree_map(lambda _: None, aux))
 
 
@@ -100,6 +139,6 @@ def _solve_joint_jvp(primals, tangents):
     (_, out), (jac_t, p_t) = jax.vmap(lambda t: jax.jvp(joint_v, (value,), (t,)), out_axes=(None, 0))(eye)
     dw, dp = _jvp_in_model_and_actuation(lambda m, p: m.residual_and_outputs(value, p), inputs, t_inputs)
     # `jac_t[i]` is column i of `J` (the JVP along unknown i).
-    t_value = -lx.linear_solve(lx.MatrixLinearOperator(jac_t.T), dw, lx.LU()).value
+    t_value = _unless_failed(aux[0], jac_t.T, dw)
     t_out = jtu.tree_map(lambda d, pc: d + jnp.tensordot(t_value, pc, axes=(0, 0)), dp, p_t)
     return (value, aux, out), (t_value, jtu.tree_map(lambda _: None, aux), t_out)
