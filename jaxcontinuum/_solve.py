@@ -89,7 +89,15 @@ def solve(
     model's parameters come from the implicit function theorem,
     `dv/dx = -(dw/dv)^-1 dw/dx`, evaluated at the solution. A model that overrides
     `residual_jacobian(v, phi)` has it used for `dw/dv`, in Newton and in these
-    gradients (see `AbstractEquilibriumModel`).
+    gradients (see `AbstractEquilibriumModel`). Where the solve did not converge, every
+    derivative of `value` and `outputs` (forward or reverse mode, each element of a
+    `vmap` on its own) is NaN: the theorem needs a root, and a finite number there would
+    look like a derivative. It reaches whatever the failed solve's inputs feed, even
+    through a weight of 0 or a `jnp.where(sol.converged, x, 0.0)` (`0 * NaN` is NaN): a
+    loss over several solves that share parameters needs every solve converged, or the
+    failed ones left out before differentiating (`equilibrium_jacobian(..., valid=...)`
+    gives failed rows of 0 instead). With `throw=True` a failed solve raises its result's
+    message instead, under `jax.grad` too.
     """
     phi = model.check_actuation(phi)
     if isinstance(continuation_start, str):
