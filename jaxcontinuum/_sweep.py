@@ -12,16 +12,21 @@ either returns the results or writes each chunk to a directory as it finishes:
 
 Run the same call again after an interruption and only the missing chunks are solved;
 `load_sweep(DIR)` concatenates them. A directory written for other actuations or another
-model is refused, never mixed in.
+model is refused, never mixed in. A function in the model (a `CustomRouting`'s) is
+fingerprinted by its code and the values it reads, not its address (`_stable`), so a new
+process resumes and a changed function is another sweep.
 
 Multi-host clusters: call `jax.distributed.initialize()` first in every process; the
 local devices of each host then solve their own share (give each host its slice of the
 actuations and its own `out` directory; the code path is the same).
 """
 
+import functools
 import hashlib
 import json
 import os
+import re
+import types
 from collections.abc import Callable
 from pathlib import Path
 
@@ -72,18 +77,117 @@ def auto_chunk_size(model, phi_one, num_devices: int = 1, memory: int | None = N
     return max(num_devices, cap // num_devices * num_devices)
 
 
+_ADDRESS = re.compile(r" at 0x[0-9a-fA-F]+")
+
+
+def _code(code: types.CodeType) -> str:
+    """The bytecode, names and constants of a code object and of those it nests."""
+    consts = [_code(c) if isinstance(c, types.CodeType) else repr(c) for c in code.co_consts]
+    return repr((code.co_code.hex(), code.co_names, code.co_varnames, consts))
+
+
+def _global_names(code: types.CodeType) -> set:
+    names = set(code.co_names)
+    for c in code.co_consts:
+        if isinstance(c, types.CodeType):
+            names |= _global_names(c)
+    return names
+
+
+def _stable(obj, memo=None, depth=0) -> str:
+    """A description of `obj` that is the same in every process where `obj` means the
+    same: a function by its qualified name, bytecode, defaults, closed-over values and
+    the module-level values its code names (the functions among them described in turn),
+    never by its address; an array by its bytes; any other object by its `repr`, or,
+    where that holds an address, by its type and attributes. An object met again is
+    referred to by its number (`memo` holds each one, so no id is reused meanwhile)."""
+    if obj is None or isinstance(obj, (bool, int, float, complex, str, bytes)):
+        return repr(obj)
+    memo = {} if memo is None else memo
+    if id(obj) in memo:
+        return f"<#{memo[id(obj)][1]}>"
+    if depth > 8:
+        return f"<{type(obj).__module__}.{type(obj).__qualname__}>"
+    memo[id(obj)] = (obj, len(memo))
+    again = lambda x: _stable(x, memo, depth + 1)  # noqa: E731
+    if isinstance(obj, types.FunctionType):
+        code = obj.__code__
+        cells = []
+        for cell in obj.__closure__ or ():
+            try:
+                cells.append(again(cell.cell_contents))
+            except ValueError:  # an empty cell
+                cells.append("<empty>")
+        named = {n: again(obj.__globals__[n]) for n in sorted(_global_names(code)) if n in obj.__globals__}
+        parts = (obj.__module__, obj.__qualname__, _code(code), again(obj.__defaults__), again(obj.__kwdefaults__))
+        return f"<function {repr((*parts, cells, named))}>"
+    if isinstance(obj, types.MethodType):
+        return f"<method {again(obj.__func__)} of {again(obj.__self__)}>"
+    if isinstance(obj, functools.partial):
+        return f"<partial {again(obj.func)} {again(obj.args)} {again(obj.keywords)}>"
+    if isinstance(obj, types.ModuleType):
+        return f"<module {obj.__name__}>"
+    if isinstance(obj, type):
+        return f"<class {obj.__module__}.{obj.__qualname__}>"
+    if eqx.is_array(obj):
+        a = np.ascontiguousarray(np.asarray(obj))
+        return f"<array {a.dtype} {a.shape} {hashlib.sha256(a.tobytes()).hexdigest()}>"
+    if isinstance(obj, (tuple, list)):
+        return type(obj).__name__ + "(" + ", ".join(again(x) for x in obj) + ")"
+    if isinstance(obj, dict):
+        return "{" + ", ".join(f"{again(k)}: {again(v)}" for k, v in obj.items()) + "}"
+    text = repr(obj)
+    if not _ADDRESS.search(text):
+        return text
+    if hasattr(obj, "__wrapped__"):  # e.g. a jitted function
+        return f"<{type(obj).__qualname__} of {again(obj.__wrapped__)}>"
+    state = again(vars(obj)) if hasattr(obj, "__dict__") else ""
+    return f"<{type(obj).__module__}.{type(obj).__qualname__} {state}>"
+
+
+def _with_addresses(x, found: dict):
+    """Collect into `found` (by `repr`) the objects inside `x` whose `repr` holds an
+    address, such as the function of a `CustomRouting` (a static field, so part of the
+    pytree's structure)."""
+    if isinstance(x, (tuple, list)):
+        for y in x:
+            _with_addresses(y, found)
+    elif isinstance(x, dict):
+        for y in x.values():
+            _with_addresses(y, found)
+    elif _ADDRESS.search(repr(x)):
+        found[repr(x)] = x
+
+
+def _treedef_data(treedef, found: dict):
+    data = treedef.node_data()  # None for a leaf, else (type, its static data)
+    if data is not None:
+        _with_addresses(data[1], found)
+    for child in treedef.children():
+        _treedef_data(child, found)
+
+
 def _fingerprint(tree) -> str:
-    """SHA-256 of a pytree's structure and array bytes."""
+    """SHA-256 of a pytree's structure and array bytes. An object whose `repr` holds a
+    memory address (a function in a static field, e.g. of a `CustomRouting`) enters by
+    `_stable` instead, so that a second process resumes the same sweep; every other
+    structure hashes as its `repr`, as before."""
     h = hashlib.sha256()
     leaves, treedef = jtu.tree_flatten(tree)
-    h.update(str(treedef).encode())
+    text = str(treedef)
+    found = {}
+    _treedef_data(treedef, found)
+    for key in sorted(found, key=len, reverse=True):
+        text = text.replace(key, _stable(found[key]))
+    h.update(text.encode())
     for x in leaves:
         if eqx.is_array(x):
             a = np.ascontiguousarray(np.asarray(x))
             h.update(str((a.dtype, a.shape)).encode())
             h.update(a.tobytes())
         else:
-            h.update(repr(x).encode())
+            text = repr(x)
+            h.update((_stable(x) if _ADDRESS.search(text) else text).encode())
     return h.hexdigest()
 
 
