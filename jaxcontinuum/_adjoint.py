@@ -32,7 +32,8 @@ def _unless_failed(converged, jac, rhs):
     zeros there, and the NaN is put on both sides of the solve (`nan * keep(...)`), where
     the forward tangent leaves it and where the reverse cotangent does. On a converged
     solve each mask is the identity (a select and a product with 1), so tangents and
-    cotangents are unchanged to the bit.
+    cotangents are unchanged to the bit (and a converged solve at a singular `dw/dv`, a
+    fold, where no derivative exists, still raises lineax's singular-matrix error).
     """
     nan = jnp.where(converged, 1.0, jnp.nan).astype(rhs.dtype)
 
