@@ -104,12 +104,20 @@ def test_failed_solve_has_nan_derivatives(route, mode):
 
 
 def test_failed_element_of_a_batch_is_nan_alone():
-    # Under `vmap` (a sweep's gradients) only the failed element's derivative is NaN.
-    grad = jax.vmap(jax.grad(lambda k, phi: jc.solve(Springs(k), phi).value[1], argnums=1))
-    g = np.asarray(grad(jnp.array([2.0, 0.0]), jnp.stack([PHI, PHI])))
-    v = springs_root(4.0, 2.0)
-    np.testing.assert_allclose(g[0], [0.0, 1.0 / (2.0 + 3.0 * v**2)], rtol=1e-8, atol=0)
-    assert np.all(np.isnan(g[1]))
+    # Under `vmap` (a sweep's gradients) only the failed element's derivative in its own
+    # actuation is NaN; a parameter shared by the batch gets NaN from it even where the
+    # loss masks it out (`0 * NaN` in the backward pass), as the docs say. Element 0 is
+    # solved at its guess; element 1 gets 2 Newton steps and no continuation: it fails.
+    def loss(k, phis):
+        sols = jax.vmap(lambda p: jc.solve(Springs(k), p, max_steps=2, max_continuation_steps=0))(phis)
+        return jnp.sum(jnp.where(sols.converged, sols.value[:, 1], 0.0)), sols.converged
+
+    (g_k, g_phi), converged = jax.grad(loss, argnums=(0, 1), has_aux=True)(
+        jnp.asarray(2.0), jnp.array([[0.0, 0.0], PHI * 1e3])
+    )
+    assert list(converged) == [True, False]
+    np.testing.assert_array_equal(g_phi[0], [0.0, 0.5])  # dv/df = 1 / k at v = 0
+    assert np.all(np.isnan(g_phi[1])) and np.isnan(g_k)
 
 
 def test_failed_solve_under_throw_raises_its_result():
