@@ -109,6 +109,34 @@ for slack by the seed; `status` still reports it. The tip unit is the only one w
 the two balances coincide (with massless discs and rods: the seed gives the tip unit no
 mass of its own), tested.
 
+**Capstan friction at the eyelets (`capstan=True`).** The seed assumes the wires slide
+freely (assumption 3.1 (1)) and then blames the fixed-disc robot's behaviour on eyelet
+friction (sec. 4.1, Figs. 20 and 27). With `capstan=True` a wire passing eyelet `k` is
+bent by the wrap angle `beta_k`, the angle between its unit chords `t_k` below and
+`t_{k+1}` above (at the base disc the wire arrives along the base axis `e_z`, an
+assumption: the actuation unit sits behind the base disc), and the Euler-Eytelwein law
+with friction coefficient `mu` (`eyelet_friction`) relates the tensions on either side:
+
+    T_{k+1} = T_k exp(-sigma_w mu beta_k),   T_1 = f_w exp(-sigma_w mu beta_0),
+
+`f_w` the tension the pretension mechanism holds at the base (eqs. 13-15, unchanged: the
+wire is inextensible, so the take-up is still its path). `sigma_w = +1` for a wire the
+motor pulls in (it slides towards the base; friction holds it back, so its tension falls
+towards its end), `-1` for one paid out (it slides outwards, its tension grows towards
+its end), `0` for a wire at rest (uniform tension: one of the states its stick band
+allows). The slip is taken to be the way the motor drives the wire:
+`sigma_w = WIRE_SIGN_w * sign(d_motor)` with `d = motor_direction` where it is nonzero
+and `sign(phi)` where it is 0 (the default: every motor turned monotonically from the
+straight rest state, as in the seed's Figs. 20-22). The eyelet then carries
+`T_{k+1} t_{k+1} - T_k t_k`, whose part along the wire is the friction force; the
+residual keeps its free-body form with the gap tension `T_j` in place of `f_w`, so the
+friction is internal to any free body that contains the wire (tested). Everything is
+smooth in `mu` and in the state except the wrap of a straight wire (`beta = 0`, a cone
+point of the angle; its derivative is taken as 0 there). Friction is not conservative:
+with `capstan=True` the residual is not an energy gradient, `residual_jacobian` is
+forward mode and `hessian` / `stability` raise. `mu = 0` gives today's residual to the
+bit; `capstan=False` (the default) runs today's program.
+
 **Unknowns.** `theta_x, theta_y` of every joint, then `psi_i` of every disc that turns and
 `(l_i - l_ref) / L` of every disc that slides. The base and tip discs never slide. By
 default (the real robot, sec. 2.1, and assumption 3.1 (2): "all discs do not rotate about
@@ -134,7 +162,7 @@ from jaxtyping import Array, Float, Int
 from .._lie import rot_x, rot_y, rot_z
 from .._model import AbstractEquilibriumModel
 from ._takobot_jacobian import residual_jacobian as _structured_jacobian
-from ._wires import WIRE_ANGLES, WIRE_MOTOR, WIRE_SIGN
+from ._wires import capstan_tensions, WIRE_ANGLES, WIRE_MOTOR, WIRE_SIGN, wrap_angles
 
 # `TakoBot.balance`: the residual's moment/force balance (see the module docstring).
 BALANCES = ("consistent", "seed")
@@ -170,7 +198,10 @@ class TakoBotOutputs(eqx.Module):
     - `joint_positions` (n, 3) [m]: the universal joints `u_1..u_n`.
     - `slides` (n,) [m]: `l_i`, rod joint to disc, for discs 1..n (the tip's is fixed).
     - `twists` (n,) [rad]: disc turn about its rod.
-    - `wire_tensions` (8,) [N]: wires a, a^, c, c^, b, b^, d, d^ (negative = would be slack).
+    - `wire_tensions` (8,) [N]: wires a, a^, c, c^, b, b^, d, d^ at the base disc (the
+      pretension mechanism's side; negative = would be slack).
+    - `gap_tensions` (n, 8) [N]: each wire's tension in gap j = 1..n (0 where it does not
+      run); equal to `wire_tensions` along the wire unless `capstan=True`.
     - `wire_lengths` (8,) [m]: eyelet-to-eyelet path in the robot.
     - `spring_forces` (n, 4) [N]: gap j = 1..n (disc j-1 to j), positive in compression.
     - `spring_lengths` (n, 4) [m].
@@ -186,6 +217,7 @@ class TakoBotOutputs(eqx.Module):
     slides: Float[Array, " joints"]
     twists: Float[Array, " joints"]
     wire_tensions: Float[Array, "8"]
+    gap_tensions: Float[Array, "joints 8"]
     wire_lengths: Float[Array, "8"]
     spring_forces: Float[Array, "joints 4"]
     spring_lengths: Float[Array, "joints 4"]
@@ -237,6 +269,13 @@ class TakoBot(AbstractEquilibriumModel):
       distal of each joint, equal to `-grad energy`) or `"seed"` (the seed's eqs. 8, 9,
       11, 12 as printed, for comparison; not an energy gradient, so `hessian` and
       `stability` raise for it). See the module docstring.
+    - `eyelet_friction` [-]: wire-eyelet friction coefficient `mu` of the capstan law
+      (default 0; a nonzero value needs `capstan=True`).
+    - `motor_direction` (4,) [-]: the sign each motor last turned (motors a, b, c, d),
+      which sets which way its wires slide through the eyelets; 0 (the default) takes
+      `sign(phi)`, monotonic loading from the straight rest state.
+    - `capstan` (static): capstan friction at the eyelets (see the module docstring);
+      default `False`, the seed's frictionless wires (assumption 3.1 (1)).
     """
 
     segment_length: Float[Array, ""] = eqx.field(converter=jnp.asarray)
@@ -264,6 +303,9 @@ class TakoBot(AbstractEquilibriumModel):
     tip_twists: bool = eqx.field(static=True, default=False)
     twist_stiffness: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=0.0)
     balance: str = eqx.field(static=True, default="consistent")
+    eyelet_friction: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=0.0)
+    motor_direction: Float[Array, "4"] = eqx.field(converter=jnp.asarray, default=(0.0, 0.0, 0.0, 0.0))
+    capstan: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
         if not isinstance(self.num_units, int) or self.num_units < 2:
@@ -281,6 +323,26 @@ class TakoBot(AbstractEquilibriumModel):
             )
         if jnp.shape(self.gravity) != (3,):
             raise ValueError(f"gravity must be a 3-vector [m/s^2], got shape {jnp.shape(self.gravity)}.")
+        if jnp.shape(self.motor_direction) != (4,):
+            raise ValueError(
+                f"motor_direction must be a (4,) array (motors a, b, c, d: +1, -1 or 0), got shape "
+                f"{jnp.shape(self.motor_direction)}."
+            )
+        if self.capstan and self.balance != "consistent":
+            raise ValueError(
+                f"capstan=True needs balance='consistent': the seed's printed balance applies a wire's "
+                f"tension only where it ends, so friction at the eyelets it passes has nothing to act "
+                f"on; got balance={self.balance!r}."
+            )
+        mu = self.eyelet_friction
+        if not isinstance(mu, jax.core.Tracer):
+            if np.any(np.asarray(mu) < 0):
+                raise ValueError(f"eyelet_friction must be >= 0 (a friction coefficient), got {np.asarray(mu)!r}.")
+            if not self.capstan and np.any(np.asarray(mu) != 0):
+                raise ValueError(
+                    f"eyelet_friction={np.asarray(mu)!r} has no effect with capstan=False; set "
+                    f"capstan=True to add the capstan friction at the eyelets."
+                )
 
     # ---- structure (static NumPy) --------------------------------------------------
 
@@ -397,6 +459,19 @@ class TakoBot(AbstractEquilibriumModel):
         tension = 0.5 * self.pretension_stiffness * compression  # eq. 13
         return tension, compression, paths, lengths
 
+    def _gap_tensions(self, st: _State, phi, tension, lengths):
+        """(n, 8) tension [N] of wire w in gap j (0 where it does not run): `tension`
+        throughout for frictionless eyelets, the capstan law with `capstan=True` (each
+        wire slides the way its motor drives it, see `TakoBot`)."""
+        present = jnp.asarray(self._wire_present)
+        if not self.capstan:  # static: the frictionless program is unchanged
+            return jnp.where(present, tension[None, :], 0.0)
+        units = st.chords / lengths[..., None]
+        drive = jnp.where(self.motor_direction != 0, jnp.sign(self.motor_direction), jnp.sign(phi))
+        slip = WIRE_SIGN * drive[WIRE_MOTOR]
+        gap = capstan_tensions(tension, wrap_angles(units), slip, self.eyelet_friction)
+        return jnp.where(present, gap, 0.0)
+
     def _spring_lengths(self, lengths):
         """(n, 4) spring lengths from the (n, 8) chord lengths: the proximal wires'
         eyelets in the proximal section, the distal wires' in the distal one (static
@@ -407,7 +482,8 @@ class TakoBot(AbstractEquilibriumModel):
     def energy(self, v: Float[Array, " v"], phi: Float[Array, "4"]) -> Float[Array, ""]:
         """Potential energy [J]: springs, pretension springs, gravity. Its gradient with
         respect to the unknowns is `-residual * k L^2` (see the module docstring) for
-        `balance="consistent"`; the `"seed"` residual is not its gradient."""
+        `balance="consistent"` without eyelet friction; neither the `"seed"` residual nor
+        one with `capstan=True` (friction is not conservative) is its gradient."""
         st = self._state(v)
         g = self._spring_lengths(jnp.linalg.norm(st.chords, axis=-1))
         e_spring = 0.5 * self.spring_stiffness * jnp.sum((self.spring_free_length - g) ** 2)
@@ -427,14 +503,13 @@ class TakoBot(AbstractEquilibriumModel):
         n = self.num_units
         dtype = st.chords.dtype
         tension, _, _, lengths = self._wire_forces(st, phi)
-        present = jnp.asarray(self._wire_present)
         t = st.chords / lengths[..., None]
         # Wire w pulls eyelet (k, w) towards both neighbours: f (t_{k+1} - t_k); where it
         # ends only the incoming strand pulls (eq. 8); the base disc's load is not used.
         # Springs (eq. 10) push the two discs of their gap apart along the chord.
         push = jnp.where(self._spring_mask, self.spring_stiffness * (self.spring_free_length - lengths), 0.0)
         # Per gap: the pull on its lower eyelet (the upper one gets the opposite).
-        pull = (jnp.where(present, tension[None, :], 0.0) - push)[..., None] * t
+        pull = (self._gap_tensions(st, phi, tension, lengths) - push)[..., None] * t
         zero = jnp.zeros((1, 8, 3), dtype)
         eyelet_force = jnp.concatenate([pull, zero], 0) - jnp.concatenate([zero, pull], 0)
         weight = self.disc_mass * self.gravity
@@ -542,7 +617,7 @@ class TakoBot(AbstractEquilibriumModel):
         6 x 6 blocks per gap, a rank-8 wire term and the gravity term; see
         `_takobot_jacobian.py`) instead of forward mode: the shared solve's Newton
         iteration and implicit differentiation use it."""
-        if self.balance == "seed":
+        if self.balance == "seed" or self.capstan:
             # Not an energy gradient: no structure to assemble; forward mode.
             return jax.jacfwd(self.residual)(v, phi)
         return _structured_jacobian(self, v, phi)
@@ -561,8 +636,8 @@ class TakoBot(AbstractEquilibriumModel):
 
     def outputs(self, v, phi) -> TakoBotOutputs:
         st = self._state(v)
-        tension, _, paths, _ = self._wire_forces(st, phi)
-        sg = self._spring_lengths(jnp.linalg.norm(st.chords, axis=-1))
+        tension, _, paths, lengths = self._wire_forces(st, phi)
+        sg = self._spring_lengths(lengths)
         spring = self.spring_stiffness * (self.spring_free_length - sg)
         torque = jnp.zeros(4, v.dtype).at[WIRE_MOTOR].add(WIRE_SIGN * tension) * self.lead / (2 * jnp.pi)
         free = jnp.asarray(self._slide_free)
@@ -582,6 +657,7 @@ class TakoBot(AbstractEquilibriumModel):
             slides=st.slides,
             twists=st.twists,
             wire_tensions=tension,
+            gap_tensions=self._gap_tensions(st, phi, tension, lengths),
             wire_lengths=paths,
             spring_forces=spring,
             spring_lengths=sg,
@@ -596,6 +672,12 @@ class TakoBot(AbstractEquilibriumModel):
         Only for `balance="consistent"`: a `"seed"` residual is not the energy's
         gradient, so its solutions are not stationary points of the energy and the
         energy Hessian says nothing about them (raises `ValueError`)."""
+        if self.capstan:
+            raise ValueError(
+                "hessian/stability need capstan=False: friction at the eyelets is not "
+                "conservative, so the equilibria are not stationary points of the potential "
+                "energy; use model.residual_jacobian(v, phi) for the linearisation."
+            )
         if self.balance != "consistent":
             raise ValueError(
                 f"hessian/stability need balance='consistent': the {self.balance!r} residual "

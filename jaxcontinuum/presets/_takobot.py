@@ -19,6 +19,7 @@ def takobot(
     twist_stiffness: float = 0.0,
     payload: float = 0.0,
     balance: str = "consistent",
+    eyelet_friction: float | None = None,
 ):
     """The TakoBot of seed 000.
 
@@ -36,6 +37,9 @@ def takobot(
     - `payload` [kg] at the tip disc (Table 2: 0).
     - `balance`: `"consistent"` (the free-body balance, the energy gradient) or
       `"seed"` (the seed's eqs. 8, 9, 11, 12 as printed; see `TakoBot`).
+    - `eyelet_friction`: `None` (default) for the seed's frictionless eyelets
+      (assumption 3.1 (1)); a coefficient `mu` >= 0 adds capstan friction at the eyelets
+      (`TakoBot(capstan=True)`; the seed gives no value).
 
     **Returns:**
 
@@ -93,6 +97,8 @@ def takobot(
         twisting=twisting,
         twist_stiffness=twist_stiffness,
         balance=balance,
+        capstan=eyelet_friction is not None,
+        eyelet_friction=0.0 if eyelet_friction is None else eyelet_friction,
     )
 
 
