@@ -15,7 +15,6 @@ from _takobot import REV, SLIDING
 import jaxcontinuum as jc
 from jaxcontinuum.lumped import WIRE_NAMES
 from jaxcontinuum.lumped._wires import capstan_tensions, WIRE_ANGLES, wrap_angles
-from jaxcontinuum.presets import takobot
 
 CAPSTAN = dataclasses.replace(SLIDING, capstan=True)
 # Motor a pulls a, b pulls b, d turns backwards (pulls d^), c stands still.
@@ -131,7 +130,7 @@ def test_friction_solution():
 
 def test_capstan_bad_input():
     with pytest.raises(ValueError, match="capstan=True"):
-        takobot(units=(2, 2)).__class__(**{**_fields(SLIDING), "eyelet_friction": 0.1})
+        dataclasses.replace(SLIDING, eyelet_friction=0.1)
     with pytest.raises(ValueError, match="must be >= 0"):
         dataclasses.replace(CAPSTAN, eyelet_friction=-0.1)
     with pytest.raises(ValueError, match="balance='consistent'"):
@@ -141,7 +140,3 @@ def test_capstan_bad_input():
     with pytest.raises(ValueError, match="not conservative"):
         CAPSTAN.hessian(jnp.zeros(CAPSTAN.num_unknowns), PHI)
     assert WIRE_NAMES[0] == "a" and WIRE_NAMES[1] == "a^"  # SLIP's order
-
-
-def _fields(model):
-    return {f.name: getattr(model, f.name) for f in dataclasses.fields(model)}

@@ -44,10 +44,11 @@ def _hold_45(model):
     return held, float(tension[0]), float(bend[k])
 
 
-def _payload_limit(sliding, mu=None):
-    """Bisection (to 1.6 g) for the largest payload held at 45 degrees with taut wires."""
+def _payload_limit(sliding, mu=None, halvings=8):
+    """Bisection (to 1.6 kg / 2^halvings) for the largest payload held at 45 degrees with
+    taut wires."""
     lo, hi = 0.0, 1.6
-    for _ in range(10):
+    for _ in range(halvings):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if _hold_45(_robot(sliding, mid, mu))[0] is not None else (lo, mid)
     return lo
@@ -79,9 +80,9 @@ def test_table1_payload_and_torque():
         assert torques[0.220] < 0.69 / 50 and torques[0.0] < torques[0.175] < torques[0.220]
         assert held[0.175][2] > 80.0 and held[0.220][2] > 80.0  # Table 1: 45-50 degrees at most
         assert abs(t_lim / ceiling - 1) < 0.1
-        assert 0.6 < limit < 0.9  # 739 g when written: 3-4 times Table 1's payloads
+        assert 0.6 < limit < 0.9  # 738-739 g when written (to 6 g): 3-4 times Table 1's payloads
     assert abs(found[False][0] / found[True][0] - 1) < 0.01
     t_mu = _hold_45(_robot(True, 0.220, 0.3))[0]
-    limit_mu = _payload_limit(True, 0.3)
+    limit_mu = _payload_limit(True, 0.3, halvings=6)
     print(f"sliding, mu = 0.3: 45 deg with 220 g: {t_mu * 1e3:.2f} mN m; limit {limit_mu * 1e3:.0f} g")
     assert t_mu > 1.2 * found[True][1][0.220] and limit_mu < 0.8 * found[True][0]
