@@ -132,7 +132,10 @@ straight rest state, as in the seed's Figs. 20-22). The eyelet then carries
 residual keeps its free-body form with the gap tension `T_j` in place of `f_w`, so the
 friction is internal to any free body that contains the wire (tested). Everything is
 smooth in `mu` and in the state except the wrap of a straight wire (`beta = 0`, a cone
-point of the angle; its derivative is taken as 0 there). Friction is not conservative:
+point of the angle; its derivative is taken as 0 there) and a motor that reverses: with
+`motor_direction` 0 the slip flips where its angle crosses 0, so the tensions jump there
+(the wire crosses its stick band) and derivatives at that point are the wire-at-rest
+ones; give `motor_direction` to differentiate on one side. Friction is not conservative:
 with `capstan=True` the residual is not an energy gradient, `residual_jacobian` is
 forward mode and `hessian` / `stability` raise. `mu = 0` gives today's residual to the
 bit; `capstan=False` (the default) runs today's program.
