@@ -44,6 +44,8 @@ Assumptions for what the seed omits (each a keyword of `dong2025`):
   midway along the pitching body); a payload (`tip_mass`) hangs at the gripper frame 15;
 - the shafts' weight (steel, 7850 kg/m^3, our assumption) rides on the spine (with
   `shaft_gravity=True`; the seed's model weighs only the spine and the disks);
+- held shafts (`dong2025_shaft_stiffness`): 0.4 m of shaft between the motor and the
+  robot's base (the seed gives the tubes' bends, not their length);
 - the shafts bend with the spine: the seed measured their modulus and Poisson ratio (4.2),
   which a static model can only use as stiffness, and calls the system "coupled spinal
   rod + flexible shafts". Each shaft present in a segment slides freely along its hole and
@@ -76,12 +78,16 @@ STATIC_FRICTION = np.array([0.146, 0.664, 1.088, 0.105, 0.625, 0.247])  # [N] (4
 FRICTION_COEFFICIENT = np.array([0.243, 0.635, 0.266, 0.125, 0.197, 0.247])  # (4.2)
 BEND_ANGLES_DEG = np.array([46.0, 46.0, 46.0, 46.0, 33.0, 38.0])  # (4.2), one 46 dropped
 
+TUBE_LENGTH = 0.4  # [m] shaft from the motor to the robot's base: not given, assumed
+
 # Shafts 1-3 (distal) and 4-6 (proximal); see the hole-pattern assumption.
 SHAFT_ANGLES_DEG = np.array([-30.0, 90.0, 210.0, 30.0, 270.0, 150.0])
 
 
-def dong2025_wrist(mass: float = 5e-3) -> RigidWrist:
-    """The rigid wrist of seed 001 in SI units (section 3.1.3, eqs. 5-11)."""
+def dong2025_wrist(mass: float = 5e-3, twist_sign: int = 1) -> RigidWrist:
+    """The rigid wrist of seed 001 in SI units (section 3.1.3, eqs. 5-11); `twist_sign=-1`
+    flips both DH twists, which mirrors the pitch (`RigidWrist`: the seed's text does not
+    decide between the two)."""
     return RigidWrist(
         a0=13.63 * MM,
         a1=14.7 * MM,
@@ -103,7 +109,26 @@ def dong2025_wrist(mass: float = 5e-3) -> RigidWrist:
         pitch_max=np.deg2rad(45.0),  # 4.5
         mass=mass,  # assumption
         center_of_mass=np.zeros(3),  # at DH frame 14: assumption
+        twist_sign=twist_sign,
     )
+
+
+def dong2025_shaft_stiffness(tube_length: float = TUBE_LENGTH, connection_length: float = 10 * MM) -> np.ndarray:
+    """Axial stiffness `EA / l` [N/m] of each shaft held still (section 4.1: the motors
+    halt at the force threshold), `(6,)` in shaft order.
+
+    `EA` = 8,945.91 MPa x pi (0.5 mm)^2 = 7.03 kN (4.2); `l` is the free length between
+    where the shaft is held and its termination: `tube_length` (the guide tube and the run
+    to the motor, not given by the seed: 0.4 m assumed) plus its path in the robot (69.5 mm
+    to the proximal, 149 mm to the distal end). `tube_length=0` is a shaft held at the
+    tube's exit, as static friction holds it while its tension stays inside the tube's
+    stick band (`GuideTubes.stick_band`).
+    """
+    if tube_length < 0:
+        raise ValueError(f"dong2025_shaft_stiffness: tube_length must be >= 0, got {tube_length}.")
+    segment_length = 0.5 * (TOTAL_LENGTH - connection_length)
+    in_robot = np.where(np.arange(6) < 3, TOTAL_LENGTH, segment_length)  # shafts 1-3 distal
+    return SHAFT_E * np.pi * SHAFT_RADIUS**2 / (tube_length + in_robot)
 
 
 def dong2025_tubes() -> GuideTubes:

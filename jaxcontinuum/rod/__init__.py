@@ -16,6 +16,8 @@ from ._routing import (
 )
 from ._segment import FlexibleSegment as FlexibleSegment, RigidSegment as RigidSegment
 from ._shaft_robot import (
+    HeldShaftOutputs as HeldShaftOutputs,
+    HeldShaftRobot as HeldShaftRobot,
     ShaftDrivenRobot as ShaftDrivenRobot,
     ShaftLoads as ShaftLoads,
     ShaftRobotOutputs as ShaftRobotOutputs,

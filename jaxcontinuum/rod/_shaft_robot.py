@@ -12,16 +12,21 @@ wraps a `TendonRobot` without changing it:
   `tip_center_of_mass` of the rod are replaced per load case;
 - the outputs add the delivered tensions, which shafts move, the wrist joints, the
   gripper frame and opening.
+
+`HeldShaftRobot` is the same robot after its motors halt (section 4.1): the shafts keep
+their displacement, elastic cables between where they are held and the robot.
 """
 
 import dataclasses
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Bool, Float
 
 from .._model import AbstractEquilibriumModel
 from ._capstan import GuideTubes
+from ._displacement import DisplacementControlledRobot, DisplacementLoads
 from ._loads import RodLoads, RodOutputs
 from ._robot import TendonRobot
 from ._wrist import RigidWrist
@@ -175,6 +180,29 @@ class ShaftDrivenRobot(AbstractEquilibriumModel):
         )
         return ShaftLoads(forces, angles, tip_mass, phi.releasing)
 
+    def hold(self, phi: ShaftLoads, drive: ShaftRobotOutputs, v, stiffness, held=None):
+        """The robot after its motors halt at the drive `phi`: `(HeldShaftRobot, guess)`.
+
+        **Arguments:**
+
+        - `phi`: the drive's `ShaftLoads` (the forces the controller stopped at).
+        - `drive`: its outputs, `v`: its solution (`jc.solve(self, phi)`).
+        - `stiffness`: `(shafts,)` or scalar cable stiffness `EA / l` [N/m] of a held shaft.
+        - `held`: `(shafts,)` static booleans; default all shafts (every motor stands).
+
+        **Returns:** the `HeldShaftRobot` (offsets `d_0 = delta_0 + tau_0 / k`, arrays
+        computed from `drive`, so gradients pass through the drive solve) and the guess
+        `v` for its solve, the drive state, which is its equilibrium at `phi`.
+        """
+        n = self.num_shafts
+        held = (True,) * n if held is None else tuple(bool(h) for h in held)
+        k = jnp.broadcast_to(jnp.asarray(stiffness, float), (n,))
+        offset = drive.rod.tendon_displacements + drive.tensions / k
+        model = HeldShaftRobot(self, k, offset, held)
+        scale = model.cables(phi)[0]._force_scale
+        guess = jnp.concatenate([v, drive.tensions[np.nonzero(np.asarray(held))[0]] / scale])
+        return model, guess
+
     def outputs(self, v, phi):
         rod_out = self.spine(phi).outputs(v, self.rod_loads(phi))
         pitch, roll, travel = self.wrist.joints(phi.shaft_angles)
@@ -191,4 +219,101 @@ class ShaftDrivenRobot(AbstractEquilibriumModel):
             nut_travel=travel,
             gripper_opening=self.wrist.opening_angle(travel),
             gripper_frame=grip,
+        )
+
+
+class HeldShaftOutputs(eqx.Module):
+    """Outputs of a `HeldShaftRobot` (SI units, base frame).
+
+    - `rod`: the `RodOutputs` of the spine.
+    - `tensions` (shafts,): tensions delivered at the robot [N].
+    - `stretch` (shafts,): elastic stretch of each held shaft from its hold point [m]
+      (zero for the shafts left at their drive force).
+    - `gripper_frame` (4, 4): DH frame 15 in the base frame [m].
+    """
+
+    rod: RodOutputs
+    tensions: Float[Array, " shafts"]
+    stretch: Float[Array, " shafts"]
+    gripper_frame: Float[Array, "4 4"]
+
+
+class HeldShaftRobot(AbstractEquilibriumModel):
+    """A `ShaftDrivenRobot` whose motors have halted: the held shafts keep their
+    displacement, not their force (seed 001, section 4.1: the controller stops each motor
+    once its force sensor reads the threshold).
+
+    Each held shaft is an elastic cable of stiffness `k = EA / l` [N/m] between the point
+    where it is held and its termination, `l` its free length. Driven to the tension
+    `tau_0` with the path shortening `delta_0` (`RodOutputs.tendon_displacements`), its
+    zero offset is `d_0 = delta_0 + tau_0 / k`, so a later shape with shortening `delta`
+    gives the tension `tau = k max(0, d_0 - delta)` (`DisplacementControlledRobot` with
+    zero command and no friction; a shaft released to slack stays slack). At the drive
+    state the two models coincide; under a payload the held shaft's tension changes by
+    `-k r dtheta` for a bend `dtheta` of its segment, a rotational spring `k r^2` beside
+    the segment's own `EI / L`.
+
+    Build it with `ShaftDrivenRobot.hold`; its loads are the drive's `ShaftLoads` with the
+    new payload (`tip_mass`); `shaft_forces` still set the tensions of the shafts that are
+    not held. Solve from the drive solution (`hold` returns the guess) with
+    `continuation_start=` the drive's loads, so that a failed direct solve ramps the
+    payload from the drive state.
+
+    **Arguments:**
+
+    - `robot`: the `ShaftDrivenRobot`.
+    - `stiffness`: `(shafts,)` cable stiffness k [N/m].
+    - `offset`: `(shafts,)` zero offset d_0 [m].
+    - `held`: `(shafts,)` static booleans, True for the shafts held at their displacement.
+    """
+
+    robot: ShaftDrivenRobot
+    stiffness: Float[Array, " shafts"] = eqx.field(converter=jnp.asarray)
+    offset: Float[Array, " shafts"] = eqx.field(converter=jnp.asarray)
+    held: tuple[bool, ...] = eqx.field(static=True)
+
+    def __check_init__(self):
+        n = self.robot.num_shafts
+        if len(self.held) != n or not any(self.held):
+            raise ValueError(f"HeldShaftRobot.held must have {n} entries, at least one True; got {self.held}.")
+        for name in ("stiffness", "offset"):
+            if getattr(self, name).shape != (n,):
+                raise ValueError(f"HeldShaftRobot.{name} must have shape ({n},), got {getattr(self, name).shape}.")
+
+    def for_batches(self) -> "HeldShaftRobot":
+        """This model with its rod's form for batches (`TendonRobot.for_batches`)."""
+        return dataclasses.replace(self, robot=self.robot.for_batches())
+
+    def cables(self, phi: ShaftLoads):
+        """`(DisplacementControlledRobot, DisplacementLoads)` of this load case: the spine
+        with its tip body, the held shafts at zero command, the others at their tensions."""
+        n = self.robot.num_shafts
+        model = DisplacementControlledRobot(
+            self.robot.spine(phi), self.stiffness, self.offset, jnp.zeros(n), controlled=self.held
+        )
+        tau = self.robot.tensions(phi)
+        return model, DisplacementLoads(jnp.zeros_like(tau), tensions=tau)
+
+    def residual(self, v, phi):
+        model, loads = self.cables(phi)
+        return model.residual(v, loads)
+
+    def initial_guess(self, phi):
+        model, loads = self.cables(phi)
+        return model.initial_guess(loads)
+
+    def check_actuation(self, phi: ShaftLoads) -> ShaftLoads:
+        return self.robot.check_actuation(phi)
+
+    def homotopy(self, phi, lam):
+        return self.robot.homotopy(phi, lam)
+
+    def outputs(self, v, phi):
+        model, loads = self.cables(phi)
+        out = model.outputs(v, loads)
+        pitch, roll, _ = self.robot.wrist.joints(phi.shaft_angles)
+        t11 = jnp.eye(4, dtype=out.rod.tip_position.dtype)
+        t11 = t11.at[:3, :3].set(out.rod.tip_rotation).at[:3, 3].set(out.rod.tip_position)
+        return HeldShaftOutputs(
+            out.rod, out.tensions, out.stretch, t11 @ self.robot.wrist.gripper_transform(pitch, roll)
         )

@@ -11,9 +11,15 @@ of Table 1 (alpha, a, d, theta): `(0, 0, a2, 90 deg)`, `(90 deg, 0, 0, theta_R1)
                [s1 c2, -s1 s2,  c1, a2 + (a0 + a1) c1],
                [0, 0, 0, 1]]
 
-(`c1 = cos theta_R1`, ...). The OCR of Table 1 and of eq. 5 drops every minus sign; the
-signs above are the only ones for which the product reproduces the entries that survive
-with their `+` signs (`a2 + a0 c1 + a1 c1`), hence `alpha_13 = -90 deg`.
+(`c1 = cos theta_R1`, ...). The OCR of Table 1 and of eq. 5 drops every minus sign. The
+entries that survive with their `+` signs (`a2 + a0 c1 + a1 c1`) need the two twists of
+opposite sign, but they do not fix which is which: flipping both (`alpha_12 = -90 deg`,
+`alpha_13 = +90 deg`, `twist_sign=-1`) gives the same entries up to sign, with `s1` negated,
+i.e. `T_15^11(theta_R1, theta_R2)` of the flipped chain is this one at `-theta_R1`: the
+pitch is mirrored. The seed's pitch range (-40 to +45 deg, section 4.5, measured as the
+angle between the gripper's lines before and after, in Fig. 13's photographs) is met by
+both; only the side to which a positive pitch swings the gripper (-y_11 here, +y_11
+flipped) tells them apart, and the text does not say it. We keep `twist_sign=+1`.
 
 **Gear trains (eqs. 6-8).** With `i = z_driven / z_driving` per pair, the pitch is
 `theta_R1 = theta_pitch_shaft / (i_12 i_23)`, the roll `theta_R2 = (theta_roll_shaft -
@@ -97,6 +103,8 @@ class RigidWrist(eqx.Module):
     - `pitch_min`, `pitch_max`: pitch range.
     - `mass` [kg], `center_of_mass` (3,) [m, in DH frame 14, which pitches and rolls with
       the gripper]: the wrist's weight (seed eq. 24).
+    - `twist_sign`: static, +1 (default) for the twists `(alpha_12, alpha_13) = (+90,
+      -90) deg`, -1 for the flipped pair, which mirrors the pitch (module docstring).
     """
 
     a0: Float[Array, ""] = eqx.field(converter=_scalar)
@@ -119,8 +127,11 @@ class RigidWrist(eqx.Module):
     pitch_max: Float[Array, ""] = eqx.field(converter=_scalar)
     mass: Float[Array, ""] = eqx.field(default=0.0, converter=_scalar)
     center_of_mass: Float[Array, "3"] = eqx.field(default_factory=lambda: jnp.zeros(3), converter=jnp.asarray)
+    twist_sign: int = eqx.field(default=1, static=True)
 
     def __check_init__(self):
+        if self.twist_sign not in (1, -1):
+            raise ValueError(f"RigidWrist.twist_sign must be +1 or -1, got {self.twist_sign!r}.")
         lengths = (
             "a0",
             "a1",
@@ -182,9 +193,9 @@ class RigidWrist(eqx.Module):
     def frames(self, pitch, roll):
         """`(T_14, T_15)`: DH frames 14 (roll link) and 15 (gripper) in frame 11, the
         end of the flexible joint (4x4, m)."""
-        half = jnp.pi / 2
+        half = self.twist_sign * jnp.pi / 2
         zero = jnp.zeros_like(pitch)
-        t12 = mdh(zero, zero, zero + half, self.a2 + zero)
+        t12 = mdh(zero, zero, zero + jnp.pi / 2, self.a2 + zero)
         t13 = mdh(zero + half, zero, pitch, zero)
         t14 = mdh(zero - half, zero, roll, self.a1 + zero)
         t15 = mdh(zero, zero, zero, self.a0 + zero)

@@ -149,3 +149,31 @@ def test_limits():
 def test_bad_parameters():
     with pytest.raises(ValueError, match="RigidWrist.mass"):
         dong2025_wrist(mass=-1e-3)
+
+
+def test_dh_twist_signs_are_not_unique():
+    # The OCR lost every minus sign of Table 1 and eq. 5. Flipping both twists gives
+    # the same entries up to sign: the flipped chain at pitch theta is ours at -theta.
+    flipped = dong2025_wrist(twist_sign=-1)
+    for t1, t2 in [(0.3, 0.7), (-0.6, 2.5), (0.78, -3.0)]:
+        a = np.asarray(W.gripper_transform(jnp.asarray(t1), jnp.asarray(t2)))
+        b = np.asarray(flipped.gripper_transform(jnp.asarray(t1), jnp.asarray(t2)))
+        np.testing.assert_allclose(np.abs(b), np.abs(a), atol=1e-15)
+        mirrored = np.asarray(W.gripper_transform(jnp.asarray(-t1), jnp.asarray(t2)))
+        np.testing.assert_allclose(b, mirrored, atol=1e-15)
+        assert np.abs(b - a).max() > 1e-3  # they are different chains
+    # The seed's pitch range, -40 to +45 deg (4.5), as it measured it: the angle between
+    # the gripper's axis before and after, signed positive for the larger excursion
+    # "forward". Both chains sweep exactly 85 deg over the range, 45 one way and 40 the
+    # other, in the same plane (x_11 = 0); only the side of the 45 differs.
+    pitch = np.deg2rad(np.linspace(-40.0, 45.0, 18))
+    swings = []
+    for wrist in (W, flipped):
+        z = np.array([np.asarray(wrist.gripper_transform(jnp.asarray(p), jnp.asarray(0.4)))[:3, 2] for p in pitch])
+        assert np.abs(z[:, 0]).max() < 1e-15
+        angle = np.rad2deg(np.arctan2(-z[:, 1], z[:, 2]))  # towards -y_11 positive
+        np.testing.assert_allclose(np.abs(angle), np.abs(np.rad2deg(pitch)), atol=1e-12)
+        swings.append(angle[-1])
+    assert swings[0] == pytest.approx(45.0, abs=1e-12) and swings[1] == pytest.approx(-45.0, abs=1e-12)
+    with pytest.raises(ValueError, match="twist_sign"):
+        dong2025_wrist(twist_sign=0)
