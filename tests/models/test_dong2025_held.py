@@ -21,8 +21,16 @@ import numpy as np
 import pytest
 
 import jaxcontinuum as jc
-from jaxcontinuum.presets._dong2025 import dong2025_wrist
-from jaxcontinuum.rod import FlexibleSegment, GuideTubes, ShaftDrivenRobot, ShaftLoads, straight, TendonRobot
+from jaxcontinuum.presets._dong2025 import dong2025_shaft_stiffness, dong2025_wrist
+from jaxcontinuum.rod import (
+    FlexibleSegment,
+    GuideTubes,
+    HeldShaftRobot,
+    ShaftDrivenRobot,
+    ShaftLoads,
+    straight,
+    TendonRobot,
+)
 
 L, R, E, RADIUS, G = 0.07, 5e-3, 30e9, 0.5e-3, 9.81
 TAU0 = 0.5  # [N] each shaft's drive tension: the robot stays straight
@@ -83,3 +91,20 @@ def test_held_shaft_stiffness_closed_form():
     force_held = jc.solve(robot, payload, guess=sol.value)
     dy_f = float(force_held.outputs.gripper_frame[1, 3] - sol.outputs.gripper_frame[1, 3])
     assert dy_f == pytest.approx(float(dy[0]), rel=1e-6)
+
+
+def test_bad_held_structure():
+    robot = _robot()
+    k, d0 = jnp.ones(2), jnp.zeros(2)
+    with pytest.raises(ValueError, match="HeldShaftRobot.held"):
+        HeldShaftRobot(robot, k, d0, (True,))
+    with pytest.raises(ValueError, match="HeldShaftRobot.held"):
+        HeldShaftRobot(robot, k, d0, (False, False))
+    with pytest.raises(ValueError, match="HeldShaftRobot.stiffness"):
+        HeldShaftRobot(robot, jnp.ones(3), d0, (True, True))
+    with pytest.raises(ValueError, match="tube_length"):
+        dong2025_shaft_stiffness(-1.0)
+    # Proximal shafts (4-6) are shorter, so stiffer; held in the tube stiffer still.
+    k_motor, k_tube = dong2025_shaft_stiffness(), dong2025_shaft_stiffness(0.0)
+    assert np.all(k_motor[3:] > k_motor[:3]) and np.all(k_tube > k_motor)
+    assert k_tube[0] == pytest.approx(8945.91e6 * np.pi * 0.5e-3**2 / 0.149, rel=1e-12)
