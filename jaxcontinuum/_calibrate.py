@@ -31,7 +31,8 @@ solved by
   neighbour's equilibrium in the inputs' order (recorded order for a recording);
 - `method="optimistix"`: `optx.least_squares` with `optx.LevenbergMarquardt` (warm
   starts fixed at the initial equilibria);
-- `method="optax"`: any optax optimizer on the mean loss, by reverse mode through the IFT.
+- `method="optax"`: any optax optimizer on the mean loss, its gradient `J^T r / n` with `J`
+  by the IFT (the LM's Jacobian), so a sample whose solve fails drops out of that step.
 
 A robust loss (`loss="huber"` or `"cauchy"` with `loss_scale` [m]) reweights samples by
 iteratively reweighted least squares.
@@ -690,16 +691,19 @@ def calibrate(
         state = opt.init(zj)
         mask = jnp.asarray(sel, zj.dtype)
 
-        @eqx.filter_jit
-        def loss_grad(zz, gs):
-            def f(zz):
-                r, _, vals, _ = _residuals(system, plist, keep, zz, inputs, gs, measured, weights, steps)
-                return 0.5 * jnp.sum(r**2) / n, vals
-
-            return jax.value_and_grad(f, has_aux=True)(zz)
-
         for it in range(max_iterations):
-            (val_, guess), gz = loss_grad(zj, guess)
+            # The gradient of the cost 0.5 |r|^2 / n is J^T r / n with J by the implicit
+            # function theorem (`_ift_jacobian`): a sample whose solve fails at this
+            # step has zero rows there and leaves the step, where reverse mode through
+            # its solve would give NaN (`solve`) to every parameter it shares.
+            jac_k, (r_k, _, new_guess, ok_k) = _jacobian(
+                system, plist, keep, zj, inputs, guess, measured, weights, steps
+            )
+            rows = jnp.repeat(jnp.asarray(ok_k, zj.dtype), 3)
+            r_k = r_k * rows
+            val_ = 0.5 * jnp.sum(r_k**2) / n
+            gz = (jac_k.T @ r_k) / n
+            guess = jnp.where(jnp.asarray(ok_k)[:, None], new_guess, guess)
             upd, state = opt.update(gz * mask, state, zj)
             zj = zj + upd * mask
             iterations = it + 1

@@ -159,3 +159,36 @@ def test_takobot_recovery():
     )
     assert abs(res.values["k"] - k_true) <= 4 * res.std_errors["k"]
     assert np.all(np.abs(res.values["t"] - [2e-3, -1e-3, 0.0]) <= 4 * res.std_errors["t"])
+
+
+def test_optax_steps_leave_a_failed_sample_out(rod_fit):
+    """`method="optax"` descends with the implicit-function gradient `J^T r / n`, whose
+    rows of a sample whose solve fails are zero: one unsolvable sample (a tendon pulled
+    in by 1 m on a 0.1 m rod) neither stops the fit nor makes the parameters NaN (reverse
+    mode through that solve would give NaN to every shared parameter). Same shapes as the
+    fixture's fit, so its compiled programs are reused."""
+    _, start, phi, meas, res = rod_fit
+    import equinox as eqx
+    import optax
+
+    bad = eqx.tree_at(lambda p: p.displacements, phi, phi.displacements.at[0].set(jnp.array([1.0, 0.0, 0.0])))
+
+    fit = calibrate(
+        start,
+        bad,
+        meas,
+        ROD_PARAMS,
+        bounds=ROD_BOUNDS,
+        scales=ROD_SCALES,
+        method="optax",
+        optimizer=optax.adam(0.05),
+        max_iterations=30,
+        verbose=False,
+    )
+    assert not fit.converged_train[0] and np.all(fit.converged_train[1:])
+    for name in ROD_PARAMS:
+        assert np.all(np.isfinite(fit.values[name])), name
+    costs = [c for _, c, _, _ in fit.history]
+    # Adam at a step of 0.05 in the scaled parameters: the cost of the 11 solvable
+    # samples falls from 7.4e-4 to 1.9e-5 m^2 in 30 steps (measured); a tenth is the bar.
+    assert costs[-1] < 0.1 * costs[0], costs
