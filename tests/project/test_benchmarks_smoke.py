@@ -1,16 +1,17 @@
-"""Smoke runs of every benchmark's `--quick` path (`benchmarks/bench_*.py`), each in its
-own process, checking the JSON it writes (to a temporary directory: `--out`) and the
-record's common keys (`benchmarks/_common.py`).
+"""Smoke runs of every benchmark's `--quick` path (`benchmarks/bench_*.py`), checking the
+JSON each writes (to a temporary directory: `--out`) and the record's common keys
+(`benchmarks/_common.py`).
 
-Slow: each compiles its model's solves (single, batched, gradient, IK or calibration
-programs), minutes on two CPU cores. The runs start together when the first test of this
-module runs, `PARALLEL` at a time, longest first: their time is almost all XLA
-compilation, which is mostly single-threaded, so on CI's two cores two runs take about
-as long as one. Each test waits for its benchmark's process and checks its JSON; its
-reported duration is that wait (the run's own time is printed).
+Slow: their time is almost all XLA compilation of their models' solves (single, batched,
+gradient, IK or calibration programs). The benchmarks run in two processes
+(`_bench_group.py`), started together when the first test of this module runs: one for
+the benchmarks of rao2021, which share many of their programs (the same jitted solves at
+the same shapes compile once in one process), one for the other robots. Each test waits
+for its benchmark's run and checks its JSON; its reported duration is that wait (the
+run's own time is printed).
 
 The runs compile with the suite's cheap LLVM settings (tests/_xla.py: the same IEEE
-operations in about half the compile time).
+operations in a fraction of the compile time).
 """
 
 import json
@@ -28,60 +29,68 @@ from _xla import subprocess_env
 
 BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
 CALIBRATION_DATA = Path(__file__).resolve().parents[3] / "shared" / "data" / "opencr-ftdcr-v4"
-# JAXCONTINUUM_TEST_PARALLEL overrides it (1: one at a time, e.g. under pytest-xdist).
+# JAXCONTINUUM_TEST_PARALLEL overrides it (1: one group at a time).
 PARALLEL = max(1, int(os.environ.get("JAXCONTINUUM_TEST_PARALLEL", "2")))
-TIMEOUT_S = 1500
-# Longest first (slow-stage durations of the last verification), so the two workers
-# finish at about the same time.
-BENCHES = ["rod", "dong2025", "calibration", "gradient", "takobot", "integration", "sweep", "resolve", "snake", "arc"]
+TIMEOUT_S = 2400
+# One process per group, the benchmarks in order; about the same compile time each.
+# (bench_integration's hybrid robot shares no program with rao2021's benchmarks.)
+GROUPS = [
+    ["gradient", "rod", "resolve", "sweep"],  # rao2021
+    ["dong2025", "integration", "calibration", "takobot", "snake", "arc"],
+]
 
 
-def _run(name: str, workdir: Path):
-    """Runs `bench_<name>.py --quick`; returns (CompletedProcess, JSON path, seconds)."""
-    out = workdir / f"bench_{name}.json"
+def _run(names: list[str], workdir: Path):
+    """Runs `_bench_group.py` on `names`; returns (CompletedProcess, seconds)."""
     env = subprocess_env(JAX_PLATFORMS="cpu", MPLBACKEND="Agg")
     t0 = time.perf_counter()
     proc = subprocess.run(
-        [sys.executable, str(BENCHMARKS / f"bench_{name}.py"), "--quick", "--out", str(out)],
+        [sys.executable, str(Path(__file__).with_name("_bench_group.py")), str(workdir), *names],
         capture_output=True,
         text=True,
         timeout=TIMEOUT_S,
         env=env,
         cwd=BENCHMARKS.parent,
     )
-    return proc, out, time.perf_counter() - t0
+    return proc, time.perf_counter() - t0
 
 
 @pytest.fixture(scope="module")
 def bench_runs(request):
-    """Futures of the selected tests' benchmark runs (`-k` selects fewer)."""
-    selected = {
-        item.callspec.params["name"] if hasattr(item, "callspec") else item.originalname
-        for item in request.session.items
-        if item.module is request.module
-    }
-    names = [n for n in BENCHES if f"test_bench_{n}_quick" in selected]
-    if "calibration" in names and not CALIBRATION_DATA.exists():
-        names.remove("calibration")
+    """Futures of the selected tests' benchmark groups (`-k` selects fewer)."""
+    selected = {item.originalname for item in request.session.items if item.module is request.module}
+    skip = set() if CALIBRATION_DATA.exists() else {"calibration"}
+    groups = [[n for n in g if f"test_bench_{n}_quick" in selected and n not in skip] for g in GROUPS]
     with tempfile.TemporaryDirectory() as workdir, ThreadPoolExecutor(PARALLEL) as pool:
-        futures = {n: pool.submit(_run, n, Path(workdir)) for n in names}
-        yield _Results(futures)
+        futures = {}
+        for names in filter(None, groups):
+            future = pool.submit(_run, names, Path(workdir))
+            futures.update({n: future for n in names})
+        yield _Results(futures, Path(workdir))
         for f in futures.values():  # a failed test must not leave runs queued
             f.cancel()
 
 
 class _Results:
-    def __init__(self, futures):
+    def __init__(self, futures, workdir):
         self.futures = futures
+        self.workdir = workdir
 
     def json(self, name):
-        """The benchmark's JSON and stdout, after checking that it exited cleanly."""
-        proc, out, seconds = self.futures[name].result()
-        print(f"bench_{name}.py --quick: {seconds:.0f} s in its own process ({PARALLEL} at a time)")
-        assert proc.returncode == 0, (
-            f"bench_{name} failed after {seconds:.0f} s:\n{proc.stdout[-3000:]}\n{proc.stderr[-6000:]}"
+        """The benchmark's JSON and stdout, after checking that it ran cleanly."""
+        proc, seconds = self.futures[name].result()
+        status_file = self.workdir / f"bench_{name}.status.json"
+        assert status_file.exists(), (
+            f"bench_{name} did not run (its group's process exited {proc.returncode} after "
+            f"{seconds:.0f} s):\n{proc.stdout[-3000:]}\n{proc.stderr[-6000:]}"
         )
-        data = json.loads(out.read_text())
+        status = json.loads(status_file.read_text())
+        stdout = (self.workdir / f"bench_{name}.out").read_text()
+        print(f"bench_{name}.py --quick: {status['seconds']:.0f} s in its group's process")
+        assert status["returncode"] == 0, (
+            f"bench_{name} failed after {status['seconds']:.0f} s:\n{stdout[-3000:]}\n{status['error'][-6000:]}"
+        )
+        data = json.loads((self.workdir / f"bench_{name}.json").read_text())
         # The record's schema, the same for every benchmark (benchmarks/_common.py).
         assert data["benchmark"] == f"bench_{name}" and data["quick"] is True
         assert {"date", "command", "machine", "versions", "figures"} <= set(data)
@@ -89,7 +98,7 @@ class _Results:
         assert {"python", "jaxcontinuum", "git_commit"} <= set(data["versions"])
         for figure in data["figures"]:
             assert {"name", "value", "unit", "baseline", "ratio", "slowest"} == set(figure)
-        return data, proc.stdout
+        return data, stdout
 
 
 EXPECTED_KEYS = {
