@@ -12,6 +12,7 @@ re-solve that ends with no continuation step was the one from the hook's start.
 
 import jax
 import numpy as np
+import pytest
 from helpers import global_imbalance
 
 import jaxcontinuum as jc
@@ -43,6 +44,7 @@ def test_rod_start_is_the_tendon_only_load():
     np.testing.assert_array_equal(start.tip_moment, np.zeros(3))
 
 
+@pytest.mark.slow  # solve_batch's direct and resolve programs
 def test_solve_batch_resolves_from_the_tendon_only_shape():
     robot = jc.presets.rao2021()
     batch = jc.RodLoads(TENSIONS, TIP_FORCES, np.zeros((4, 3)))

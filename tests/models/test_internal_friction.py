@@ -82,6 +82,7 @@ def test_bend_angle_is_the_smoothed_tangent_angle():
     assert np.isfinite(g) and g == 0.0
 
 
+@pytest.mark.slow  # two robots' solves and gradients, compiled once each
 @pytest.mark.parametrize("s", [1.0, -1.0])
 def test_equals_an_extra_tendon_that_ends_where_the_tension_drops(s):
     mu = np.array([0.0, 0.4, 0.4])

@@ -54,6 +54,7 @@ def _inputs(robot):
     return v, phi
 
 
+@pytest.mark.slow  # six programs of the hybrid robot (two interface derivatives x three transforms)
 def test_implicit_interface_derivative_same_values_and_derivatives(both):
     implicit, iterations = both
     v, phi = _inputs(implicit)

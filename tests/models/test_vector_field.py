@@ -137,6 +137,7 @@ def test_robot_forms_agree_in_residual_outputs_and_derivatives():
     np.testing.assert_allclose(grad_c, grad_m, rtol=1e-8, atol=1e-13)
 
 
+@pytest.mark.slow  # the batched solves of both forms (solve_batch's programs)
 def test_batched_solves_use_the_component_form_and_agree():
     matrix = _small_robot()
     comps = matrix.for_batches()
