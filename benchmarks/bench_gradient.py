@@ -10,7 +10,7 @@ In one process (float64, default JAX device), on the typical rao2021 cases of `_
    whose `residual_and_outputs` hook lets `solve` differentiate the solve and its
    outputs under one tangent rule (one reverse pass through one integration);
 3. the same gradient on `jc.ForwardModeJacobian(robot)`, which hides the hook: the
-   two-pass path (`optx.ImplicitAdjoint` for the solve, a second reverse pass for the
+   two-pass path (the implicit rule with forward-mode `dw/dv` for the solve, a second reverse pass for the
    outputs), as the baseline; and the largest relative difference between the two
    gradients, case by case (the same derivative, in another order of operations);
 4. the one-pass gradient with `interface_derivative="iterations"` (every disk and

@@ -169,8 +169,8 @@ def supplies(model, hook: str) -> bool:
 
 class ForwardModeJacobian(AbstractEquilibriumModel):
     """`model` with its `residual_jacobian` and `residual_and_outputs` hooks hidden:
-    `solve` then takes the default path (forward-mode `dw/dv` in Newton, optimistix's
-    implicit adjoint for gradients, outputs differentiated on their own). For checking
+    `solve` then takes the default path (forward-mode `dw/dv` in Newton and in the
+    implicit-function gradients, outputs differentiated on their own). For checking
     or timing a hook against the path that needs none. It forwards the residual, the
     guess, the outputs, `homotopy` and `check_actuation`; the optional hooks
     `continuation_start` and `for_batches` are not forwarded either.

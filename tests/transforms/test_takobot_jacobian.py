@@ -33,7 +33,7 @@ MODELS = {
 
 
 # A TakoBot without the hook: the shared solve's default path (jacfwd in Newton,
-# `optx.ImplicitAdjoint` for the gradients).
+# the implicit rule with forward-mode `dw/dv` for the gradients).
 ForwardMode = jc.ForwardModeJacobian
 
 
@@ -92,6 +92,6 @@ def test_solve_and_gradients_equal_the_default_path():
     np.testing.assert_allclose(b.value, a.value, rtol=0, atol=1e-11)
     np.testing.assert_allclose(b.outputs.tip_position, a.outputs.tip_position, rtol=0, atol=1e-13)
     # IFT gradients through the solve (w.r.t. the spring stiffness [N/m] and the motor
-    # angles): the hook's own tangent rule vs optx.ImplicitAdjoint, both exact.
+    # angles): the hook's own tangent rule vs the forward-mode implicit rule, both exact.
     for x, y in zip(ga, gb):
         np.testing.assert_allclose(y, x, rtol=1e-9, atol=1e-15)
