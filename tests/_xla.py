@@ -5,8 +5,9 @@ solving, is most of the suite's time. The first two flags about halve it (a rao2
 solve: 34 s to compile with the defaults, 18 s with them, measured together at load ~2);
 the last two take about a quarter off the rest (tests/transforms/test_gradients.py and
 tests/models/test_rod_integration.py: 402 s of CPU with the first two, 305 s with all
-four, on 2026-12-20). The same IEEE operations (the rao2021 tips and gradients agree bit
-for bit). The test process sets them in conftest.py; `subprocess_env` gives them to the
+four, on 2026-12-20). The results agree to rounding: the rao2021 tips and gradients are
+the same to the bit, but two programs (a batched and an unbatched solve) may round their
+last bits differently, so a test compares them to a tolerance, not bit for bit. The test process sets them in conftest.py; `subprocess_env` gives them to the
 notebooks, benchmark smoke runs and other subprocesses, whose results are checked, not
 their compile times. The test of the command line's caches compiles as a user's run would
 (it times a second run against the first)."""

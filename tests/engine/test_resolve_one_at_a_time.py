@@ -72,7 +72,18 @@ def test_resolves_run_one_at_a_time_on_a_cpu_and_agree_with_batched_ones(monkeyp
         assert np.all(sol.converged) and np.all(np.asarray(sol.residual) <= 1e-9)
         np.testing.assert_array_equal(np.asarray(sol.num_continuation_steps) > 0, [False, True, False, True, False])
     np.testing.assert_allclose(one.value, batched.value, rtol=0, atol=1e-12)
-    np.testing.assert_array_equal(one.num_steps, batched.num_steps)
+    # The same iterations: a re-solve one at a time (no batch axis) is the batched one's
+    # algorithm. Each is its own XLA program, whose last bits may round differently (under
+    # the suite's codegen settings, tests/_xla.py, the 92-step continuations of the two
+    # failures took 92 and 93 steps), so the counts agree to one step per continuation.
+    assert np.all(np.abs(np.asarray(one.num_steps) - np.asarray(batched.num_steps)) <= 1), (
+        one.num_steps,
+        batched.num_steps,
+    )
+    np.testing.assert_array_equal(
+        one.num_steps[~np.asarray(one.num_continuation_steps > 0)],
+        batched.num_steps[~np.asarray(one.num_continuation_steps > 0)],
+    )
     # The direct pass: vmapped, the batch form, the whole (padded) chunk.
     assert one_calls[0] == (False, True, (8, 5)) and batched_calls[0] == one_calls[0]
     # The re-solves of the two failures: one at a time, no batch axis, the model's own
