@@ -10,8 +10,8 @@ the same shapes compile once in one process), one for the other robots. Each tes
 for its benchmark's run and checks its JSON; its reported duration is that wait (the
 run's own time is printed).
 
-The runs compile with the suite's cheap LLVM settings (tests/_xla.py: the same IEEE
-operations in a fraction of the compile time).
+The runs compile with the suite's cheap XLA settings (tests/_xla.py: results that agree
+to rounding in a fraction of the compile time).
 """
 
 import json
