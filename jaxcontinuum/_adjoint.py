@@ -20,6 +20,7 @@ import jax.tree_util as jtu
 import lineax as lx
 
 from ._continuation import _primal
+from ._model import supplies
 
 
 def _unless_failed(converged, jac, rhs):
@@ -61,10 +62,15 @@ def _residual_at(v, args):
     return model.residual(v, phi)
 
 
-# For models with neither hook: `dw/dv` by forward mode of the residual, materialised as
-# optimistix's `ImplicitAdjoint(linear_solver=lx.LU())` materialises it (the same
-# operations, so the same tangents to the bit); written out so that a failed solve's
-# tangent is NaN (`_unless_failed`) and not a lineax error in the backward pass.
+# For models without `residual_and_outputs` (or with `residual_jacobian` as well): the
+# implicit function theorem, `-(dw/dv)^-1 (dw/dx) dx`, with `dw/dx dx` by one JVP of the
+# residual in the model's parameters and the actuation. `dw/dv` is the model's own
+# `residual_jacobian` where it has one (forward mode would materialise it by one JVP per
+# unknown, or through a supplied JVP an n^3 product with the identity); otherwise forward
+# mode of the residual, materialised as optimistix's `ImplicitAdjoint(linear_solver=lx.LU())`
+# materialises it (the same operations, so the same tangents to the bit). Written out so
+# that a failed solve's tangent is NaN (`_unless_failed`) and not a lineax error in the
+# backward pass.
 @eqx.filter_custom_jvp
 def _solve_implicit(inputs):
     model, phi, start, static = inputs
@@ -78,30 +84,11 @@ def _solve_implicit_jvp(primals, tangents):
     value, aux = _solve_implicit(inputs)
     model, phi, _, _ = inputs
     dw = _jvp_in_model_and_actuation(lambda m, p: m.residual(value, p), inputs, t_inputs)
-    jac = lx.JacobianLinearOperator(_residual_at, value, (model, phi)).as_matrix()
+    if supplies(model, "residual_jacobian"):
+        jac = model.residual_jacobian(value, phi)
+    else:
+        jac = lx.JacobianLinearOperator(_residual_at, value, (model, phi)).as_matrix()
     t_value = _unless_failed(aux[0], jac, dw)
-    return (value, aux), (t_value, jtu.tree_map(lambda _: None, aux))
-
-
-# For models with `residual_jacobian`: the implicit function theorem with the supplied
-# `dw/dv`. Forward mode would materialise `dw/dv` by `jacfwd` of the residual (one JVP
-# per unknown, or, through a supplied JVP, an n^3 product with the identity), so the
-# supplied matrix is used: the same tangent, `-(dw/dv)^-1 (dw/dx) dx`, with `dw/dx dx`
-# by one JVP of the residual in the model's parameters and the actuation.
-@eqx.filter_custom_jvp
-def _solve_supplied(inputs):
-    model, phi, start, static = inputs
-    return _primal((model, phi, start, static, None))
-
-
-@_solve_supplied.def_jvp
-def _solve_supplied_jvp(primals, tangents):
-    (inputs,) = primals
-    (t_inputs,) = tangents
-    value, aux = _solve_supplied(inputs)
-    model, phi, _, _ = inputs
-    dw = _jvp_in_model_and_actuation(lambda m, p: m.residual(value, p), inputs, t_inputs)
-    t_value = _unless_failed(aux[0], model.residual_jacobian(value, phi), dw)
     return (value, aux), (t_value, jtu.tree_map(lambda _: None, aux))
 
 

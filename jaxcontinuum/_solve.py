@@ -16,7 +16,7 @@ import jax.tree_util as jtu
 import optimistix as optx
 from jaxtyping import Array, Float, PyTree
 
-from ._adjoint import _solve_implicit, _solve_joint, _solve_supplied
+from ._adjoint import _solve_implicit, _solve_joint
 from ._continuation import _Static
 from ._model import AbstractEquilibriumModel, supplies
 from ._solution import _residual_norm, default_tol, RESULTS, Solution
@@ -149,8 +149,6 @@ def solve(
     jacobian = supplies(model, "residual_jacobian")
     if outputs and supplies(model, "residual_and_outputs") and not jacobian:
         value, (converged, steps, used, norm), out = _solve_joint(inputs)
-    elif jacobian:
-        value, (converged, steps, used, norm) = _solve_supplied(inputs)
     else:
         value, (converged, steps, used, norm) = _solve_implicit(inputs)
     norm = lax.stop_gradient(norm)

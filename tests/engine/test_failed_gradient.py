@@ -18,7 +18,7 @@ from jaxcontinuum.rod import FlexibleSegment, straight, TendonRobot
 
 
 class SuppliedSprings(jc.AbstractEquilibriumModel):
-    """`Springs` with its own `residual_jacobian` (the route `_solve_supplied`)."""
+    """`Springs` with its own `residual_jacobian` (`_solve_implicit` with the supplied `dw/dv`)."""
 
     k: jax.Array
 
