@@ -4,6 +4,7 @@ import importlib.metadata
 
 from . import arc as arc, lumped as lumped, presets as presets, rod as rod, vertebra as vertebra
 from ._batch import compiled_chunk_size as compiled_chunk_size, solve_batch as solve_batch
+from ._cache import disable_cache as disable_cache, enable_cache as enable_cache
 from ._calibrate import (
     aligned_rmse as aligned_rmse,
     calibrate as calibrate,

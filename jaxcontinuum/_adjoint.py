@@ -26,15 +26,15 @@ from ._model import supplies
 def _unless_failed(converged, jac, rhs):
     """`-(dw/dv)^-1 rhs` where the solve converged, NaN where it did not.
 
-    At a failed solve `dw/dv` may be singular or non-finite (a diverged iterate), and
-    lineax raises on a singular system or a non-finite right-hand side; it always does so
-    in reverse mode, whatever `throw` says, since its transposed solve has nowhere to
-    report a result. So the system is replaced by the identity and its right-hand side by
-    zeros there, and the NaN is put on both sides of the solve (`nan * keep(...)`), where
-    the forward tangent leaves it and where the reverse cotangent does. On a converged
-    solve each mask is the identity (a select and a product with 1), so tangents and
-    cotangents are unchanged to the bit (and a converged solve at a singular `dw/dv`, a
-    fold, where no derivative exists, still raises lineax's singular-matrix error).
+    At a failed solve `dw/dv` may be singular or non-finite (a diverged iterate). So the
+    system is replaced by the identity and its right-hand side by zeros there, and the
+    NaN is put on both sides of the solve (`nan * keep(...)`), where the forward tangent
+    leaves it and where the reverse cotangent does. On a converged solve each mask is the
+    identity (a select and a product with 1), so tangents and cotangents are unchanged to
+    the bit; at a converged solve with a singular `dw/dv` (a fold, where no derivative
+    exists) they are not finite. The solve is LAPACK's LU (`jnp.linalg.solve`), which,
+    unlike lineax's, adds no runtime check (a host callback) to the program in reverse
+    mode, so that a gradient's program can be stored by a compilation cache.
     """
     nan = jnp.where(converged, 1.0, jnp.nan).astype(rhs.dtype)
 
@@ -42,7 +42,7 @@ def _unless_failed(converged, jac, rhs):
         return jnp.where(converged, x, jnp.zeros((), x.dtype))
 
     jac = jnp.where(converged, jac, jnp.eye(jac.shape[0], dtype=jac.dtype))
-    solved = lx.linear_solve(lx.MatrixLinearOperator(jac), keep(nan * rhs), lx.LU()).value
+    solved = jnp.linalg.solve(jac, keep(nan * rhs))
     return -(nan * keep(solved))
 
 

@@ -1,11 +1,78 @@
-"""Checks of parameter values at construction, where the values are known.
+"""Checks of parameter and actuation values, where the values are known.
 
 Models check their fields in `__check_init__`; under `jit`, `vmap` or `grad` a field may
-be a tracer, whose value is checked later (by `eqx.error_if` in `check_actuation`).
+be a tracer, whose value is checked later, in `check_actuation`, by `runtime_check`: a
+`ValueError` at once where the value is known, else a check compiled into the program
+(`eqx.error_if`). `solve` checks concrete inputs before it compiles and leaves the
+compiled checks out (`compiled_checks("off")`), so that a bad input fails in
+milliseconds and the program holds no host callback (which no compilation cache can
+store). `set_compiled_checks("nan")` (`enable_cache` does) makes the checks that must be
+compiled give NaN instead of raising.
 """
 
+import contextlib
+import contextvars
+
+import equinox as eqx
 import jax
+import jax.numpy as jnp
 import numpy as np
+
+_MODES = ("raise", "nan", "off")
+# The mode of compiled checks: this trace's (`compiled_checks`), else the process's.
+_TRACE_MODE: contextvars.ContextVar = contextvars.ContextVar("jaxcontinuum_compiled_checks", default=None)
+_PROCESS_MODE = "raise"
+
+
+def set_compiled_checks(mode: str) -> None:
+    """How checks compiled into a program handle a bad value, from now on in this
+    process: `"raise"` (the default: an error when the program runs) or `"nan"` (the
+    checked value becomes NaN, so the solve fails with an honest result code: the mode in
+    which a program can be stored by a compilation cache)."""
+    global _PROCESS_MODE
+    if mode not in ("raise", "nan"):
+        raise ValueError(f"set_compiled_checks: mode must be 'raise' or 'nan', got {mode!r}.")
+    _PROCESS_MODE = mode
+
+
+def compiled_checks_mode() -> str:
+    """The mode `runtime_check` compiles checks in now (see `set_compiled_checks`)."""
+    return _TRACE_MODE.get() or _PROCESS_MODE
+
+
+@contextlib.contextmanager
+def compiled_checks(mode: str):
+    """Within the block, compiled checks use `mode` (`"raise"`, `"nan"` or `"off"`: left
+    out, for inputs already checked). Set it inside a traced function whose static
+    arguments determine `mode`, so that a cached trace never has the wrong one."""
+    if mode not in _MODES:
+        raise ValueError(f"compiled_checks: mode must be one of {_MODES}, got {mode!r}.")
+    token = _TRACE_MODE.set(mode)
+    try:
+        yield
+    finally:
+        _TRACE_MODE.reset(token)
+
+
+def namespace(*xs):
+    """NumPy where every one of `xs` is concrete (a check then costs microseconds, not an
+    eager JAX operation each), else `jax.numpy`."""
+    return np if is_concrete(*xs) else jnp
+
+
+def runtime_check(x, bad, msg: str, value=None):
+    """`x`, after checking that `bad` is False everywhere: where `bad` is known now, a
+    `ValueError` with `msg` (and `value`, where given); where it is traced, a check
+    compiled into the program (`eqx.error_if`, in the mode of `compiled_checks_mode`)."""
+    if is_concrete(bad):
+        if np.any(np.asarray(bad)):
+            raise ValueError(msg if value is None or not is_concrete(value) else f"{msg} Got {np.asarray(value)}.")
+        return x
+    mode = compiled_checks_mode()
+    if mode == "off":
+        return x
+    # "raise" is equinox's default, which respects an explicit `EQX_ON_ERROR`.
+    return eqx.error_if(x, bad, msg, on_error="default" if mode == "raise" else mode)
 
 
 def is_concrete(*xs) -> bool:

@@ -12,6 +12,7 @@ import jax.lax as lax
 import jax.numpy as jnp
 import jax.tree_util as jtu
 
+from ._model import residual_of
 from ._solution import _inf_norm
 from ._solver.newton import _attempt, _own_loop
 
@@ -63,7 +64,7 @@ def _primal(inputs):
     # under `vmap` a select, which costs what evaluating it in the attempt did). So a
     # direct solve costs one residual at its guess, not two.
     own = _own_loop(solver)
-    f0 = model.residual(guess, phi)
+    f0 = residual_of(model, guess, phi)
     norm0 = _inf_norm(f0)
     solved = norm0 <= tol
     init = (
@@ -109,7 +110,7 @@ def _primal(inputs):
         if own and max_continuation > 0:
             f = lax.cond(
                 keep_going(done, step, tries),
-                lambda: model.residual(y, path(jnp.minimum(lam + step, 1.0))),
+                lambda: residual_of(model, y, path(jnp.minimum(lam + step, 1.0))),
                 lambda: f,
             )
         return lam, step, y, done, nsteps + k, tries, accepted, jnp.array(False), norm, f

@@ -192,3 +192,22 @@ class ForwardModeJacobian(AbstractEquilibriumModel):
 
     def check_actuation(self, phi):
         return self.model.check_actuation(phi)
+
+
+# ---- the model's functions as programs of their own ------------------------------------
+# A solve evaluates the residual in several places (at the guess, in each Newton step, in
+# the continuation, in the derivatives); called through these jitted functions, each is
+# traced once per solve's trace (a cached jaxpr, one function in the lowered module)
+# instead of once per place. XLA inlines them, so the compiled program is the same.
+_residual_program = eqx.filter_jit(lambda model, v, phi: model.residual(v, phi))
+_jacobian_program = eqx.filter_jit(lambda model, v, phi: model.residual_jacobian(v, phi))
+
+
+def residual_of(model, v, phi):
+    """`model.residual(v, phi)`, traced once per shape (see above)."""
+    return _residual_program(model, v, phi)
+
+
+def jacobian_of(model, v, phi):
+    """`model.residual_jacobian(v, phi)`, traced once per shape (see above)."""
+    return _jacobian_program(model, v, phi)

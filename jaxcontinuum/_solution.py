@@ -59,4 +59,6 @@ def _inf_norm(f):
 
 
 def _residual_norm(model, v, phi):
-    return _inf_norm(model.residual(v, phi))
+    from ._model import residual_of
+
+    return _inf_norm(residual_of(model, v, phi))

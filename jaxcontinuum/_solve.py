@@ -16,7 +16,9 @@ import jax.tree_util as jtu
 import optimistix as optx
 from jaxtyping import Array, Float, PyTree
 
+from . import _cache
 from ._adjoint import _solve_implicit, _solve_joint
+from ._checks import compiled_checks, compiled_checks_mode, is_concrete
 from ._continuation import _Static
 from ._model import AbstractEquilibriumModel, supplies
 from ._solution import _residual_norm, default_tol, RESULTS, Solution
@@ -24,7 +26,6 @@ from ._solver.broyden import Broyden
 from ._solver.newton import default_solver
 
 
-@eqx.filter_jit
 def solve(
     model: AbstractEquilibriumModel,
     phi: PyTree,
@@ -99,6 +100,104 @@ def solve(
     gives failed rows of 0 instead). With `throw=True` a failed solve raises its result's
     message instead, under `jax.grad` too.
     """
+    # With the caches on (`enable_cache`), inputs whose values are known are checked
+    # now, before anything compiles (a bad input fails at once, with a `ValueError`
+    # naming it), and the program then holds no checks: no host callback, so that it
+    # can be stored. It is then called through the cache of exported programs, which
+    # skips tracing in a later process. Traced inputs (under the caller's `jit`, `vmap`
+    # or `grad`) are checked in the program, as they are with the caches off.
+    concrete = _cache.enabled() and is_concrete(*jtu.tree_leaves((model, phi, guess, continuation_start)))
+    if concrete:
+        model.check_actuation(phi)
+        if continuation_start is not None and not isinstance(continuation_start, str):
+            model.check_actuation(continuation_start)
+    static = (solver, tol, max_steps, max_continuation_steps, outputs, throw and not concrete, failure_residual)
+    static = static + ("off" if concrete else compiled_checks_mode(),)
+    args = (model, phi, guess, continuation_start)
+    sol = _cache.call(_solve_positional, "jaxcontinuum.solve", args, static) if concrete else None
+    if sol is None:
+        sol = _solve_positional(*args, *static)
+    if throw and concrete and not bool(sol.result == RESULTS.successful):
+        raise RuntimeError(RESULTS[sol.result])
+    return sol
+
+
+def _solve_positional(
+    model,
+    phi,
+    guess,
+    continuation_start,
+    solver,
+    tol,
+    max_steps,
+    max_continuation_steps,
+    outputs,
+    throw,
+    failure,
+    checks,
+):
+    return _solve(
+        model,
+        phi,
+        guess=guess,
+        solver=solver,
+        tol=tol,
+        max_steps=max_steps,
+        max_continuation_steps=max_continuation_steps,
+        continuation_start=continuation_start,
+        outputs=outputs,
+        throw=throw,
+        failure_residual=failure,
+        checks=checks,
+    )
+
+
+@eqx.filter_jit
+def _solve(
+    model,
+    phi,
+    *,
+    guess,
+    solver,
+    tol,
+    max_steps,
+    max_continuation_steps,
+    continuation_start,
+    outputs,
+    throw,
+    failure_residual,
+    checks,
+) -> Solution:
+    """`solve`'s program; `checks` is the mode of its compiled input checks."""
+    with compiled_checks(checks):
+        return _solve_body(
+            model,
+            phi,
+            guess,
+            solver,
+            tol,
+            max_steps,
+            max_continuation_steps,
+            continuation_start,
+            outputs,
+            throw,
+            failure_residual,
+        )
+
+
+def _solve_body(
+    model,
+    phi,
+    guess,
+    solver,
+    tol,
+    max_steps,
+    max_continuation_steps,
+    continuation_start,
+    outputs,
+    throw,
+    failure_residual,
+):
     phi = model.check_actuation(phi)
     if isinstance(continuation_start, str):
         if continuation_start != "model":

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import lineax as lx
 import optimistix as optx
 
-from .._model import supplies
+from .._model import jacobian_of, residual_of, supplies
 from .._solution import _inf_norm, _residual_norm
 from .broyden import _forward_difference_jacobian, Broyden
 
@@ -22,7 +22,7 @@ def default_solver(tol: float) -> optx.Newton:
 
 def _residual_fn(v, args):
     model, phi = args
-    return model.residual(v, phi)
+    return residual_of(model, v, phi)
 
 
 def _runs_own_newton(solver) -> bool:
@@ -35,7 +35,7 @@ def _own_loop(solver) -> bool:
 
 
 def _dw_dv(model, y, phi):
-    return model.residual_jacobian(y, phi)
+    return jacobian_of(model, y, phi)
 
 
 def _newton(model, phi, y0, f0, solver, max_steps):
@@ -61,7 +61,7 @@ def _newton(model, phi, y0, f0, solver, max_steps):
     def step_from(jac, y, f):
         diff = lx.linear_solve(lx.MatrixLinearOperator(jac), f, solver.linear_solver, throw=False).value
         y_new = y - diff
-        return y_new, model.residual(y_new, phi)
+        return y_new, residual_of(model, y_new, phi)
 
     def cond(carry):
         y, f, _, step = carry

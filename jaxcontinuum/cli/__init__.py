@@ -14,8 +14,8 @@ no partial or temporary file.
 Layout: one module per command (`solve`, `workspace`, `draw`, `ik` with
 `optimise-trajectory`, `calibrate`, `robot`, `presets`), each with `add_parser` and
 `run`; `_adapters/` says how each model plugs in (one registration per model); `_io`
-reads cases and writes outputs; `_cache` holds the caches, handed to the library's batch
-layer as its runner.
+reads cases and writes outputs; the library's `enable_cache` turns its persistent caches
+on for every run.
 """
 
 import argparse
@@ -27,9 +27,9 @@ from collections.abc import Sequence
 import jax
 
 from .. import __version__
+from .._cache import enable_cache
 from . import calibrate, draw, ik, presets, robot, solve, workspace
 from ._args import fill, UNITS
-from ._cache import enable_caches
 from ._errors import PROG, UsageError
 
 
@@ -80,7 +80,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _main(argv: Sequence[str] | None) -> int:
     # Before any array is made: the solver's tolerances (1e-9) need float64.
     jax.config.update("jax_enable_x64", True)
-    enable_caches()
+    enable_cache()
     parser = _parser()
     try:
         args = parser.parse_args(argv)

@@ -60,7 +60,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .._checks import check_values
+from .._checks import check_values, runtime_check
 from .._model import AbstractEquilibriumModel
 from ._loads import RodLoads, RodOutputs
 from ._robot import TendonRobot
@@ -234,19 +234,19 @@ class DisplacementControlledRobot(AbstractEquilibriumModel):
                 raise ValueError(
                     f"DisplacementLoads.{name} must have shape ({num},) for this robot, got {getattr(phi, name).shape}."
                 )
-        d = eqx.error_if(
+        d = runtime_check(
             phi.displacements,
             ~jnp.all(jnp.isfinite(phi.displacements)),
             "DisplacementLoads.displacements must be finite.",
         )
-        d = eqx.error_if(d, ~jnp.all(self.stiffness > 0), "DisplacementControlledRobot.stiffness must be > 0.")
+        d = runtime_check(d, ~jnp.all(self.stiffness > 0), "DisplacementControlledRobot.stiffness must be > 0.")
         free = jnp.asarray(~np.asarray(self.controlled))
-        tensions = eqx.error_if(
+        tensions = runtime_check(
             phi.tensions,
             jnp.any(free & ~(phi.tensions >= 0)),
             "DisplacementLoads.tensions of tension-controlled tendons must be >= 0 and finite.",
         )
-        direction = eqx.error_if(
+        direction = runtime_check(
             phi.direction,
             ~jnp.all(jnp.abs(phi.direction) <= 1),
             "DisplacementLoads.direction must lie in [-1, 1] (+1 pulling, -1 releasing).",

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .._checks import check_int, check_nonnegative, check_values
+from .._checks import check_int, check_nonnegative, check_values, namespace, runtime_check
 from .._model import AbstractEquilibriumModel
 from ._integrate import check_solver, RK4, scales, shoot_rod
 from ._loads import RodLoads, RodOutputs
@@ -189,38 +189,40 @@ class TendonRobot(AbstractEquilibriumModel):
         for name in ("tip_force", "tip_moment"):
             if getattr(phi, name).shape != (3,):
                 raise ValueError(f"RodLoads.{name} must have shape (3,), got {getattr(phi, name).shape}.")
-        tensions = eqx.error_if(phi.tensions, ~jnp.all(jnp.isfinite(phi.tensions)), "RodLoads.tensions must be finite.")
-        tensions = eqx.error_if(
-            tensions,
-            jnp.any(tensions < 0),
-            "RodLoads.tensions must be >= 0: a tendon can pull, not push.",
+        xp = namespace(phi.tensions, phi.tip_force, phi.tip_moment)
+        tensions = runtime_check(
+            phi.tensions, ~xp.all(xp.isfinite(phi.tensions)), "RodLoads.tensions must be finite.", phi.tensions
         )
-        # Parameters may be traced (under grad or vmap over robots): check them here too,
-        # attached to the tensions so that the check is part of the computation.
+        tensions = runtime_check(
+            tensions,
+            xp.any(xp.asarray(phi.tensions) < 0),
+            "RodLoads.tensions must be >= 0: a tendon can pull, not push.",
+            phi.tensions,
+        )
+        # Parameters may be traced (under grad or vmap over robots), or set without the
+        # checks of construction (`eqx.tree_at`): check them here too, attached to the
+        # tensions so that the check is part of the computation.
         for j, seg in enumerate(self.segments):
             if isinstance(seg, FlexibleSegment):
-                bad = ~(
-                    (seg.length > 0)
-                    & (seg.youngs_modulus > 0)
-                    & (seg.shear_modulus > 0)
-                    & (seg.outer_radius > seg.inner_radius)
-                    & (seg.inner_radius >= 0)
-                )
+                fields = (seg.length, seg.youngs_modulus, seg.shear_modulus, seg.outer_radius, seg.inner_radius)
+                L, E, G, ro, ri = (namespace(*fields).asarray(f) for f in fields)
+                bad = ~((L > 0) & (E > 0) & (G > 0) & (ro > ri) & (ri >= 0))
             else:
-                bad = ~(seg.length > 0)
-            tensions = eqx.error_if(
+                bad = ~(namespace(seg.length).asarray(seg.length) > 0)
+            tensions = runtime_check(
                 tensions,
                 bad,
                 f"TendonRobot.segments[{j}]: length, moduli and radii must be positive "
                 "(and inner_radius < outer_radius).",
             )
-        tip_force = eqx.error_if(
-            phi.tip_force, ~jnp.all(jnp.isfinite(phi.tip_force)), "RodLoads.tip_force must be finite."
+        tip_force = runtime_check(
+            phi.tip_force, ~xp.all(xp.isfinite(phi.tip_force)), "RodLoads.tip_force must be finite.", phi.tip_force
         )
-        tip_moment = eqx.error_if(
+        tip_moment = runtime_check(
             phi.tip_moment,
-            ~jnp.all(jnp.isfinite(phi.tip_moment)),
+            ~xp.all(xp.isfinite(phi.tip_moment)),
             "RodLoads.tip_moment must be finite.",
+            phi.tip_moment,
         )
         return RodLoads(tensions, tip_force, tip_moment)
 

@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float
 
+from .._checks import runtime_check
 from .._model import AbstractEquilibriumModel
 from ._capstan import GuideTubes
 from ._displacement import DisplacementControlledRobot, DisplacementLoads
@@ -156,23 +157,23 @@ class ShaftDrivenRobot(AbstractEquilibriumModel):
             raise ValueError(f"ShaftLoads.tip_mass must be a scalar, got shape {phi.tip_mass.shape}.")
         if phi.releasing is not None and phi.releasing.shape != (n,):
             raise ValueError(f"ShaftLoads.releasing must have shape ({n},).")
-        forces = eqx.error_if(
+        forces = runtime_check(
             phi.shaft_forces,
             ~jnp.all(jnp.isfinite(phi.shaft_forces)) | jnp.any(phi.shaft_forces < 0),
             "ShaftLoads.shaft_forces must be finite and >= 0: a shaft can pull, not push.",
         )
-        tip_mass = eqx.error_if(
+        tip_mass = runtime_check(
             phi.tip_mass,
             ~jnp.isfinite(phi.tip_mass) | (phi.tip_mass < 0),
             "ShaftLoads.tip_mass must be finite and >= 0.",
         )
         pitch, _, travel = self.wrist.joints(phi.shaft_angles)
-        angles = eqx.error_if(
+        angles = runtime_check(
             phi.shaft_angles,
             (pitch < self.wrist.pitch_min) | (pitch > self.wrist.pitch_max),
             "ShaftLoads.shaft_angles: wrist pitch outside its range [-40, 45] deg.",
         )
-        angles = eqx.error_if(
+        angles = runtime_check(
             angles,
             (travel < 0) | (travel > self.wrist.stroke),
             "ShaftLoads.shaft_angles: gripper command past closure (nut travel < 0) or past "

@@ -45,7 +45,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float
 
-from .._checks import concrete
+from .._checks import concrete, runtime_check
 from .._model import AbstractEquilibriumModel
 from ._friction import friction_coefficient, next_tension
 from ._kinematics import arc_jacobians, arc_point, arc_transform
@@ -461,7 +461,7 @@ class VertebraRobot(AbstractEquilibriumModel):
             raise ValueError(
                 f"VertebraRobot: tensions must have shape ({self.num_tendons},), got {phi.tensions.shape}."
             )
-        t = eqx.error_if(phi.tensions, phi.tensions < 0, "tendon tensions must be >= 0 (a tendon cannot push)")
+        t = runtime_check(phi.tensions, phi.tensions < 0, "tendon tensions must be >= 0 (a tendon cannot push)")
         return VertebraLoads(t, phi.tip_force, phi.tip_moment, phi.friction_sign)
 
     def outputs(self, v, phi):

@@ -1,30 +1,30 @@
-"""The command line's caches: JAX's persistent compilation cache and a disk cache of
-exported (traced and lowered) programs, handed to the batch layer as its runner.
+"""Persistent caches, so that a second process reaches its first result in about a
+second: JAX's persistent compilation cache and a disk cache of exported (traced and
+lowered) programs. `enable_cache` turns both on, for library users and for the command
+line alike (which calls it).
 
 JAX's persistent compilation cache skips XLA's compilation on a second run, but not the
-tracing and lowering that come before it, which for a rod robot's chunked solve is most
-of a run. This module stores the lowered program itself with `jax.export`, keyed by
-everything that determines it, so that a second run deserialises it, compiles it from
-the persistent cache, and runs.
+tracing and lowering that come before it, which for a rod robot's solve is seconds. This
+module stores the lowered program itself with `jax.export`, keyed by everything that
+determines it, so that a second run deserialises it, compiles it from the persistent
+cache, and runs. `solve` (with concrete inputs) and the batch layer's programs
+(`solve_batch`, `iter_solve`, `sweep`, `optimise_trajectory`, through `runner`) use it;
+a program traced inside the caller's own `jit` or `grad` gets the compilation cache only.
 
 What makes up the key: the function's name, the versions of Python, jax, jaxlib,
 equinox, optimistix, lineax and diffrax, a hash of this package's source files, the
-backend, the `jax_enable_x64` flag, equinox's error mode, the pickled structure of the
-arguments with every array replaced by its shape and dtype (static fields, such as a
-model's integer sizes or a routing function, are part of it), and the static integer
-arguments. Array *values* are not: a robot with other parameters of the same structure
-reuses the entry, as `jax.jit` would. Anything that cannot be pickled (e.g. a lambda in
-a model's static field) is simply not cached.
+backend, the `jax_enable_x64` flag, the mode of compiled input checks, the pickled
+structure of the arguments with every array replaced by its shape and dtype (static
+fields, such as a model's integer sizes or a routing function, are part of it), and the
+static arguments. Array *values* are not: a robot with other parameters of the same
+structure reuses the entry, as `jax.jit` would. Anything that cannot be pickled (e.g. a
+lambda in a model's static field) is simply not cached.
 
 An entry holds the serialised `jax.export.Exported` and a pickled skeleton of the output
 structure; the directory should be private to the user, like `~/.cache` (unpickling
 runs code). Entries are written atomically. Any failure here (a missing `flatbuffers`,
 an unwritable directory, an unexportable program) falls back to the jitted function with
-one warning, never fails the command.
-
-The cache is off unless `enable` is called with a directory (`enable_caches` does, beside
-the XLA cache); `enable` then installs `runner` with `jaxcontinuum._scheduling.set_runner`,
-so the library's batched solves and trajectory optimisations go through it.
+one warning, never fails the computation.
 """
 
 import hashlib
@@ -43,8 +43,8 @@ import jax
 import jax.tree_util as jtu
 import numpy as np
 
-from .. import _scheduling
-from .._files import AtomicFile
+from . import _checks, _scheduling
+from ._files import AtomicFile
 
 _DIRECTORY: Path | None = None
 _SOURCE_HASH: str | None = None
@@ -73,24 +73,6 @@ def runner(fn: Callable, name: str, args, static: tuple = ()):
     return fn(*args, *static) if out is None else out
 
 
-def error_mode(nan: bool = False):
-    """equinox's mode for runtime checks (`eqx.error_if`), after switching it to `"nan"`
-    if `nan` and `EQX_ON_ERROR` is not set explicitly.
-
-    Exported programs cannot hold host callbacks, which a failed check is in equinox's
-    default mode; in "nan" mode a failed check gives NaN, and the case is reported as not
-    converged. equinox reads `EQX_ON_ERROR` once, when it is imported, which happens
-    before the command line runs (the package imports it), so the setting is changed in
-    its module: the one private name of equinox this package touches."""
-    try:
-        import equinox._errors as eqx_errors
-    except ImportError:
-        return None
-    if nan and "EQX_ON_ERROR" not in os.environ and hasattr(eqx_errors, "EQX_ON_ERROR"):
-        eqx_errors.EQX_ON_ERROR = "nan"
-    return getattr(eqx_errors, "EQX_ON_ERROR", None)
-
-
 def enabled() -> bool:
     """Whether `enable` was called with a directory (and more than one device is not in
     use: an exported program here is for one device)."""
@@ -101,7 +83,7 @@ def _source_hash() -> str:
     global _SOURCE_HASH
     if _SOURCE_HASH is None:
         h = hashlib.sha256()
-        root = Path(__file__).resolve().parent.parent  # the whole package
+        root = Path(__file__).resolve().parent  # the whole package
         for p in sorted(root.rglob("*.py")):
             h.update(str(p.relative_to(root)).encode())
             h.update(p.read_bytes())
@@ -138,7 +120,7 @@ def _key(name: str, args, static: tuple) -> tuple[str, list, list, Any, list]:
     mask = [_is_array(x) for x in leaves]
     arrays = [np.asarray(x) if isinstance(x, np.generic) else x for x, a in zip(leaves, mask) if a]
     statics = [x for x, a in zip(leaves, mask) if not a]
-    on_error = error_mode()
+    on_error = _checks.compiled_checks_mode()
     placeholder = iter([("array", tuple(a.shape), str(a.dtype)) for a in arrays])
     skeleton = jtu.tree_unflatten(treedef, [next(placeholder) if a else x for x, a in zip(leaves, mask)])
     description = (
@@ -265,36 +247,83 @@ def _export(key, fn, arrays, mask, treedef, statics, static):
     return exported, out_skeleton
 
 
-# ---- both caches, as the command line turns them on --------------------------------------
+# ---- both caches, as `enable_cache` turns them on ---------------------------------------
+
+ENV = "JAXCONTINUUM_CACHE_DIR"
 
 
-def enable_caches() -> None:
-    """Caches so that a second run of the same command starts in seconds: JAX's
-    persistent compilation cache (compiled executables, in `xla/`) and our cache of
-    exported, already traced and lowered solver programs (`exported/`, this module's);
-    together they skip tracing and compiling.
-
-    The directory is `$JAXCONTINUUM_CACHE_DIR`, else `$XDG_CACHE_HOME/jaxcontinuum`,
-    else `~/.cache/jaxcontinuum`; `JAXCONTINUUM_CACHE_DIR=""` turns both off.
-    """
-    path = os.environ.get("JAXCONTINUUM_CACHE_DIR")
+def default_directory() -> Path | None:
+    """`$JAXCONTINUUM_CACHE_DIR`, else `$XDG_CACHE_HOME/jaxcontinuum`, else
+    `~/.cache/jaxcontinuum`; `None` where `JAXCONTINUUM_CACHE_DIR` is set but empty (the
+    caches off)."""
+    path = os.environ.get(ENV)
     if path is None:
         base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
         path = os.path.join(base, "jaxcontinuum")
-    if not path:
-        enable(None)
-        return
-    xla = os.path.join(path, "xla")
+    return Path(path) if path else None
+
+
+def enable_cache(directory: str | os.PathLike | None = None) -> Path | None:
+    """Turn on the persistent caches for the rest of this process, so that a later process
+    reaches its first solve, gradient or batched solve without compiling again: JAX's
+    persistent compilation cache (`DIRECTORY/xla`) and this package's cache of exported,
+    already traced programs (`DIRECTORY/exported`). The command line calls it too, so
+    both share one cache.
+
+    - `directory`: where the caches live; default `$JAXCONTINUUM_CACHE_DIR`, else
+      `$XDG_CACHE_HOME/jaxcontinuum`, else `~/.cache/jaxcontinuum` (set
+      `JAXCONTINUUM_CACHE_DIR=""` to keep them off). Keep it private to the user: its
+      entries are unpickled.
+
+    Returns the directory, or `None` where the caches stay off (an empty
+    `JAXCONTINUUM_CACHE_DIR`, or a directory that cannot be created: then with a
+    warning). Off by default: a library writes to the user's disk only when asked.
+
+    Checks compiled into a program: a program with a check that can raise holds a host
+    callback, which no cache can store, so from now on such checks give NaN instead
+    (the solve then fails with an honest result code; `set_compiled_checks`). Inputs that
+    `solve` receives as concrete arrays are still checked before anything compiles, and
+    raise `ValueError`; only values traced under the caller's own `jit`, `vmap` or `grad`
+    are checked in the program. Call it before the first compilation of the process
+    where you can; it resets JAX's compilation cache, so it takes effect either way.
+    """
+    path = default_directory() if directory is None else Path(directory)
+    if path is None:
+        disable_cache()
+        return None
+    xla = path / "xla"
     try:
-        os.makedirs(xla, exist_ok=True)
-    except OSError:
-        return  # an unwritable cache only costs time; never fail a command for it
-    # The cache cannot store executables with host callbacks, which equinox's runtime
-    # checks are unless they give NaN (`error_mode`); an explicit EQX_ON_ERROR is respected.
-    error_mode(nan=True)
-    jax.config.update("jax_compilation_cache_dir", xla)
+        xla.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        warnings.warn(
+            f"jaxcontinuum.enable_cache: cannot create {xla} ({e.strerror or e}); the caches stay off.",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        return None
+    _checks.set_compiled_checks("nan")
+    jax.config.update("jax_compilation_cache_dir", str(xla))
     # Cache every compilation, the small ones too: the few dozen eager operations that
-    # set up a command (e.g. `ik`'s starting point) add up to much of a second run.
+    # set up a run (a starting point, a check) add up to much of a second run.
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-    enable(os.path.join(path, "exported"))
+    _reset_xla_cache()
+    enable(path / "exported")
+    return path
+
+
+def disable_cache() -> None:
+    """Turn both caches off again (entries on disk stay) and compiled checks back to
+    raising."""
+    enable(None)
+    _checks.set_compiled_checks("raise")
+    jax.config.update("jax_compilation_cache_dir", None)
+    _reset_xla_cache()
+
+
+def _reset_xla_cache() -> None:
+    # JAX decides once per process, at its first compilation, whether its persistent
+    # cache is used; a reset makes it decide again with the new directory.
+    from jax.experimental.compilation_cache import compilation_cache
+
+    compilation_cache.reset_cache()

@@ -1,5 +1,5 @@
-"""The command line's cache of exported (traced and lowered) solver programs
-(`jaxcontinuum.cli._cache`), on the toy spring model: an entry written by one call
+"""The cache of exported (traced and lowered) solver programs (`jaxcontinuum._cache`,
+which `enable_cache` and the command line turn on), on the toy spring model: an entry written by one call
 is reused by the next (from disk, without tracing), keys separate what must differ, and
 every failure falls back to the jitted path with the same results."""
 
@@ -12,7 +12,7 @@ import pytest
 from helpers import Springs, springs_root
 
 import jaxcontinuum as jc
-from jaxcontinuum.cli import _cache as _export_cache
+from jaxcontinuum import _cache as _export_cache, _checks
 
 MODEL = Springs(jnp.asarray(2.0))
 FORCES = np.linspace(-5.0, 40.0, 12 * 2).reshape(12, 2)
@@ -24,11 +24,9 @@ NEWTON = "newton"
 
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
-    """The cache on, in a fresh directory, with equinox's NaN error mode as the command
-    line sets it (runtime checks as callbacks cannot be exported)."""
-    import equinox._errors as eqx_errors
-
-    monkeypatch.setattr(eqx_errors, "EQX_ON_ERROR", "nan")
+    """The cache on, in a fresh directory, with compiled checks in NaN mode as
+    `enable_cache` sets them (runtime checks as callbacks cannot be exported)."""
+    monkeypatch.setattr(_checks, "_PROCESS_MODE", "nan")
     monkeypatch.setattr(_export_cache, "_LOADED", {})
     monkeypatch.setattr(_export_cache, "_FAILED", set())
     monkeypatch.setattr(_export_cache, "_WARNED", False)
