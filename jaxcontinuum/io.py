@@ -1,30 +1,34 @@
 """Robot files (TOML or JSON) and exports of shapes to the formats other codes read.
 
-A robot file holds every parameter of a model, so that `load_robot(save_robot(robot))`
-gives back the same robot, bit for bit:
+A robot file is a *robot description*: a document in the field's vocabulary (segments
+with their length, material and disks; tendons by name with their angle, radius and the
+segment they end at; the tip body; gravity; the other families' own tables), in SI
+units or with unit strings (`"200 mm"`), and an optional `[numerics]` table:
 
-    format = "jaxcontinuum-robot"    # what this file is
-    version = 1
-    kind = "rao2021"                 # the preset whose load cases and outputs apply
-    [model]
-    type = "jaxcontinuum.rod.TendonRobot"
-    [model.fields]
+    format = "jaxcontinuum-robot"
+    version = 2
+    family = "tendon"
+    [[segments]]
+    length = "200 mm"
     ...
 
-`model` is the model's `eqx.Module`, written field by field, recursively: a module is a
-table with its `type` (the import path of its class) and `fields`; an array is a table
-`{array = [...], dtype = "float64"}`; a tuple is a table `{tuple = [...]}`; `None` is
-`{none = true}`; numbers, strings and booleans are themselves. Floats are written with
-Python's shortest round-trip representation, so nothing is lost. The units of every
-field are those of the class's docstring: SI throughout (m, N, Pa, kg, rad).
+The format, its units and a full example are in the docs (robot files); its JSON Schema
+ships with the package (`robot_schema`). `save_robot` writes every robot of a described
+family so that `load_robot` gives it back bit for bit (what the vocabulary cannot say
+goes to an `[advanced]` table, never lost).
 
-A hand-written file may give any array as a plain number or list (`length = 0.2`), and a
-field it omits takes the class's default. Files are read through the classes' own
-constructors, so a hand-edited file is validated like code (`FlexibleSegment(length=-1)`
-fails with the same message). Only classes of `jaxcontinuum` (and `diffrax` solvers) are
-loaded: a file cannot make the loader import anything else. Arrays are float64 or float32
-(int32, int64 and bool where a model holds indices or flags); a `kind` that names a
-preset needs a model of that preset's class (`jaxcontinuum.presets.MODEL_TYPES`).
+The module-tree dump of earlier versions (`version = 1`, a `[model]` table holding the
+model's `eqx.Module` field by field) is still read, and written with `tree=True` or for
+models without a description family: a module is a table with its `type` (the import
+path of its class) and `fields`; an array is a table `{array = [...], dtype = "float64"}`;
+a tuple is a table `{tuple = [...]}`; `None` is `{none = true}`; numbers, strings and
+booleans are themselves. Floats are written with Python's shortest round-trip
+representation, so nothing is lost. Files are read through the classes' own
+constructors, so a hand-edited file is validated like code. Only classes of
+`jaxcontinuum` (and `diffrax` solvers) are loaded: a file cannot make the loader import
+anything else. Arrays are float64 or float32 (int32, int64 and bool where a model holds
+indices or flags); a `kind` that names a preset needs a model of that preset's class
+(`jaxcontinuum.presets.MODEL_TYPES`).
 """
 
 import dataclasses
@@ -278,10 +282,47 @@ def _format(path: Path, fmt: str | None) -> str:
 
 
 def robot_document(robot: eqx.Module, kind: str | None = None) -> dict:
-    """The robot file's content as a dictionary (what `save_robot` writes)."""
+    """The module-tree dump of `robot` as a dictionary (`save_robot(..., tree=True)`)."""
     if kind is None:
         kind = _kind_of(robot)
     return {"format": FORMAT, "version": VERSION, "kind": kind, "model": _encode(robot, "model")}
+
+
+def describe_robot(robot: eqx.Module, kind: str | None = None) -> dict:
+    """The robot description of `robot` as a dictionary (what `save_robot` writes).
+
+    **Arguments:**
+
+    - `robot`: a `TendonRobot`, `DisplacementControlledRobot`, `ShaftDrivenRobot`,
+      `TakoBot`, `MinirII` or `VertebraRobot`.
+    - `kind`: the preset whose load cases the command line uses (default: the first preset
+      of the same model class).
+
+    **Returns:** the document (SI numbers, or unit strings that read back exactly);
+    `build_robot` of it gives `robot` bit for bit. A `ValueError` for other models.
+    """
+    from ._description import describe_robot as describe
+
+    return describe(robot, kind)
+
+
+def build_robot(doc: dict, source: str = "<description>"):
+    """The robot of a parsed robot description; returns `(robot, kind)`.
+
+    Raises `RobotFileError` naming `source`, the key with its table path (e.g.
+    `segments[1].disks.count`) and what was expected.
+    """
+    from ._description import build_robot as build
+
+    return build(doc, source)
+
+
+def robot_schema() -> dict:
+    """The JSON Schema (draft 2020-12) of robot descriptions, shipped with the package
+    (`jaxcontinuum/_description/robot.schema.json`), e.g. for an editor or `jsonschema`."""
+    from ._description import schema
+
+    return schema()
 
 
 def _kind_of(robot) -> str:
@@ -296,7 +337,7 @@ def _kind_of(robot) -> str:
     )
 
 
-def save_robot(robot: eqx.Module, path, kind: str | None = None, format: str | None = None) -> Path:
+def save_robot(robot: eqx.Module, path, kind: str | None = None, format: str | None = None, tree: bool = False) -> Path:
     """Write `robot` to a TOML or JSON robot file (chosen by the suffix, or `format`).
 
     **Arguments:**
@@ -307,26 +348,31 @@ def save_robot(robot: eqx.Module, path, kind: str | None = None, format: str | N
     - `kind`: the preset whose load cases and outputs the command line uses with this
       robot (default: the first preset of the same model class, e.g. `"rao2021"` for any
       `TendonRobot`).
+    - `tree`: write the module-tree dump instead of the description (the only form of
+      models without a description family, e.g. a `MountedModel`).
 
     **Returns:** the path written.
     """
     path = Path(path)
-    text = robot_text(robot, _format(path, format), kind)
+    text = robot_text(robot, _format(path, format), kind, tree=tree)
     _write_atomic(path, text)
     return path
 
 
-def robot_text(robot: eqx.Module, format: str, kind: str | None = None) -> str:
+def robot_text(robot: eqx.Module, format: str, kind: str | None = None, tree: bool = False) -> str:
     """The text of the robot file `save_robot` writes, in `format` `"toml"` or `"json"`."""
-    doc = robot_document(robot, kind)
+    from ._description import describable, to_toml
+
+    if format not in ("toml", "json"):
+        raise ValueError(f"format must be 'toml' or 'json', got {format!r}.")
+    described = not tree and describable(robot)
+    doc = describe_robot(robot, kind) if described else robot_document(robot, kind)
     if format == "json":
         try:
             return json.dumps(doc, indent=1, allow_nan=False) + "\n"
         except ValueError:
             raise ValueError("the robot has non-finite parameters, which JSON cannot hold; use TOML.") from None
-    if format == "toml":
-        return _to_toml(doc)
-    raise ValueError(f"format must be 'toml' or 'json', got {format!r}.")
+    return to_toml(doc) if described else _to_toml(doc)
 
 
 def read_document(path, format: str, error: type[Exception] = ValueError):
@@ -350,14 +396,22 @@ def read_document(path, format: str, error: type[Exception] = ValueError):
 
 
 def read_robot_document(path, format: str | None = None) -> dict:
-    """Parse a robot file into its dictionary (no model built); errors name the line."""
+    """Parse a robot file into its dictionary (no model built); errors name the line. A
+    description is told from a module-tree dump by its keys (`family`, not `model`)."""
+    from ._description import is_description
+
     path = Path(path)
     fmt = _format(path, format)
     doc = read_document(path, fmt, RobotFileError)
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise RobotFileError(f'{str(path)!r} is not a robot file: it needs format = "{FORMAT}".')
+    if is_description(doc):
+        return doc
     if doc.get("version") != VERSION:
-        raise RobotFileError(f"{str(path)!r}: version {doc.get('version')!r} is not supported (only {VERSION}).")
+        raise RobotFileError(
+            f"{str(path)!r}: version {doc.get('version')!r} is not supported (2: a description with a "
+            f"'family'; {VERSION}: a module-tree dump with a 'model')."
+        )
     for key in ("kind", "model"):
         if key not in doc:
             raise RobotFileError(f"{str(path)!r} is missing the key {key!r}.")
@@ -368,11 +422,18 @@ def read_robot_document(path, format: str | None = None) -> dict:
 
 
 def load_robot(path, format: str | None = None):
-    """Read a robot file written by `save_robot` (or by hand); returns `(robot, kind)`.
+    """Read a robot file (a description, or a module-tree dump); returns `(robot, kind)`.
 
     Raises `RobotFileError` (a `ValueError`) naming the file and the key at fault.
     """
+    from ._description import is_description
+
     doc = read_robot_document(path, format)
+    if is_description(doc):
+        try:
+            return build_robot(doc, repr(str(path)))
+        except RecursionError:
+            raise RobotFileError(f"{str(path)!r}: nested too deeply.") from None
     model = doc["model"]
     if not _is_model(model) and not (isinstance(model, dict) and set(model) == {"type"}):
         raise RobotFileError(f"{str(path)!r}: 'model' must be a table with 'type' and 'fields'.")
@@ -451,11 +512,14 @@ def save_backbone_csv(positions, path, arclength=None) -> Path:
 
 
 __all__ = [
+    "build_robot",
+    "describe_robot",
     "frames_to_text",
     "load_robot",
     "RobotFileError",
     "save_backbone_csv",
     "save_frames",
+    "robot_schema",
     "robot_text",
     "save_robot",
     "text_to_frames",

@@ -206,8 +206,8 @@ _YOUNG = 'youngs_modulus = { array = 54000000000.0, dtype = "float64" }'
 def test_bad_values_in_a_robot_file(tmp_path, old, new, message):
     """Each edit of a valid file is refused when loading, naming the file and the key;
     before, these failed later with a traceback, hung while tracing, or (an implicit
-    tableau) ran with the wrong integrator."""
-    path = io.save_robot(jc.presets.rao2021(), tmp_path / "robot.toml")
+    tableau) ran with the wrong integrator. (The module-tree dump, still read.)"""
+    path = io.save_robot(jc.presets.rao2021(), tmp_path / "robot.toml", tree=True)
     text = path.read_text()
     assert old in text
     path.write_text(text.replace(old, new, 1))
