@@ -85,6 +85,7 @@ nav:
       - Snake vertebrae: models/snake.md
       - Calibration from motion capture: models/calibration.md
   - Command line: cli.md
+  - Robot files: robot-files.md
   - Verification: verification.md
   - Performance: performance.md
   - Gallery:

@@ -34,7 +34,7 @@ class Table:
         return f"{self.path}.{key}" if self.path else key
 
     def fail(self, key, message):
-        raise DescriptionError(f"{self.source}: {self.where(key)} {message}.")
+        raise DescriptionError(f"{self.source}: {self.where(key)} {message.rstrip('.')}.")
 
     def has(self, key) -> bool:
         self.allowed.add(key)

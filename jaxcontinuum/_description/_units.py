@@ -58,25 +58,25 @@ def _apply(x: float, unit) -> float:
 def parse(value, dim: str) -> float:
     """The SI float of `value` (a number, or `"<number> <unit>"`); `QuantityError` otherwise."""
     if isinstance(value, bool):
-        raise QuantityError(f"expected {expected(dim)}; got the boolean {str(value).lower()}")
+        raise QuantityError(f"must be {expected(dim)}; got the boolean {str(value).lower()}")
     if isinstance(value, (int, float)):
         try:
             return float(value)
         except OverflowError:
-            raise QuantityError(f"expected {expected(dim)}; got an integer beyond float64") from None
+            raise QuantityError(f"must be {expected(dim)}; got an integer beyond float64") from None
     if not isinstance(value, str):
-        raise QuantityError(f"expected {expected(dim)}; got {type(value).__name__} {value!r}")
+        raise QuantityError(f"must be {expected(dim)}; got {type(value).__name__} {value!r}")
     number, _, unit = value.strip().partition(" ")
     unit = unit.strip()
     try:
         x = float(number)
     except ValueError:
-        raise QuantityError(f"expected {expected(dim)}; got {value!r}, whose number {number!r} is not one") from None
+        raise QuantityError(f"must be {expected(dim)}; got {value!r}, whose number {number!r} is not one") from None
     units = UNITS[dim]
     if unit not in units and not (unit == "" and dim != "dimensionless"):
         hint = next((d for d, us in UNITS.items() if unit in us and d != dim), None)
         also = f" ({unit!r} is a unit of {hint.replace('_', ' ')})" if hint else ""
-        raise QuantityError(f"expected {expected(dim)}; got {value!r}: unknown unit {unit!r}{also}")
+        raise QuantityError(f"must be {expected(dim)}; got {value!r}: unknown unit {unit!r}{also}")
     return _apply(x, units.get(unit, 0))
 
 
@@ -85,12 +85,12 @@ def parse_array(value, dim: str, shape=None) -> np.ndarray:
     if isinstance(value, list):
         items = [parse_array(v, dim) for v in value]
         if items and len({a.shape for a in items}) != 1:
-            raise QuantityError("expected a rectangular array (nested lists of equal lengths)")
+            raise QuantityError("must be a rectangular array (nested lists of equal lengths)")
         out = np.stack(items) if items else np.zeros((0,))
     else:
         out = np.asarray(parse(value, dim), dtype=np.float64)
     if shape is not None and out.shape != tuple(shape):
-        raise QuantityError(f"expected shape {tuple(shape)} ({expected(dim)} each); got shape {out.shape}")
+        raise QuantityError(f"must have shape {tuple(shape)} ({expected(dim)} each); got shape {out.shape}")
     return out
 
 

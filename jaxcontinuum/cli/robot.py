@@ -1,4 +1,5 @@
-"""`jaxcontinuum robot ROBOT --output FILE`: a robot written to a TOML or JSON robot file."""
+"""`jaxcontinuum robot ROBOT --output FILE`: a robot written as a robot description (TOML or
+JSON) in the field's vocabulary, to read, edit and pass back as ROBOT."""
 
 from pathlib import Path
 
@@ -21,19 +22,20 @@ def run(args) -> int:
         raise UsageError(f"{label}: {e}") from None
     with AtomicFile(path) as out:
         out.write(text)
-    print(f"wrote {label} to {args.output} (kind {preset.name!r}); edit it and pass it as ROBOT.")
+    print(f"wrote {label} to {args.output} (kind {preset.name!r}); edit it and pass it as ROBOT (docs: robot files).")
     return 0
 
 
 def add_parser(sub, fmt) -> None:
     p = sub.add_parser(
         "robot",
-        help="write a robot (a preset or a robot file) to a TOML or JSON robot file",
+        help="write a robot (a preset or a robot file) as a TOML or JSON robot description",
         description=fill(
-            "Write every parameter of ROBOT to a robot file (TOML or JSON, by the suffix), "
-            "which can be edited and passed as ROBOT to any command. Parameters are in SI "
-            "units, as documented by each model class; reading the file back gives the same "
-            "robot bit for bit."
+            "Write ROBOT as a robot description (TOML or JSON, by the suffix): its segments, "
+            "disks, tendons by name, tip body and gravity (or its family's own table), with "
+            "the numerics options in [numerics], which can be edited and passed as ROBOT to "
+            'any command. Quantities are in SI units or unit strings such as "200 mm"; '
+            "reading the file back gives the same robot bit for bit."
         ),
         formatter_class=fmt,
     )

@@ -157,11 +157,11 @@ def test_what_the_vocabulary_cannot_say_goes_to_advanced(tmp_path):
         ),
         ("[tip]", "[tips]", "the top level has an unknown key 'tips'; did you mean 'tip'?"),
         # a wrong type, and a unit of another quantity
-        ('outer_radius = "0.5 mm"', "outer_radius = true", "segments[2].outer_radius expected a number in m"),
+        ('outer_radius = "0.5 mm"', "outer_radius = true", "segments[2].outer_radius must be a number in m"),
         (
             'mass = "5 g"',
             'mass = "5 mm"',
-            "tip.mass expected a number in kg or a string with a unit among 'kg', 'g', 'mg'",
+            "tip.mass must be a number in kg or a string with a unit among 'kg', 'g', 'mg'",
         ),
         ("count = 4", "count = 4.5", "segments[2].disks.count = 4.5 must be an integer"),
         # a negative length
