@@ -103,6 +103,29 @@ def test_every_preset_is_described_exactly_and_validates(name):
         np.testing.assert_array_equal(x, y)
 
 
+def _variants():
+    p = jc.presets
+    return {
+        "rao2021 (R-W convention, 1 step)": p.rao2021(steps_per_disk=1, pass_through_loads=False),
+        "ftdcr_v4 (weight, disk friction)": p.ftdcr_v4(density=37708.0, internal_friction=True),
+        "ftdcr_v4_calibration model": p.ftdcr_v4_calibration(gravity=True, internal_friction=True)[0].model,
+        "dong2025 (averaged, bare spine)": p.dong2025("averaged", shaft_bending_stiffness=False, gravity=False),
+        "takobot (fixed, twisting)": p.takobot(False, fixed_boundary=True, twisting=True, twist_stiffness=0.01),
+        "minir2 (formula, arc)": p.minir2("formula", "arc"),
+        "snake (water, no stops)": p.snake("water", stops=False, antagonistic="allow", twist=True),
+    }
+
+
+def test_preset_options_are_described_exactly(tmp_path):
+    """The presets' options (other numerics, masses, friction laws, structure flags) in a
+    file and back: the same pytree and leaves, in the vocabulary (no [advanced])."""
+    for label, robot in _variants().items():
+        path = io.save_robot(robot, tmp_path / "v.toml")
+        assert "[advanced]" not in path.read_text(), label
+        back, _ = io.load_robot(path)
+        assert differences(robot, back) == [], label
+
+
 def test_shipped_schema_is_the_formats_own():
     jsonschema.Draft202012Validator.check_schema(io.robot_schema())
     assert io.robot_schema() == json.loads(json.dumps(_schema.build_schema()))
