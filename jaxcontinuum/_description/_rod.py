@@ -260,7 +260,9 @@ def _straight_offsets(geometries):
     return offsets
 
 
-def _read_tendon(t: Table, family, n_segments):
+def _read_tendon(t: Table, names: list):
+    """A tendon's routing keys and the index of the segment it ends at (`names`: the
+    segments' names, None where unnamed)."""
     geometry = {}
     if t.has("offset"):
         for key in ("angle", "radius", "twist_rate", "helix_pitch"):
@@ -280,10 +282,15 @@ def _read_tendon(t: Table, family, n_segments):
                 t.fail("helix_pitch", "must not be 0 (the length of one turn, m; negative turns the other way)")
             geometry["twist_rate"] = 2 * np.pi / pitch
     ends = t.raw("ends_at", required=True)
+    if isinstance(ends, str):
+        if ends not in names:
+            known = ", ".join(repr(n) for n in names if n is not None) or "none is named"
+            t.fail("ends_at", f"= {ends!r}: there is no segment of that name (segments named: {known})")
+        ends = names.index(ends) + 1
     if isinstance(ends, bool) or not isinstance(ends, int):
-        t.fail("ends_at", f"= {ends!r} must be the number of a segment (1 = the first from the base)")
-    if not 1 <= ends <= n_segments:
-        t.fail("ends_at", f"= {ends}: there is no segment {ends} (the robot has {n_segments}, numbered from 1)")
+        t.fail("ends_at", f"= {ends!r} must be a segment's number (1 = the first from the base) or name")
+    if not 1 <= ends <= len(names):
+        t.fail("ends_at", f"= {ends}: there is no segment {ends} (the robot has {len(names)}, numbered from 1)")
     return geometry, ends - 1
 
 
@@ -374,7 +381,11 @@ def build_rod(doc: Table, family: str):
     for i, name in enumerate(names):
         if name in names[:i]:
             tendons[i].fail("name", f"= {name!r} is the name of {list_key}[{names.index(name)}] too")
-    read = [_read_tendon(t, family, len(parts)) for t in tendons]
+    segment_names = [s.data.get("name") for s in seg_tables]
+    for j, name in enumerate(segment_names):
+        if name is not None and name in segment_names[:j]:
+            seg_tables[j].fail("name", f"= {name!r} is the name of segments[{segment_names.index(name)}] too")
+    read = [_read_tendon(t, segment_names) for t in tendons]
     for (_, j), t in zip(read, tendons):
         if not isinstance(parts[j], tuple):
             t.fail("ends_at", f"= {j + 1} is a rigid segment; a tendon ends at a flexible one")

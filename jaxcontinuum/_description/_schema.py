@@ -104,9 +104,8 @@ def build_schema() -> dict:
         "twist_rate": q("curvature", "helical routing: rate of the angle along the arc"),
         "helix_pitch": q("length", "helical routing: length of one turn"),
         "ends_at": {
-            "type": "integer",
-            "minimum": 1,
-            "description": "the segment it is fixed at the end of (1 = the first from the base)",
+            "anyOf": [{"type": "integer", "minimum": 1}, {"type": "string"}],
+            "description": "the segment it is fixed at the end of: its number (1 = the first from the base) or name",
         },
         "max_tension": q("force", "upper end of the tension range (workspace sampling)"),
     }

@@ -85,6 +85,13 @@ def test_hand_written_description_reads_as_its_design(tmp_path):
     jsonschema.validate(json.loads(json.dumps(doc)), io.robot_schema())
     back, _ = io.build_robot(doc)
     assert differences(robot, back) == []
+    # A tendon may name the segment it ends at.
+    named = HAND_WRITTEN.replace('length = "80 mm"', 'name = "distal"\nlength = "80 mm"').replace(
+        "ends_at = 3", 'ends_at = "distal"'
+    )
+    assert io.load_robot(_write(tmp_path, named))[0].termination == (0, 2)
+    with pytest.raises(io.RobotFileError, match=r"tendons\[1\]\.ends_at = 'distl': there is no segment of that name"):
+        io.load_robot(_write(tmp_path, named.replace('"distal"\nmax', '"distl"\nmax')))
 
 
 @pytest.mark.parametrize("name", sorted(jc.presets.PRESETS))
