@@ -20,7 +20,8 @@ import jax
 import numpy as np
 
 from ._flat import build_flat, describe_flat, FAMILIES, FAMILY_OF
-from ._rod import build_rod, describe_rod
+from ._rod import build_rod
+from ._rod_describe import describe_rod
 from ._tables import DescriptionError, Table
 
 FORMAT = "jaxcontinuum-robot"
