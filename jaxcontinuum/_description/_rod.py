@@ -43,7 +43,7 @@ SEGMENT_KEYS = (
     "mass",
     "center_of_mass",
 )
-DISK_KEYS = ("count", "spacing", "mass", "radius")
+DISK_KEYS = ("count", "spacing", "mass", "radius", "thickness", "density")
 TENDON_KEYS = ("name", "angle", "radius", "offset", "twist_rate", "helix_pitch", "ends_at", "max_tension")
 DISPLACEMENT_KEYS = ("stiffness", "zero_offset", "friction", "internal_friction", "controlled")
 SHAFT_KEYS = ("static_friction", "friction_coefficient", "wrap_angle")
@@ -173,6 +173,16 @@ def _read_segment(s: Table, steps):
     else:
         count = disks.integer("count", 1, minimum=1)
     disk_radius = disks.quantity("radius", "length", positive=True)
+    disk_mass = disks.quantity("mass", "mass", 0.0, nonnegative=True)
+    if disks.has("thickness") or disks.has("density"):
+        # A disk given by its size and material: a full disc of that radius and thickness.
+        if disks.has("mass"):
+            disks.fail("thickness", "cannot be given with 'mass' (the mass, or thickness and density)")
+        if disk_radius is None:
+            disks.fail(None, "is missing the key 'radius' (the mass of a disk of given thickness needs it)")
+        thickness = disks.quantity("thickness", "length", required=True, positive=True)
+        density = disks.quantity("density", "density", required=True, nonnegative=True)
+        disk_mass = density * np.pi * disk_radius**2 * thickness
     fields = dict(
         length=length,
         youngs_modulus=e,
@@ -180,7 +190,7 @@ def _read_segment(s: Table, steps):
         outer_radius=outer,
         inner_radius=inner,
         density=s.quantity("density", "density", 0.0, nonnegative=True),
-        disk_mass=disks.quantity("mass", "mass", 0.0, nonnegative=True),
+        disk_mass=disk_mass,
         precurvature=s.array("precurvature", "curvature", (3,), default=np.zeros(3)),
         num_disks=count,
         steps_per_disk=steps,

@@ -74,6 +74,8 @@ def build_schema() -> dict:
             "spacing": q("length", "disk spacing (alternative to count)"),
             "mass": q("mass", "mass of each disk"),
             "radius": q("length", "outer radius of the disks"),
+            "thickness": q("length", "disk thickness (with density, instead of mass)"),
+            "density": q("density", "disk material density (with thickness)"),
         }
     )
     segment = {

@@ -85,6 +85,10 @@ def test_hand_written_description_reads_as_its_design(tmp_path):
     jsonschema.validate(json.loads(json.dumps(doc)), io.robot_schema())
     back, _ = io.build_robot(doc)
     assert differences(robot, back) == []
+    # A disk by its size and material: a full 8 mm disc, 1 mm thick, of aluminium.
+    disks = HAND_WRITTEN.replace('mass = "0.5 g", radius', 'thickness = "1 mm", density = 2700, radius')
+    seg = io.load_robot(_write(tmp_path, disks))[0].segments[0]
+    assert float(seg.disk_mass) == pytest.approx(2700 * np.pi * 8e-3**2 * 1e-3, rel=1e-15)
     # A tendon may name the segment it ends at.
     named = HAND_WRITTEN.replace('length = "80 mm"', 'name = "distal"\nlength = "80 mm"').replace(
         "ends_at = 3", 'ends_at = "distal"'
