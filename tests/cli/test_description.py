@@ -98,6 +98,17 @@ def test_hand_written_description_reads_as_its_design(tmp_path):
         io.load_robot(_write(tmp_path, named.replace('"distal"\nmax', '"distl"\nmax')))
 
 
+def test_the_docs_example_is_a_valid_description(tmp_path):
+    """The full example of docs/robot-files.md reads, as the page says it does."""
+    from pathlib import Path
+
+    page = (Path(__file__).resolve().parents[2] / "docs" / "robot-files.md").read_text()
+    example = page.split("```toml\n", 1)[1].split("```", 1)[0]
+    robot, kind = io.load_robot(_write(tmp_path, example))
+    assert kind == "rao2021" and robot.num_tendons == 2 and robot.termination == (0, 2)
+    assert robot.segments[0].num_disks == 6 and float(robot.tip_center_of_mass[2]) == 2e-3
+
+
 @pytest.mark.parametrize("name", sorted(jc.presets.PRESETS))
 def test_every_preset_is_described_exactly_and_validates(name):
     """preset -> document -> model: leaf-by-leaf equal, with nothing left to [advanced]
