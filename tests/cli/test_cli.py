@@ -255,7 +255,8 @@ def test_solve_refuses_case_files_that_do_not_parse(tmp_path, capsys, content, m
     ],
 )
 def test_bad_robot_file_values_are_usage_errors(tmp_path, capsys, old, new, message):
-    path = jc.io.save_robot(jc.presets.rao2021(), tmp_path / "robot.toml")
+    # The module-tree format (still read), whose keys these edits change.
+    path = jc.io.save_robot(jc.presets.rao2021(), tmp_path / "robot.toml", tree=True)
     path.write_text(path.read_text().replace(old, new, 1))
     cases = _write_cases(tmp_path / "cases.json", GOOD_CASES)
     out = tmp_path / "results.json"
