@@ -85,6 +85,7 @@ nav:
       - Snake vertebrae: models/snake.md
       - Calibration from motion capture: models/calibration.md
   - Command line: cli.md
+  - Exports and viewer: export.md
   - Verification: verification.md
   - Performance: performance.md
   - Gallery:
@@ -106,5 +107,6 @@ nav:
       - jaxcontinuum.vertebra: api/vertebra.md
       - jaxcontinuum.presets: api/presets.md
       - jaxcontinuum.io: api/io.md
+      - jaxcontinuum.export: api/export.md
       - jaxcontinuum.plot: api/plot.md
   - Changelog: changelog.md
