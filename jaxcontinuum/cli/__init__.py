@@ -11,8 +11,8 @@ case), 2 for invalid arguments, input or output paths (or a failed write), 130 i
 interrupted (Ctrl-C), 143 if terminated (SIGTERM); an interrupted or terminated run leaves
 no partial or temporary file.
 
-Layout: one module per command (`solve`, `workspace`, `draw`, `ik` with
-`optimise-trajectory`, `calibrate`, `robot`, `export`, `presets`), each with `add_parser` and
+Layout: one module per command (`solve`, `workspace`, `draw`, `view`, `ik`
+with `optimise-trajectory`, `calibrate`, `robot`, `export`, `presets`), each with `add_parser` and
 `run`; `_adapters/` says how each model plugs in (one registration per model); `_io`
 reads cases and writes outputs; `_cache` holds the caches, handed to the library's batch
 layer as its runner.
@@ -27,7 +27,7 @@ from collections.abc import Sequence
 import jax
 
 from .. import __version__
-from . import calibrate, draw, export, ik, presets, robot, solve, workspace
+from . import calibrate, draw, export, ik, presets, robot, solve, view, workspace
 from ._args import fill, UNITS
 from ._cache import enable_caches
 from ._errors import PROG, UsageError
@@ -50,7 +50,7 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     # In the order `--help` lists them.
-    for command in (solve, workspace, draw, ik, calibrate, robot, export, presets):
+    for command in (solve, workspace, draw, view, ik, calibrate, robot, export, presets):
         command.add_parser(sub, fmt)
     return parser
 
