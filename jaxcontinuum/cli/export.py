@@ -39,7 +39,8 @@ def _mjcf(args, robot, label):
         out.write(text)
     print(
         f"wrote {label} as a MuJoCo model to {args.output} ({args.links_per_gap} link(s) per disk spacing, "
-        f"{args.joint} joints); actuators tension_<i> take tendon tensions [N]."
+        f"{args.joint} joints); actuators tension_<i> take tendon tensions [N], displacement_<i> "
+        "displacements [m]."
     )
     return 0
 
@@ -91,10 +92,11 @@ def add_parser(sub, fmt) -> None:
         "export",
         help="write a robot as a MuJoCo model (MJCF), or solved disk poses as CSV / JSON",
         description=fill(
-            "--format mjcf: write ROBOT (a tendon rod robot: rao2021, rao2021_small or a robot "
-            "file of a TendonRobot) as a MuJoCo model: a body per disk, joints with the "
+            "--format mjcf: write ROBOT (a tendon rod robot: rao2021, rao2021_small, ftdcr_v4 "
+            "or a robot file of one) as a MuJoCo model: a body per disk, joints with the "
             "backbone's bending and torsion stiffness, spatial tendons through the holes, one "
-            "force actuator per tendon (control = tension [N]). --format poses-csv / "
+            "actuator per tendon (control = tension [N], or for ftdcr_v4's elastic cables the "
+            "displacement [m]). --format poses-csv / "
             "poses-json: solve the cases of CASES.json (the keys of `solve`) and write every "
             "disk's pose as position x y z [m] and quaternion qx qy qz qw (ROS PoseArray "
             "order, scalar last), base disk first; any robot."

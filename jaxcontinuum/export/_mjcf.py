@@ -23,7 +23,7 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from ..rod import FlexibleSegment, RigidSegment, TendonRobot
+from ..rod import DisplacementControlledRobot, FlexibleSegment, RigidSegment, TendonRobot
 
 # The joint kinds `to_mjcf` writes.
 JOINTS = ("hinge", "ball")
@@ -97,7 +97,7 @@ def _quat(R):
 
 
 def _check(robot, links_per_gap, joint, damping, timestep, min_mass):
-    if not isinstance(robot, TendonRobot):
+    if not isinstance(robot, (TendonRobot, DisplacementControlledRobot)):
         hint = ""
         for field in ("rod", "robot"):
             if isinstance(getattr(robot, field, None), TendonRobot):
@@ -106,8 +106,9 @@ def _check(robot, links_per_gap, joint, damping, timestep, min_mass):
                     f"what the {type(robot).__name__} adds to it)."
                 )
         raise ValueError(
-            "to_mjcf exports a jaxcontinuum.rod.TendonRobot (the presets rao2021 and rao2021_small, "
-            f"or a robot file of one); got a {type(robot).__name__}.{hint}"
+            "to_mjcf exports a jaxcontinuum.rod.TendonRobot (the presets rao2021 and rao2021_small) "
+            "or DisplacementControlledRobot (ftdcr_v4), or a robot file of one; got a "
+            f"{type(robot).__name__}.{hint}"
         )
     if isinstance(links_per_gap, bool) or not isinstance(links_per_gap, int) or links_per_gap < 1:
         raise ValueError(f"to_mjcf: links_per_gap must be an integer >= 1, got {links_per_gap!r}.")
@@ -116,22 +117,21 @@ def _check(robot, links_per_gap, joint, damping, timestep, min_mass):
     for name, value in (("damping", damping), ("timestep", timestep), ("min_mass", min_mass)):
         if not (np.isfinite(value) and value > 0):
             raise ValueError(f"to_mjcf: {name} must be a positive finite number, got {value!r}.")
-    for j, seg in enumerate(robot.segments):
-        if isinstance(seg, FlexibleSegment) and seg.inner_radius >= seg.outer_radius:
-            raise ValueError(f"to_mjcf: segments[{j}] has inner_radius >= outer_radius.")
 
 
 def to_mjcf(
-    robot: TendonRobot,
+    robot: TendonRobot | DisplacementControlledRobot,
     *,
     links_per_gap: int = 1,
+    extensible: bool | None = None,
     joint: str = "hinge",
     damping: float = 0.01,
     timestep: float = 1e-4,
     min_mass: float = 1e-6,
     name: str = "jaxcontinuum_robot",
 ) -> str:
-    """A `TendonRobot` as a MuJoCo model: the text of an MJCF file.
+    """A tendon rod robot (`TendonRobot`, `DisplacementControlledRobot`) as a MuJoCo
+    model: the text of an MJCF file.
 
     One body per disk (and `links_per_gap - 1` more between neighbouring disks), each
     joined to the previous one at the middle of the backbone between them by a spring with
@@ -145,13 +145,24 @@ def to_mjcf(
     backbone's mass between its two joints and, at the end, the tip body and the rigid
     segments' masses. Contacts are off (the chain's neighbours overlap).
 
+    A `DisplacementControlledRobot`'s displacement-controlled tendons get instead an
+    actuator `displacement_<i>` whose control is the displacement `d` [m] (positive
+    pulled in): the elastic cable's tension `k max(0, d + d0 - (L0 - L))` (stiffness `k`,
+    offset `d0`, `L` the tendon's length and `L0` its unloaded length in the model), as
+    MuJoCo's affine actuator force cut at zero. Its friction (the capstan factors at the
+    guides and inside the robot) is not written: the model is the robot at direction 0.
+
     Bodies are named `disk_<k>` (`disk_0` the fixed base, `k` as in `disk_frames`) and
     `link_<k>_<j>` between them; the frame of `disk_<k>` is the robot's disk frame `k`.
 
     **Arguments:**
 
-    - `robot`: a `jaxcontinuum.rod.TendonRobot` with concrete (not traced) parameters.
+    - `robot`: a `jaxcontinuum.rod.TendonRobot` or `DisplacementControlledRobot` with
+      concrete (not traced) parameters.
     - `links_per_gap`: links per disk spacing (>= 1); more links approach the rod model.
+    - `extensible`: also a slide joint along each link with the backbone's axial
+      stiffness `EA / l` [N/m] (default: only for a `DisplacementControlledRobot`, whose
+      tensions follow the tendons' lengths, which the backbone's compression shortens).
     - `joint`: `"hinge"` (three hinges per link, about the body's x, y and z axes, with
       the bending and torsion stiffness) or `"ball"` (one ball joint, MuJoCo's single
       stiffness: the bending one, so torsion is as stiff as bending).
@@ -170,6 +181,11 @@ def to_mjcf(
     The MJCF text (load it with `mujoco.MjModel.from_xml_string`).
     """
     _check(robot, links_per_gap, joint, damping, timestep, min_mass)
+    drive = None
+    if isinstance(robot, DisplacementControlledRobot):
+        drive, robot = robot, robot.robot
+    if extensible is None:
+        extensible = drive is not None
     tendons = robot.num_tendons
     termination = np.asarray(robot.termination)
     radii = [
@@ -190,16 +206,33 @@ def to_mjcf(
     ET.SubElement(option, "flag", contact="disable")
     world = ET.SubElement(root, "worldbody")
     sites = [[] for _ in range(tendons)]  # site names along each tendon, base first
+    points = [[] for _ in range(tendons)]  # their positions on the unloaded robot
+    poses = {}  # each body's unloaded frame (R, p) in the base frame
+
+    def add_site(body, i, name, offset):
+        ET.SubElement(body, "site", name=name, pos=_vec(offset), size="0.0005")
+        sites[i].append(name)
+        R, p = poses[body]
+        points[i].append(p + R @ offset)
 
     def add_sites(body, label, segment_index, offsets):
         for i in range(tendons):
             if segment_index <= termination[i]:
-                site = f"t{i}_{label}"
-                ET.SubElement(body, "site", name=site, pos=_vec(offsets[i]), size="0.0005")
-                sites[i].append(site)
+                add_site(body, i, f"t{i}_{label}", offsets[i])
+
+    def add_body(parent, name, pos, rotation=None):
+        child = ET.SubElement(parent, "body", name=name, pos=_vec(pos))
+        R, p = poses[parent]
+        if rotation is not None and np.any(rotation != np.eye(3)):
+            child.set("quat", _vec(_quat(rotation)))
+            poses[child] = (R @ rotation, p + R @ pos)
+        else:
+            poses[child] = (R, p + R @ pos)
+        return child
 
     first = robot.segments[0]
     body = ET.SubElement(world, "body", name="disk_0", pos="0 0 0")
+    poses[body] = (np.eye(3), np.zeros(3))
     add_sites(body, "disk_0", 0, np.asarray(first.routing.offsets(np.asarray(0.0))))
     disk = 0
     # The piece of backbone this body carries on its distal side, filled in by the next link.
@@ -209,7 +242,7 @@ def to_mjcf(
     for j, seg in enumerate(robot.segments):
         if isinstance(seg, RigidSegment):
             length = float(seg.length)
-            child = ET.SubElement(body, "body", name=f"rigid_{j}", pos=_vec([0, 0, length]))
+            child = add_body(body, f"rigid_{j}", [0.0, 0.0, length])
             mass = _Mass()
             mass.add(float(seg.mass), np.asarray(seg.center_of_mass) - [0, 0, length])
             masses[f"rigid_{j}"] = (child, mass)
@@ -222,6 +255,7 @@ def to_mjcf(
         n = seg.num_disks * links_per_gap
         l = float(seg.length) / n
         ei, _, gj = (float(x) for x in np.asarray(seg.k_bt))
+        ea = float(seg.k_se[2])
         line_mass = float(seg.density) * float(seg.area)
         radius = float(seg.outer_radius)
         if j > 0 and isinstance(robot.segments[j - 1], FlexibleSegment):
@@ -235,9 +269,7 @@ def to_mjcf(
             moved = np.linalg.norm(exit_ - entry, axis=-1) > 1e-12 * max(radius, 1e-3)
             if np.any(moved):
                 for i in np.flatnonzero(moved & (j <= termination)):
-                    site = f"t{i}_disk_{disk}_entry"
-                    ET.SubElement(body, "site", name=site, pos=_vec(entry[i]), size="0.0005")
-                    sites[i].append(site)
+                    add_site(body, i, f"t{i}_disk_{disk}_entry", entry[i])
         # The rest shape of one link (constant precurvature): the child's frame and the
         # middle of the piece, where the joint is, in the parent's frame.
         end, rest_rot = _arc(seg.precurvature, l)
@@ -252,10 +284,20 @@ def to_mjcf(
             ET.SubElement(
                 body, "geom", type="capsule", fromto=_vec([0, 0, 0, *middle]), size=_num(radius), **_NO_CONTACT
             )
-            child = ET.SubElement(body, "body", name=label, pos=_vec(end))
-            if np.any(rest_rot != np.eye(3)):
-                child.set("quat", _vec(_quat(rest_rot)))
+            child = add_body(body, label, end, rest_rot)
             at = _vec(joint_at)
+            if extensible:
+                ET.SubElement(
+                    child,
+                    "joint",
+                    name=f"{label}_extension",
+                    type="slide",
+                    pos=at,
+                    axis="0 0 1",
+                    stiffness=_num(ea / l),
+                    damping=_num(ea / l * damping),
+                    armature=_num(ea / l * (10 * timestep) ** 2),
+                )
             if joint == "hinge":
                 for axis, stiff in zip("xyz", (ei / l, ei / l, gj / l)):
                     ET.SubElement(
@@ -319,6 +361,25 @@ def to_mjcf(
         spatial = ET.SubElement(tendon_root, "spatial", name=f"tendon_{i}", width="0.0003")
         for site in sites[i]:
             ET.SubElement(spatial, "site", site=site)
+        if drive is not None and drive.controlled[i]:
+            # The cable's tension k max(0, d + d0 - (L0 - L)) (`DisplacementControlledRobot`,
+            # eq. 1) as MuJoCo's tendon force gain * ctrl + b0 + b1 * L with ctrl = d, pulling
+            # (negative), cut at zero when slack.
+            k, d0 = float(drive.stiffness[i]), float(drive.offset[i])
+            rest = float(np.sum(np.linalg.norm(np.diff(np.asarray(points[i]), axis=0), axis=-1)))
+            ET.SubElement(
+                actuator,
+                "general",
+                name=f"displacement_{i}",
+                tendon=f"tendon_{i}",
+                gaintype="fixed",
+                gainprm=_num(-k),
+                biastype="affine",
+                biasprm=f"{_num(k * (rest - d0))} {_num(-k)} 0",
+                forcelimited="true",
+                forcerange=f"{_num(-1e3 * k * rest)} 0",
+            )
+            continue
         motor = ET.SubElement(actuator, "motor", name=f"tension_{i}", tendon=f"tendon_{i}", gear="-1")
         if max_tension is not None:
             motor.set("ctrlrange", f"0 {_num(max_tension[i])}")

@@ -35,6 +35,10 @@ def test_export_mjcf_from_a_preset_and_a_robot_file(tmp_path, capsys):
     again = tmp_path / "again.xml"
     assert main(["export", str(toml), "--format", "mjcf", "-o", str(again), "--links-per-gap", "2"]) == 0
     assert again.read_text() == xml.read_text()
+    # The displacement-controlled preset: cable actuators.
+    ftdcr = tmp_path / "ftdcr_v4.xml"
+    assert main(["export", "ftdcr_v4", "--format", "mjcf", "-o", str(ftdcr)]) == 0
+    assert 'name="displacement_8"' in ftdcr.read_text()
 
     mujoco = pytest.importorskip("mujoco", reason="loading the model needs MuJoCo: pip install 'jaxcontinuum[mujoco]'")
     model = mujoco.MjModel.from_xml_path(str(xml))
@@ -48,8 +52,8 @@ def test_export_refusals(tmp_path, capsys):
     out = tmp_path / "robot.xml"
     assert main(["export", "takobot", "--format", "mjcf", "-o", str(out)]) == 2
     assert "exports a jaxcontinuum.rod.TendonRobot" in capsys.readouterr().err
-    assert main(["export", "ftdcr_v4", "--format", "mjcf", "-o", str(out)]) == 2
-    assert "Its tendon rod, `robot`, can be exported" in capsys.readouterr().err
+    assert main(["export", "dong2025", "--format", "mjcf", "-o", str(out)]) == 2
+    assert "Its tendon rod, `rod`, can be exported" in capsys.readouterr().err
     assert main(["export", "minir2", "--format", "poses-csv", "-o", str(out)]) == 2
     assert "needs --input CASES.json" in capsys.readouterr().err
     assert not out.exists()

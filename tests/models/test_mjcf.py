@@ -11,7 +11,14 @@ import pytest  # noqa: E402
 
 import jaxcontinuum as jc  # noqa: E402
 from jaxcontinuum.export import to_mjcf  # noqa: E402
-from jaxcontinuum.rod import FlexibleSegment, RigidSegment, straight, TendonRobot  # noqa: E402
+from jaxcontinuum.rod import (  # noqa: E402
+    DisplacementControlledRobot,
+    DisplacementLoads,
+    FlexibleSegment,
+    RigidSegment,
+    straight,
+    TendonRobot,
+)
 
 mujoco = pytest.importorskip(
     "mujoco", reason="loading the exported model needs MuJoCo: pip install 'jaxcontinuum[mujoco]'"
@@ -131,6 +138,41 @@ def test_mjcf_settles_to_the_constant_curvature_arc():
     np.testing.assert_allclose(errors["ball", 1], errors["hinge", 1], rtol=1e-3)
 
 
+def test_mjcf_displacement_controlled_tendons():
+    """Elastic cables pulled in by d_i: tensions k (d_i + d0 - delta_i), delta_i the
+    shortening of a path. An inextensible rod bending towards +y by kappa shortens the
+    tendon at height y_i by y_i kappa L; with the three tendons at y = r, -r/2, -r/2
+    (sum y_i = 0) the balance EI kappa = sum tau_i y_i gives the closed form
+    kappa = k d_0 r / (EI + 1.5 k L r^2). MuJoCo's cable actuators, settled, give it to
+    within the lumping error."""
+    rod = one_segment()
+    k, d0, d = 3000.0, 0.5e-3, 2e-3
+    robot = DisplacementControlledRobot(rod, stiffness=np.full(3, k), offset=np.full(3, d0), friction=np.zeros(3))
+    ei = float(rod.segments[0].k_bt[0])
+    kappa = k * d * PITCH / (ei + 1.5 * k * LENGTH * PITCH**2)
+    y = PITCH * np.sin(ANGLES)
+    tensions = k * (np.array([d, 0.0, 0.0]) + d0 - y * kappa * LENGTH)
+    errors = []
+    for links in (1, 2):
+        model, data = load(robot, links_per_gap=links, extensible=False)
+        assert [model.actuator(i).name for i in range(3)] == ["displacement_0", "displacement_1", "displacement_2"]
+        mujoco.mj_forward(model, data)
+        # Straight and unloaded: every cable at its pretension k d0.
+        np.testing.assert_allclose(-data.actuator_force, k * d0, rtol=1e-12)
+        settle(model, data, [d, 0.0, 0.0])
+        errors.append(np.abs(-data.actuator_force / tensions - 1).max())
+        exact = np.array([0.0, (1 - np.cos(kappa * LENGTH)) / kappa, np.sin(kappa * LENGTH) / kappa])
+        assert np.linalg.norm(body(model, data, "disk_10")[0] - exact) / LENGTH < 0.005
+    # Measured: 1.25 % and 0.31 % (the tensions), second order.
+    assert errors[0] < 0.02 and 3.5 < errors[0] / errors[1] < 4.5
+    # The preset: nine cables at 1.5 N of pretension, and a slide joint per link for
+    # the backbone's compression (EA / l), on by default for displacement control.
+    model, data = load(jc.presets.ftdcr_v4(), links_per_gap=2)
+    mujoco.mj_forward(model, data)
+    np.testing.assert_allclose(-data.actuator_force, 1.5, rtol=1e-12)
+    assert model.joint("disk_1_extension").type == mujoco.mjtJoint.mjJNT_SLIDE
+
+
 def test_mjcf_refuses_what_it_cannot_express():
     with pytest.raises(ValueError, match="exports a jaxcontinuum.rod.TendonRobot .* got a TakoBot"):
         to_mjcf(jc.presets.takobot())
@@ -157,8 +199,10 @@ def _statics(model, tensions):
         mujoco.mj_forward(model, data)
         return data.qfrc_passive + data.qfrc_actuator - data.qfrc_bias
 
-    sol = root(forces, np.zeros(model.nv), method="hybr", tol=1e-13)
-    assert np.abs(forces(sol.x)).max() < 1e-9
+    # In units where every joint's stiffness is 1 (slide joints are far stiffer).
+    scale = 1 / np.sqrt(model.jnt_stiffness[model.dof_jntid])
+    sol = root(lambda y: forces(y * scale) * scale, np.zeros(model.nv), method="hybr", tol=1e-14)
+    assert np.abs(forces(sol.x * scale)).max() < 1e-9
     return data
 
 
@@ -182,3 +226,28 @@ def test_mjcf_matches_the_rod_solve():
         # Measured: 0.55 / 0.13 / 0.034 % and 0.17 / 0.041 / 0.010 % of the length.
         assert errors[0] < 0.01
         assert all(3.5 < a / b < 4.5 for a, b in zip(errors, errors[1:]))
+
+
+@pytest.mark.slow
+def test_mjcf_displacement_control_matches_the_rod_solve():
+    """A displacement-controlled one-segment robot (elastic cables, the backbone's
+    compression included): MuJoCo's disks and cable tensions against `jc.solve`."""
+    rod = one_segment()
+    robot = DisplacementControlledRobot(
+        rod, stiffness=np.full(3, 3000.0), offset=np.full(3, 0.5e-3), friction=np.full(3, 0.05)
+    )
+    d = np.array([2e-3, 0.0, 0.5e-3])
+    # direction 0: no friction, which the MuJoCo model leaves out.
+    sol = jc.solve(robot, DisplacementLoads(d, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)))
+    assert sol.converged
+    frames, tensions = np.asarray(sol.outputs.rod.disk_frames), np.asarray(sol.outputs.tensions)
+    errors, tension_errors = [], []
+    for links in (1, 2):
+        model = mujoco.MjModel.from_xml_string(to_mjcf(robot, links_per_gap=links))
+        data = _statics(model, d)
+        ids = [model.body(f"disk_{k}").id for k in range(11)]
+        errors.append(np.abs(data.xpos[ids] - frames[:, :3, 3]).max() / LENGTH)
+        tension_errors.append(np.abs(-data.actuator_force / tensions - 1).max())
+    # Measured: disks 0.062 % and 0.016 % of the length; tensions 1.1 % and 0.27 %.
+    assert errors[0] < 0.005 and 3.5 < errors[0] / errors[1] < 4.5
+    assert tension_errors[0] < 0.02 and 3.5 < tension_errors[0] / tension_errors[1] < 4.5
