@@ -493,8 +493,11 @@ def robot_shapes(robot, outputs) -> list[dict]:
     """The shapes (`robot_drawing` dicts with a `"tip_frame"`) of every case of a model's
     batched outputs: the backbone (the rod's nodes, a vertebra robot's arcs, else the
     disks' centres), the disk frames, the tendons through their holes for a
-    `TendonRobot` (and the rod of a shaft- or displacement-driven robot), and the tip
-    frame (the gripper's, where the robot has one)."""
+    `TendonRobot` (and the rod of a shaft- or displacement-driven robot) and TakoBot's
+    wires through its eyelets, and the tip frame (the gripper's, where the robot has
+    one)."""
+    from .lumped import TakoBot
+    from .lumped._wires import WIRE_ANGLES
     from .rod import FlexibleSegment, TendonRobot
 
     frames = _attr(outputs, "disk_frames", "disc_frames")
@@ -522,6 +525,13 @@ def robot_shapes(robot, outputs) -> list[dict]:
                 where += [(j, seg, float(seg.length) * (k + 1) / seg.num_disks) for k in range(seg.num_disks)]
         termination = np.asarray(rod.termination)
         holes = [(j <= termination, np.asarray(seg.routing.offsets(np.asarray(s)))) for j, seg, s in where]
+    wires = None
+    if isinstance(robot, TakoBot):
+        # Eyelets on a circle of eyelet_radius in each disc frame (seed 000 eq. 6); wires
+        # 0-3 (distal) pass every disc, 4-7 (proximal) end at disc num_proximal.
+        local = float(robot.eyelet_radius) * np.stack([np.cos(WIRE_ANGLES), np.sin(WIRE_ANGLES), np.zeros(8)], -1)
+        disc = np.arange(robot.num_units + 1)[:, None]
+        wires = (local, (np.arange(8)[None] < 4) | (disc <= robot.num_proximal))
     shapes = []
     for i in range(frames.shape[0]):
         f = frames[i]
@@ -536,6 +546,10 @@ def robot_shapes(robot, outputs) -> list[dict]:
             eyelets = np.full((f.shape[0], rod.num_tendons, 3), np.nan)
             for k, (present, offsets) in enumerate(holes):
                 eyelets[k, present] = (offsets @ f[k, :3, :3].T + f[k, :3, 3])[present]
+        if wires is not None and f.shape[0] == wires[1].shape[0]:
+            local, present = wires
+            eyelets = np.einsum("dab,wb->dwa", f[:, :3, :3], local) + f[:, None, :3, 3]
+            eyelets[~present] = np.nan
         tip = None
         if grip is not None:
             tip = np.asarray(grip)[i]

@@ -138,3 +138,31 @@ def test_view_in_a_browser(tmp_path):
         assert drawn.mean() > 0.01  # grid, axes, the robot: not a blank page
     # The slider step redrew the robot: the two pictures differ.
     assert (np.abs(shots[0] - shots[1]).max(-1) > 0.1).mean() > 0.001
+
+
+def test_takobot_wires_through_their_eyelets():
+    """TakoBot's eight wires on the eyelet circle of every disc frame (seed 000 eq. 6): the
+    distal four through all discs, the proximal four to disc `num_proximal`."""
+    from types import SimpleNamespace
+
+    robot = jc.presets.takobot()
+    n = robot.num_units
+    frames = np.tile(np.eye(4), (1, n + 1, 1, 1))
+    frames[..., 2, 3] = np.linspace(0.0, 0.2, n + 1)
+    outputs = SimpleNamespace(
+        disc_frames=frames,
+        joint_positions=frames[:, 1:, :3, 3] - [0, 0, 0.01],
+        tip_position=frames[:, -1, :3, 3],
+        tip_rotation=frames[:, -1, :3, :3],
+    )
+    (shape,) = plot.robot_shapes(robot, outputs)
+    eyelets = shape["eyelets"]
+    r = float(robot.eyelet_radius)
+    # Wire 0 at 90 degrees: (0, r) on every disc.
+    np.testing.assert_allclose(
+        eyelets[:, 0], np.stack([np.zeros(n + 1), np.full(n + 1, r), frames[0, :, 2, 3]], -1), atol=1e-15
+    )
+    present = np.isfinite(eyelets[..., 0])
+    assert present[:, :4].all() and present[: robot.num_proximal + 1, 4:].all()
+    assert not present[robot.num_proximal + 1 :, 4:].any()
+    np.testing.assert_array_equal(shape["tip_frame"], frames[0, -1])
