@@ -9,8 +9,9 @@ joint's stiffness is `EI / l` about the two bending axes and `GJ / l` (`GJ = 2 G
 rod's `K_bt[2]`) about the backbone axis. With the joint at the middle, a body carries the
 straight halves of the pieces on either side of it, the disk and body frames are those of
 the rod at the bodies' arc lengths, and a bend of `theta` per piece shortens the chord by
-`theta^2 l / 12` against the arc's: positions converge as `1 / links^2`. Shear and
-extension are left out (the chain is inextensible), which is exact as `EA, GA -> inf`.
+`theta^2 l / 12` against the arc's: positions converge as `1 / links^2`. Shear is left
+out, which is exact as `GA -> inf`; extension too unless `extensible` (a slide joint of
+stiffness `EA / l` along each link, by the same argument).
 
 Tendons are MuJoCo spatial tendons through a site per body at the tendon's hole (its
 routing offset there), straight between sites: the disk-and-eyelet picture, which tends to
@@ -246,9 +247,10 @@ def to_mjcf(
             mass = _Mass()
             mass.add(float(seg.mass), np.asarray(seg.center_of_mass) - [0, 0, length])
             masses[f"rigid_{j}"] = (child, mass)
-            nxt = next((s for s in robot.segments[j + 1 :] if isinstance(s, FlexibleSegment)), None)
-            if nxt is not None:
-                index = robot.segments.index(nxt)
+            after = [(k, s) for k, s in enumerate(robot.segments) if k > j and isinstance(s, FlexibleSegment)]
+            if after:
+                # The entry holes of the next flexible segment, at this segment's end.
+                index, nxt = after[0]
                 add_sites(child, f"rigid_{j}", index, np.asarray(nxt.routing.offsets(np.asarray(0.0))))
             body = child
             continue

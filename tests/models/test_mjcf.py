@@ -91,9 +91,10 @@ def test_mjcf_geometry_stiffness_and_masses():
     # u* = (kappa, 0, 0): p(s) = (0, (cos ks - 1) / k, sin ks / k), R = Rx(ks).
     kappa, rho, disk_mass, tip_mass = 4.0, 6450.0, 2e-3, 0.01
     curved = one_segment(disks=5, precurvature=[kappa, 0.0, 0.0], density=rho, disk_mass=disk_mass)
+    (seg,) = curved.segments
     curved = TendonRobot(
-        segments=curved.segments + (RigidSegment(0.01, mass=0.005),),
-        termination=(0, 0, 0),
+        segments=(seg, RigidSegment(0.01, mass=0.005), seg),
+        termination=(2, 2, 0),
         gravity=np.array([0.0, 0.0, -9.81]),
         tip_mass=tip_mass,
     )
@@ -109,8 +110,13 @@ def test_mjcf_geometry_stiffness_and_masses():
     # Everything that moves: the backbone less the base's half link (l = 40 mm / 3), the
     # disks, the rigid segment and the tip body.
     area = np.pi * RADIUS**2
-    moving = rho * area * (LENGTH - 0.04 / 6) + 5 * disk_mass + 0.005 + tip_mass
+    moving = rho * area * (2 * LENGTH - 0.04 / 6) + 10 * disk_mass + 0.005 + tip_mass
     np.testing.assert_allclose(model.body_subtreemass[model.body("link_0_1").id], moving, rtol=1e-12)
+    # Tendons 0 and 1 run on through the rigid segment (entering the second flexible
+    # segment at its end) to the tip; tendon 2 ends at disk 5.
+    assert model.site("t0_rigid_1").bodyid == model.body("rigid_1").id
+    # Sites: the base and 5 x 3 links, then the rigid end and 15 more links.
+    np.testing.assert_array_equal(model.tendon_num, [1 + 15 + 1 + 15] * 2 + [1 + 15])
 
 
 def test_mjcf_settles_to_the_constant_curvature_arc():
