@@ -27,7 +27,7 @@ def disk_frames(outputs):
 
 
 def _mjcf(args, robot, label):
-    from ..export import to_mjcf
+    from ..export import links_for, to_mjcf
 
     if args.input is not None:
         raise UsageError("--format mjcf exports the robot itself; it takes no --input.")
@@ -35,10 +35,11 @@ def _mjcf(args, robot, label):
         text = to_mjcf(robot, links_per_gap=args.links_per_gap, joint=args.joint, damping=args.damping)
     except ValueError as e:
         raise UsageError(f"{label}: {e}") from None
+    links = args.links_per_gap or links_for(robot)
     with AtomicFile(args.output) as out:
         out.write(text)
     print(
-        f"wrote {label} as a MuJoCo model to {args.output} ({args.links_per_gap} link(s) per disk spacing, "
+        f"wrote {label} as a MuJoCo model to {args.output} ({links} link(s) per disk spacing, "
         f"{args.joint} joints); actuators tension_<i> take tendon tensions [N], displacement_<i> "
         "displacements [m]."
     )
@@ -116,9 +117,9 @@ def add_parser(sub, fmt) -> None:
     p.add_argument(
         "--links-per-gap",
         type=positive_int,
-        default=1,
+        default=None,
         metavar="N",
-        help="mjcf: rigid links per disk spacing; more approach the rod model (default: %(default)s)",
+        help="mjcf: rigid links per disk spacing; more approach the rod model (default: enough for 20 links)",
     )
     p.add_argument(
         "--joint",

@@ -1,7 +1,7 @@
 """Robots and shapes for other tools: a tendon rod robot as a MuJoCo model (MJCF), and disk
 poses as position and quaternion (CSV, JSON; ROS `PoseArray` order)."""
 
-from ._mjcf import JOINTS as JOINTS, to_mjcf as to_mjcf
+from ._mjcf import JOINTS as JOINTS, links_for as links_for, MIN_LINKS as MIN_LINKS, to_mjcf as to_mjcf
 from ._poses import (
     CSV_COLUMNS as CSV_COLUMNS,
     FORMAT as FORMAT,

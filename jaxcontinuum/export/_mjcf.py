@@ -28,6 +28,9 @@ from ..rod import DisplacementControlledRobot, FlexibleSegment, RigidSegment, Te
 
 # The joint kinds `to_mjcf` writes.
 JOINTS = ("hinge", "ball")
+# Links over the whole robot, at least, by default: rao2021's 20 disks with a link each
+# keep its moderate bends within 0.6 % of its length (docs/export.md).
+MIN_LINKS = 20
 # Visual geometry only: neighbouring links overlap, and contacts are off anyway.
 _NO_CONTACT = {"contype": "0", "conaffinity": "0"}
 
@@ -111,7 +114,9 @@ def _check(robot, links_per_gap, joint, damping, timestep, min_mass):
             "or DisplacementControlledRobot (ftdcr_v4), or a robot file of one; got a "
             f"{type(robot).__name__}.{hint}"
         )
-    if isinstance(links_per_gap, bool) or not isinstance(links_per_gap, int) or links_per_gap < 1:
+    if links_per_gap is not None and (
+        isinstance(links_per_gap, bool) or not isinstance(links_per_gap, int) or links_per_gap < 1
+    ):
         raise ValueError(f"to_mjcf: links_per_gap must be an integer >= 1, got {links_per_gap!r}.")
     if joint not in JOINTS:
         raise ValueError(f"to_mjcf: joint must be one of {', '.join(map(repr, JOINTS))}, got {joint!r}.")
@@ -120,10 +125,17 @@ def _check(robot, links_per_gap, joint, damping, timestep, min_mass):
             raise ValueError(f"to_mjcf: {name} must be a positive finite number, got {value!r}.")
 
 
+def links_for(robot) -> int:
+    """The default links per disk spacing of `to_mjcf`: the fewest that give the robot at
+    least `MIN_LINKS` links (1 for rao2021's 20 disks, 7 for ftdcr_v4's 3)."""
+    rod = robot.robot if isinstance(robot, DisplacementControlledRobot) else robot
+    return max(1, math.ceil(MIN_LINKS / (rod.num_disks - 1)))
+
+
 def to_mjcf(
     robot: TendonRobot | DisplacementControlledRobot,
     *,
-    links_per_gap: int = 1,
+    links_per_gap: int | None = None,
     extensible: bool | None = None,
     joint: str = "hinge",
     damping: float = 0.01,
@@ -161,6 +173,7 @@ def to_mjcf(
     - `robot`: a `jaxcontinuum.rod.TendonRobot` or `DisplacementControlledRobot` with
       concrete (not traced) parameters.
     - `links_per_gap`: links per disk spacing (>= 1); more links approach the rod model.
+      Default `links_for(robot)`: at least `MIN_LINKS` (20) links over the robot.
     - `extensible`: also a slide joint along each link with the backbone's axial
       stiffness `EA / l` [N/m] (default: only for a `DisplacementControlledRobot`, whose
       tensions follow the tendons' lengths, which the backbone's compression shortens).
@@ -187,6 +200,8 @@ def to_mjcf(
         drive, robot = robot, robot.robot
     if extensible is None:
         extensible = drive is not None
+    if links_per_gap is None:
+        links_per_gap = links_for(robot)
     tendons = robot.num_tendons
     termination = np.asarray(robot.termination)
     radii = [

@@ -10,7 +10,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 import jaxcontinuum as jc  # noqa: E402
-from jaxcontinuum.export import to_mjcf  # noqa: E402
+from jaxcontinuum.export import links_for, to_mjcf  # noqa: E402
 from jaxcontinuum.rod import (  # noqa: E402
     DisplacementControlledRobot,
     DisplacementLoads,
@@ -173,6 +173,8 @@ def test_mjcf_displacement_controlled_tendons():
     assert errors[0] < 0.02 and 3.5 < errors[0] / errors[1] < 4.5
     # The preset: nine cables at 1.5 N of pretension, and a slide joint per link for
     # the backbone's compression (EA / l), on by default for displacement control.
+    # By default at least 20 links: ftdcr_v4 has a disk per segment, so 7 per spacing.
+    assert links_for(jc.presets.ftdcr_v4()) == 7 and links_for(jc.presets.rao2021()) == 1
     model, data = load(jc.presets.ftdcr_v4(), links_per_gap=2)
     mujoco.mj_forward(model, data)
     np.testing.assert_allclose(-data.actuator_force, 1.5, rtol=1e-12)
