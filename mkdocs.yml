@@ -86,6 +86,7 @@ nav:
       - Calibration from motion capture: models/calibration.md
   - Command line: cli.md
   - Robot files: robot-files.md
+  - Exports and viewer: export.md
   - Verification: verification.md
   - Performance: performance.md
   - Gallery:
@@ -107,5 +108,6 @@ nav:
       - jaxcontinuum.vertebra: api/vertebra.md
       - jaxcontinuum.presets: api/presets.md
       - jaxcontinuum.io: api/io.md
+      - jaxcontinuum.export: api/export.md
       - jaxcontinuum.plot: api/plot.md
   - Changelog: changelog.md
