@@ -25,6 +25,7 @@ PUBLIC_MODULES = (
     "jaxcontinuum.presets",
     "jaxcontinuum.io",
     "jaxcontinuum.plot",
+    "jaxcontinuum.export",
 )
 
 # The README's two commands, verbatim: `.ci/run` and users run them as written.
