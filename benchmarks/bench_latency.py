@@ -1,7 +1,8 @@
 """Time to the first result, per preset: a fresh Python process's first `jc.solve`, first
 gradient through one and first `jc.solve_batch`, each split into compilation (XLA's
-backend compile, or reading it from the persistent cache), the run (the same call's
-second time) and the rest (tracing, lowering, exporting or deserialising, Python).
+backend compile, or reading it from the persistent cache, summed over the threads of a
+batch), the run (the same call's second time) and the rest (tracing, lowering, exporting
+or deserialising, Python).
 
 Each preset runs in three fresh processes, one after another:
 
@@ -17,7 +18,7 @@ processes run with the default XLA flags unless `XLA_FLAGS` is set.
 
     python benchmarks/bench_latency.py                     # every preset, batch 256
     python benchmarks/bench_latency.py --presets rao2021   # one
-    python benchmarks/bench_latency.py --quick             # smoke: rao2021_small, batch 8
+    python benchmarks/bench_latency.py --quick             # smoke: minir2, batch 8
 
 Writes JSON to benchmarks/results/bench_latency-<UTC>.json (or --out; quick: a temp dir).
 """
@@ -91,8 +92,8 @@ def child(preset: str, mode: str, cache: str | None, batch: int) -> dict:
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--quick", action="store_true", help="smoke run: rao2021_small, batch 8")
-    p.add_argument("--presets", nargs="*", default=None, help="presets (default: every preset; quick: rao2021_small)")
+    p.add_argument("--quick", action="store_true", help="smoke run: minir2, batch 8")
+    p.add_argument("--presets", nargs="*", default=None, help="presets (default: every preset; quick: minir2)")
     p.add_argument("--batch", type=int, default=None, help="batch size of the first solve_batch (256; quick 8)")
     p.add_argument("--out", default=None, help="JSON output path (default benchmarks/results/; quick: a temp dir)")
     p.add_argument("--child", nargs=3, metavar=("PRESET", "MODE", "CACHE"), help=argparse.SUPPRESS)
@@ -104,7 +105,7 @@ def main(argv=None):
         return
     from jaxcontinuum.presets import PRESETS
 
-    presets = args.presets or (["rao2021_small"] if args.quick else list(PRESETS))
+    presets = args.presets or (["minir2"] if args.quick else list(PRESETS))
     log = lambda m: print(m, flush=True)  # noqa: E731
     load_start = C.load_average()
     runs = []

@@ -23,7 +23,7 @@ from ._continuation import _Static
 from ._model import AbstractEquilibriumModel, supplies
 from ._solution import _residual_norm, default_tol, RESULTS, Solution
 from ._solver.broyden import Broyden
-from ._solver.newton import default_solver
+from ._solver.newton import _own_loop, default_solver
 
 
 def solve(
@@ -79,10 +79,12 @@ def solve(
       would fail the whole batch; each element then carries its own `result`.
     - `failure_residual`: evaluate the residual of a *failed* solve at its returned
       value for `Solution.residual` (a converged solve reports the residual its last
-      iteration computed, at no extra cost). Under `vmap` that evaluation is paid by
-      every element (a batched `lax.cond` runs both branches); with `False` a failed
-      solve reports `inf` instead, which `solve_batch` uses for its direct pass (whose
-      failures it solves again).
+      iteration computed, at no extra cost). For `optx.Newton` and `Broyden` it is
+      one last pass of the solve's loop, which only failed solves take; for other
+      solvers a separate evaluation, which under `vmap` every element pays (a batched
+      `lax.cond` runs both branches). With `False` a failed solve reports `inf`
+      instead, which `solve_batch` uses for its direct pass (whose failures it solves
+      again).
 
     **Returns:**
 
@@ -242,7 +244,7 @@ def _solve_body(
         tol = default_tol(dtype)
     if solver is None:
         solver = default_solver(tol)
-    static = _Static((solver, max_steps, max_continuation_steps, tol))
+    static = _Static((solver, max_steps, max_continuation_steps, tol, failure_residual))
     out = None
     inputs = (model, phi, (guess, phi_a), static)
     jacobian = supplies(model, "residual_jacobian")
@@ -251,13 +253,14 @@ def _solve_body(
     else:
         value, (converged, steps, used, norm) = _solve_implicit(inputs)
     norm = lax.stop_gradient(norm)
-    if failure_residual:
+    if failure_residual and not _own_loop(solver):
+        # (`_primal` evaluates it for the solvers it runs by `_newton`.)
         norm = lax.cond(
             converged,
             lambda: norm,
             lambda: _residual_norm(model, lax.stop_gradient(value), phi).astype(norm.dtype),
         )
-    else:
+    elif not failure_residual:
         norm = jnp.where(converged, norm, jnp.inf)
     result = RESULTS.where(converged, RESULTS.successful, RESULTS.continuation_failed)
     if throw:

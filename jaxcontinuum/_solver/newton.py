@@ -63,22 +63,34 @@ def _newton(model, phi, y0, f0, solver, max_steps):
         y_new = y - diff
         return y_new, residual_of(model, y_new, phi)
 
-    def cond(carry):
-        y, f, _, step = carry
+    def newton(f, step):
         return ~small(f) & (step < max_steps) & jnp.all(jnp.isfinite(f))
 
+    # The chord step is the loop's last iteration (one residual in the program for both):
+    # once Newton stops (converged, out of steps or not finite), one more iteration
+    # reuses the Jacobian it has and keeps the result only where it lowers the residual.
+    def cond(carry):
+        y, f, _, step, chorded = carry
+        return newton(f, step) | (~chorded & (step > 0))
+
     def body(carry):
-        y, f, jac, step = carry
+        y, f, jac, step, chorded = carry
+        is_newton = newton(f, step)
         if not broyden:
-            jac = _dw_dv(model, y, phi)
+            jac = lax.cond(is_newton, lambda: _dw_dv(model, y, phi), lambda: jac)
         y_new, f_new = step_from(jac, y, f)
         if broyden:
             dv = y_new - y
-            jac = jac + jnp.outer(f_new - f - jac @ dv, dv) / jnp.maximum(jnp.dot(dv, dv), 1e-300)
+            updated = jac + jnp.outer(f_new - f - jac @ dv, dv) / jnp.maximum(jnp.dot(dv, dv), 1e-300)
+            jac = jnp.where(is_newton, updated, jac)
             if solver.refresh is not None:
                 poor = jnp.max(jnp.abs(f_new)) > solver.refresh * jnp.max(jnp.abs(f))
-                jac = lax.cond(poor & ~small(f_new), lambda: _dw_dv(model, y_new, phi), lambda: jac)
-        return y_new, f_new, jac, step + 1
+                jac = lax.cond(is_newton & poor & ~small(f_new), lambda: _dw_dv(model, y_new, phi), lambda: jac)
+        better = jnp.all(jnp.isfinite(f_new)) & (jnp.max(jnp.abs(f_new)) < jnp.max(jnp.abs(f)))
+        take = is_newton | better
+        y = jnp.where(take, y_new, y)
+        f = jnp.where(take, f_new, f)
+        return y, f, jac, step + is_newton.astype(step.dtype), chorded | ~is_newton
 
     # Broyden's exact first Jacobian is evaluated unconditionally: `solve` runs an
     # attempt only where the start is not yet a solution.
@@ -88,11 +100,7 @@ def _newton(model, phi, y0, f0, solver, max_steps):
         jac0 = _forward_difference_jacobian(model, y0, f0, phi)
     else:
         jac0 = _dw_dv(model, y0, phi)
-    y, f, jac, steps = lax.while_loop(cond, body, (y0, f0, jac0, jnp.array(0)))
-    y_chord, f_chord = step_from(jac, y, f)
-    better = (steps > 0) & jnp.all(jnp.isfinite(f_chord)) & (jnp.max(jnp.abs(f_chord)) < jnp.max(jnp.abs(f)))
-    y = jnp.where(better, y_chord, y)
-    f = jnp.where(better, f_chord, f)
+    y, f, _, steps, _ = lax.while_loop(cond, body, (y0, f0, jac0, jnp.array(0), jnp.array(False)))
     return y, f, steps
 
 

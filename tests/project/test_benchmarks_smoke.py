@@ -36,7 +36,7 @@ TIMEOUT_S = 2400
 # (bench_integration's hybrid robot shares no program with rao2021's benchmarks.)
 GROUPS = [
     ["gradient", "rod", "resolve", "sweep"],  # rao2021
-    ["dong2025", "integration", "calibration", "takobot", "snake", "arc"],
+    ["dong2025", "integration", "calibration", "takobot", "snake", "arc", "latency"],
 ]
 
 
@@ -362,3 +362,19 @@ def test_bench_arc_quick(bench_runs):
     for key in ("baseline_newton_fd", "baseline_scipy_least_squares"):
         assert data[key]["num_targets"] == 30 and data[key]["mean_ms"] > 0
     assert data["published_reference"]["mean_solve_ms"] == 42.7
+
+
+@pytest.mark.slow
+def test_bench_latency_quick(bench_runs):
+    """Fresh processes of minir2: caches off, filling, filled; each first solve, gradient
+    and batched solve timed with its compilation apart, and the three processes' tips the
+    same to the bit (checked by the benchmark)."""
+    data, stdout = bench_runs.json("latency")
+    assert [(r["preset"], r["mode"]) for r in data["runs"]] == [("minir2", m) for m in ("off", "fill", "cached")]
+    for run in data["runs"]:
+        assert run["converged"]
+        for kind in ("solve", "grad", "batch"):
+            t = run[kind]
+            assert t["first_s"] > 0 and t["run_s"] > 0 and t["compile_s"] >= 0
+    assert len({tuple(r["tip"]) for r in data["runs"]}) == 1
+    assert len(data["figures"]) == 6 and "cached" in stdout
