@@ -13,6 +13,8 @@ MODEL_FAMILIES = ("rod", "lumped", "arc", "vertebra")
 # What presets (numbers with sources, builders) must not need.
 NOT_FOR_PRESETS = ("cli", "_sweep", "_batch", "_scheduling", "_calibrate", "plot")
 ALLOWED: set = set()
+# Private parts of the I/O floor (`jaxcontinuum.io`): the robot-description format.
+IO_FLOOR = ("_description",)
 
 
 def _module_name(path: Path) -> str:
@@ -54,8 +56,9 @@ def violations(modules: dict[str, set[str]]) -> list[str]:
         in_cli = _under(importer, "jaxcontinuum.cli")
         in_presets = _under(importer, "jaxcontinuum.presets")
         # The engine: the package's private top-level modules and subpackages
-        # (`_model`, `_solve`, `_solver/`, `_batch`, ...).
-        in_engine = len(parts) >= 2 and parts[1].startswith("_") and parts[1] != "__init__"
+        # (`_model`, `_solve`, `_solver/`, `_batch`, ...), except those of the I/O floor
+        # beside `io.py`, which reads and writes every family's robots.
+        in_engine = len(parts) >= 2 and parts[1].startswith("_") and parts[1] not in ("__init__", *IO_FLOOR)
         for target in sorted(targets):
             if any((importer, t) in ALLOWED for t in _prefixes(target)):
                 continue
