@@ -13,7 +13,9 @@ from ..rod import FlexibleSegment, straight, TendonRobot
 _ANGLES = np.array([np.pi / 2, -np.pi / 6, 7 * np.pi / 6])
 
 
-def _robot(lengths, youngs_modulus, pitch_radii, backbone_radius, disks, max_tension, steps, pass_through_loads):
+def _robot(
+    lengths, youngs_modulus, pitch_radii, backbone_radius, disks, max_tension, steps, pass_through_loads, tendon_path
+):
     # G = E / (2 (1 + 0.3)) = E / 2.6 (c++/src/cosseratrodmodel.cpp, setRobotParameters).
     shear_modulus = youngs_modulus / 2.6
     # Each tendon keeps one offset along the whole robot: tendons 1-3 at the pitch radius
@@ -44,17 +46,20 @@ def _robot(lengths, youngs_modulus, pitch_radii, backbone_radius, disks, max_ten
         # "averaged" integrates each segment in one piece, which is cheaper.
         disk_gravity="averaged",
         pass_through_loads=pass_through_loads,
+        tendon_path=tendon_path,
     )
 
 
-def rao2021(steps_per_disk: int = 2, pass_through_loads: bool = True) -> TendonRobot:
+def rao2021(steps_per_disk: int = 2, pass_through_loads: bool = True, tendon_path: str = "continuous") -> TendonRobot:
     """The reference robot of c++/main.cpp: two segments of 0.2 m with 10 disks each,
     NiTi backbone E = 54 GPa, Poisson 0.3, radius 0.7 mm, tendons at 10 mm. Tensions in N,
     in the order of the C++ code; workspace sampling up to 5 N per tendon (the largest
     tension of the issue's test cases). `steps_per_disk` fixed RK4 steps per disk interval
     (2 cm): 2 keeps tips within 0.02 um of an adaptive-step reference (1: 0.3 um).
     `pass_through_loads=False` is the model convention of tdcr-modeling itself (see
-    `TendonRobot`); the default keeps global equilibrium exact."""
+    `TendonRobot`); the default keeps global equilibrium exact. `tendon_path="chords"`:
+    tendons straight from disk to disk (tdcr-modeling's `SubsegmentCosseratRodModel`
+    with `pass_through_loads=False`; see `TendonRobot`)."""
     return _robot(
         lengths=(0.2, 0.2),  # length[0] = length[1] = 0.2 (main.cpp)
         youngs_modulus=54e9,  # youngs_modulus = 54*1e9 (main.cpp)
@@ -64,10 +69,13 @@ def rao2021(steps_per_disk: int = 2, pass_through_loads: bool = True) -> TendonR
         max_tension=5.0,
         steps=steps_per_disk,
         pass_through_loads=pass_through_loads,
+        tendon_path=tendon_path,
     )
 
 
-def rao2021_small(steps_per_disk: int = 2, pass_through_loads: bool = True) -> TendonRobot:
+def rao2021_small(
+    steps_per_disk: int = 2, pass_through_loads: bool = True, tendon_path: str = "continuous"
+) -> TendonRobot:
     """The defaults of the CosseratRodModel constructor: 2 x 0.1 m, E = 60 GPa, pitch
     radius 8 mm (tendons 1-3) and 6 mm (tendons 4-6), backbone radius 0.5 mm, 10 disks per
     segment; workspace sampling up to 3 N per tendon (our choice). Arguments as for
@@ -81,4 +89,5 @@ def rao2021_small(steps_per_disk: int = 2, pass_through_loads: bool = True) -> T
         max_tension=3.0,
         steps=steps_per_disk,
         pass_through_loads=pass_through_loads,
+        tendon_path=tendon_path,
     )

@@ -120,28 +120,10 @@ def scales(robot, loads):
     return f_unknown, length, f_res
 
 
-def integrate_segment(seg, s0, y, tensions, present, f_dist, length, num_steps, record, solver, vector_field):
-    """Integrate `seg` over local arc length `[s0, s0 + length]` in `num_steps` fixed
-    Runge-Kutta steps. Also integrates the deformed and reference path lengths of the
-    tendons `present` in the segment."""
-
-    def field(sigma, state, flag):
-        p, h, strain, u, _, _ = state
-        s = s0 + sigma * length
-        if vector_field == "components":
-            dp, dh, dv, du, q = rod_derivatives_components(seg, s, p, h, strain, u, tensions, f_dist, flag)
-        else:
-            dp, dh, dv, du, q = rod_derivatives(seg, s, p, h, strain, u, tensions, f_dist)
-        if not record:
-            # Path lengths are outputs only; the residual needs none of them.
-            zero = jnp.zeros_like(state[4])
-            return tuple(length * x for x in (dp, dh, dv, du)) + (zero, zero)
-        r, dr, _ = seg.routing.derivatives(s)
-        q0 = tendon_tangents(_E3.astype(strain.dtype), seg.precurvature, r, dr)
-        dl = present * jnp.linalg.norm(q, axis=-1)
-        dl0 = present * jnp.linalg.norm(q0, axis=-1)
-        return tuple(length * x for x in (dp, dh, dv, du, dl, dl0))
-
+def fixed_steps(field, y, num_steps, record, solver):
+    """`num_steps` fixed steps of `solver` (an explicit Runge-Kutta tableau) over the
+    unit interval of `field(sigma, y, flag) -> dy/dsigma` from the pytree `y`; returns
+    the last state and (if `record`) every step's state stacked."""
     # Fixed steps of the Butcher tableau of a diffrax explicit Runge-Kutta method
     # (classical RK4 by default) inside our own `lax.scan`. Newton differentiates this
     # integration in forward mode and the implicit function theorem transposes that
@@ -163,7 +145,7 @@ def integrate_segment(seg, s0, y, tensions, present, f_dist, length, num_steps, 
     for i, row in enumerate(tableau.a_lower[: num_stages - 1]):
         a[i + 1, : len(row)] = np.asarray(row, dtype=float)[:num_stages]
     c = np.concatenate([[0.0], np.asarray(tableau.c, dtype=float)])[:num_stages]
-    dtype = y[0].dtype
+    dtype = jax.tree_util.tree_leaves(y)[0].dtype
     a, b, c = (jnp.asarray(x, dtype) for x in (a, np.asarray(b[:num_stages]), c))
     dt = 1.0 / num_steps
     field_remat = jax.checkpoint(field)
@@ -186,10 +168,36 @@ def integrate_segment(seg, s0, y, tensions, present, f_dist, length, num_steps, 
         return y, (y if record else None)
 
     last, ys = lax.scan(step, y, jnp.arange(num_steps, dtype=dtype))
+    return last, (ys if record else None)
+
+
+def integrate_segment(seg, s0, y, tensions, present, f_dist, length, num_steps, record, solver, vector_field):
+    """Integrate `seg` over local arc length `[s0, s0 + length]` in `num_steps` fixed
+    Runge-Kutta steps. Also integrates the deformed and reference path lengths of the
+    tendons `present` in the segment."""
+
+    def field(sigma, state, flag):
+        p, h, strain, u, _, _ = state
+        s = s0 + sigma * length
+        if vector_field == "components":
+            dp, dh, dv, du, q = rod_derivatives_components(seg, s, p, h, strain, u, tensions, f_dist, flag)
+        else:
+            dp, dh, dv, du, q = rod_derivatives(seg, s, p, h, strain, u, tensions, f_dist)
+        if not record:
+            # Path lengths are outputs only; the residual needs none of them.
+            zero = jnp.zeros_like(state[4])
+            return tuple(length * x for x in (dp, dh, dv, du)) + (zero, zero)
+        r, dr, _ = seg.routing.derivatives(s)
+        q0 = tendon_tangents(_E3.astype(strain.dtype), seg.precurvature, r, dr)
+        dl = present * jnp.linalg.norm(q, axis=-1)
+        dl0 = present * jnp.linalg.norm(q0, axis=-1)
+        return tuple(length * x for x in (dp, dh, dv, du, dl, dl0))
+
+    last, ys = fixed_steps(field, y, num_steps, record, solver)
     p, h, strain, u, lt, l0 = last
     # Re-normalise the quaternion at every piece end.
     last = (p, h / jnp.linalg.norm(h), strain, u, lt, l0)
-    return last, (ys if record else None)
+    return last, ys
 
 
 def interface(robot, y, seg_a, s_a, tens_before, tens_after, after, rigid, seg_b, s_b, tip_loads, weight):

@@ -16,6 +16,7 @@ from jaxtyping import Array, Float
 
 from .._checks import check_int, check_nonnegative, check_values
 from .._model import AbstractEquilibriumModel
+from ._chords import shoot_chords
 from ._integrate import check_solver, RK4, scales, shoot_rod
 from ._loads import RodLoads, RodOutputs
 from ._segment import FlexibleSegment, RigidSegment
@@ -61,6 +62,14 @@ class TendonRobot(AbstractEquilibriumModel):
       the fastest under `vmap`; see `rod_derivatives_components`), or `None` (default):
       the matrix form, except in batched solves (`solve_batch`, `sweep`, the command
       line), which take `for_batches()`, the component form. The forms agree to rounding.
+    - `tendon_path`: how the tendons run (static): `"continuous"` (default), along the
+      offset curve `p + R r(s)` of the backbone with distributed loads (Rucker & Webster
+      2011), or `"chords"`, straight from each disk's hole to the next with point loads
+      at the disks and none between them (the subsegment Cosserat rod of Rao et al. 2021;
+      see `_chords.py`). With chords, `pass_through_loads=False` takes tdcr-modeling's
+      convention (passing tendons push each disk in its plane only), `vector_field` has
+      no effect (no tendon terms between disks), and `interface_iterations` (at least 1)
+      are the Newton steps of each disk's balance.
     - `max_tension`: `(tendons,)` upper end of each tendon's tension range [N], used by
       workspace sampling; not a constraint of the equilibrium.
     """
@@ -77,6 +86,7 @@ class TendonRobot(AbstractEquilibriumModel):
     interface_derivative: str = eqx.field(default="implicit", static=True)
     pass_through_loads: bool = eqx.field(default=True, static=True)
     vector_field: str | None = eqx.field(default=None, static=True)
+    tendon_path: str = eqx.field(default="continuous", static=True)
 
     def __check_init__(self):
         segs = self.segments
@@ -116,6 +126,13 @@ class TendonRobot(AbstractEquilibriumModel):
         if not isinstance(self.pass_through_loads, bool):
             raise ValueError(f"TendonRobot.pass_through_loads must be True or False, got {self.pass_through_loads!r}.")
         check_solver("TendonRobot.solver", self.solver)
+        if self.tendon_path not in ("continuous", "chords"):
+            raise ValueError(f"TendonRobot.tendon_path must be 'continuous' or 'chords', got {self.tendon_path!r}.")
+        if self.tendon_path == "chords" and self.interface_iterations < 1:
+            raise ValueError(
+                "TendonRobot.interface_iterations = 0 with tendon_path='chords': each disk's "
+                "balance needs at least 1 Newton step (default 2)."
+            )
         if self.disk_gravity not in ("discrete", "averaged"):
             raise ValueError(f"TendonRobot.disk_gravity must be 'discrete' or 'averaged', got {self.disk_gravity!r}.")
         if self.gravity.shape != (3,):
@@ -249,7 +266,9 @@ class TendonRobot(AbstractEquilibriumModel):
         Integrates the Rucker-Webster system (Rucker & Webster 2011, eqs. 5-17; see
         `rod_derivatives`) through every flexible segment in fixed Runge-Kutta steps of
         `solver`, applying the point loads of tendons, disks, rigid segments and the tip
-        body at every interface (module docstring of `_integrate.py`).
+        body at every interface (module docstring of `_integrate.py`); with
+        `tendon_path="chords"`, the rod without tendon terms from disk to disk, the
+        tendons' chord loads at each disk (`_chords.py`).
 
         **Arguments:**
 
@@ -274,4 +293,6 @@ class TendonRobot(AbstractEquilibriumModel):
         divided by the force scale and by that times `L` (dimensionless; zero at an
         equilibrium), and the `RodOutputs` (or None when `record` is False).
         """
+        if self.tendon_path == "chords":
+            return shoot_chords(self, v, phi, record, wrap_friction)
         return shoot_rod(self, v, phi, record, wrap_friction)
