@@ -3,11 +3,11 @@
 Models check their fields in `__check_init__`; under `jit`, `vmap` or `grad` a field may
 be a tracer, whose value is checked later, in `check_actuation`, by `runtime_check`: a
 `ValueError` at once where the value is known, else a check compiled into the program
-(`eqx.error_if`). `solve` checks concrete inputs before it compiles and leaves the
-compiled checks out (`compiled_checks("off")`), so that a bad input fails in
-milliseconds and the program holds no host callback (which no compilation cache can
-store). `set_compiled_checks("nan")` (`enable_cache` does) makes the checks that must be
-compiled give NaN instead of raising.
+(`eqx.error_if`). With the caches on (`enable_cache`), `solve` checks concrete inputs
+before it compiles and leaves the compiled checks out (`compiled_checks("off")`), so
+that a bad input fails in milliseconds and the program holds no host callback (which no
+compilation cache can store); `enable_cache` also sets `set_compiled_checks("nan")`, so
+that the checks that must be compiled give NaN instead of raising.
 """
 
 import contextlib
