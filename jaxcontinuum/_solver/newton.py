@@ -92,15 +92,15 @@ def _newton(model, phi, y0, f0, solver, max_steps):
         f = jnp.where(take, f_new, f)
         return y, f, jac, step + is_newton.astype(step.dtype), chorded | ~is_newton
 
-    # Broyden's first Jacobian, only where the start is not already a solution (which
-    # takes no step; under `vmap` a select, where every element pays it).
-    eye = jnp.eye(y0.shape[0], dtype=y0.dtype)
+    # Broyden's first Jacobian is evaluated unconditionally (also where the start is
+    # already a solution, whose attempt takes no step: a `lax.cond` here cannot hold the
+    # forward differences' custom batching rule under `vmap`).
     if not broyden:
-        jac0 = eye
+        jac0 = jnp.eye(y0.shape[0], dtype=y0.dtype)
     elif solver.initial_jacobian == "forward_difference" and not supplies(model, "residual_jacobian"):
-        jac0 = lax.cond(small(f0), lambda: eye, lambda: _forward_difference_jacobian(model, y0, f0, phi))
+        jac0 = _forward_difference_jacobian(model, y0, f0, phi)
     else:
-        jac0 = lax.cond(small(f0), lambda: eye, lambda: _dw_dv(model, y0, phi))
+        jac0 = _dw_dv(model, y0, phi)
     y, f, _, steps, _ = lax.while_loop(cond, body, (y0, f0, jac0, jnp.array(0), jnp.array(False)))
     return y, f, steps
 
